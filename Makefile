@@ -1,0 +1,31 @@
+# `make demo` and `make test` build their own virtual environment on a fresh machine.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	@if $(BIN)/python -m pip list 2>/dev/null | grep -qi '^nvidia-'; then echo "error: a CUDA build of torch was installed; pin torch==2.13.0" >&2; exit 1; fi
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/lanechange demo
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+
+test: lint
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/lanechange bench
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis

@@ -1,0 +1,5 @@
+import sys
+
+from lanechange.cli import main
+
+sys.exit(main())

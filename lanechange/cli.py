@@ -1,0 +1,62 @@
+"""`lanechange`: one console script, one subcommand per module in `lanechange.commands`.
+
+Each command module defines `HELP` (one line), `DESCRIPTION` (the --help text),
+`add_arguments(parser)` and `run(args) -> int`. Modules import their heavy dependencies
+(torch, uvicorn) inside `run`, so `lanechange --help` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from lanechange.errors import CliError
+
+COMMANDS = ("serve", "sim", "demo", "train", "evaluate", "bench")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="lanechange",
+        description=(
+            "Learn and serve lane-change decisions on the Udacity CarND Term 3 highway simulator: "
+            "a bridge the simulator connects to, a rule-based planner, the paper's DQN and a "
+            "headless mock simulator."
+        ),
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMANDS:
+        module = importlib.import_module(f"lanechange.commands.{name}")
+        command = sub.add_parser(
+            name,
+            help=module.HELP,
+            description=module.DESCRIPTION,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        module.add_arguments(command)
+        command.set_defaults(run=module.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return int(args.run(args))
+    except CliError as error:
+        print(f"lanechange {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"lanechange {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,18 @@
+"""`lanechange demo` (placeholder until its issue lands; replaced, never kept)."""
+
+from __future__ import annotations
+
+import argparse
+
+from lanechange.errors import CliError
+
+HELP = "(demo: not built yet)"
+DESCRIPTION = HELP
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    del parser
+
+
+def run(args: argparse.Namespace) -> int:
+    raise CliError("demo is not built yet")
