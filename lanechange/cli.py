@@ -10,9 +10,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
+from lanechange.config import CONFIG_ENV, settings_defaults
 from lanechange.errors import CliError
 
 COMMANDS = ("serve", "sim", "demo", "train", "evaluate", "bench")
@@ -28,6 +31,16 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help=(
+            f"TOML file with a table per command, e.g. [serve] port = 4568 (or ${CONFIG_ENV}); "
+            "every option can also be set as LANECHANGE_<COMMAND>_<OPTION>, e.g. "
+            "LANECHANGE_SERVE_PORT=4568. The command line wins, then the environment, then the file"
+        ),
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
         module = importlib.import_module(f"lanechange.commands.{name}")
@@ -42,8 +55,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """Parse the command line, filling unset options from the environment and config file."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    config_path = args.config or (
+        Path(os.environ[CONFIG_ENV]) if os.environ.get(CONFIG_ENV) else None
+    )
+    subparser = _subparser(parser, args.command)
+    defaults = settings_defaults(args.command, subparser, config_path)
+    if defaults:
+        subparser.set_defaults(**defaults)
+        args = parser.parse_args(argv)
+    return args
+
+
+def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices[command]
+    raise KeyError(command)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = parse_args(argv)
+    except CliError as error:
+        print(f"lanechange: error: {error}", file=sys.stderr)
+        return 2
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",

@@ -42,7 +42,9 @@ def package_files() -> list[tuple[str, Path]]:
 def test_package_imports_respect_layers(package: str, path: Path) -> None:
     names = imports_of(path)
     project_imports = (names & PROJECT) - {package}
-    assert project_imports <= ALLOWED[package], f"{path} imports {project_imports - ALLOWED[package]}"
+    assert project_imports <= ALLOWED[package], (
+        f"{path} imports {project_imports - ALLOWED[package]}"
+    )
     for module, owners in EXCLUSIVE.items():
         if module in names:
             assert package in owners, f"{path} imports {module}, reserved for {owners}"

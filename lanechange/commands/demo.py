@@ -1,18 +1,92 @@
-"""`lanechange demo` (placeholder until its issue lands; replaced, never kept)."""
+"""`lanechange demo`: bridge + mock simulator over a real loopback websocket, one lap, a summary.
+
+The README's main command. It starts the same server `lanechange serve` runs (on a free loopback
+port), drives it with the mock simulator's websocket client exactly as `lanechange sim` would, and
+prints the lap table and where the JSON summary was written.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
+from pathlib import Path
 
-from lanechange.errors import CliError
+HELP = "run the bridge and the mock simulator together over loopback for one lap (the demo)"
+DESCRIPTION = """\
+Start the bridge on a free 127.0.0.1 port, connect the headless mock simulator to it over a real
+websocket (the same wire protocol the Udacity simulator speaks), drive one lap with the best
+available policy, then print a summary table and the path of the JSON summary.
 
-HELP = "(demo: not built yet)"
-DESCRIPTION = HELP
+Nothing needs to be installed beyond `make demo`; no simulator binary and no map file are needed
+(the default track is the project's own generated highway; pass --map for the real one).
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    del parser
+    parser.add_argument(
+        "--policy", default=None, help="decision policy (default: the best available)"
+    )
+    parser.add_argument(
+        "--model", type=Path, default=None, help="DQN weights (default: the shipped model)"
+    )
+    parser.add_argument(
+        "--map", type=Path, default=None, help="highway_map.csv (default: generated track)"
+    )
+    parser.add_argument("--laps", type=int, default=1, help="laps to drive (default: 1)")
+    parser.add_argument("--seed", type=int, default=0, help="traffic seed (default: 0)")
+    parser.add_argument("--traffic", default="udacity", help="traffic model: udacity or dense")
+    parser.add_argument(
+        "--ticks-per-cycle",
+        type=int,
+        default=1,
+        help="physics ticks per telemetry frame (default: 1)",
+    )
+    parser.add_argument(
+        "--json",
+        type=Path,
+        default=Path("runs/demo/summary.json"),
+        help="where to write the JSON summary (default: runs/demo/summary.json)",
+    )
+
+
+def default_policy() -> str:
+    from lanechange.policies import POLICY_NAMES
+
+    return "rule-based-dqn" if "rule-based-dqn" in POLICY_NAMES else "rule-based"
 
 
 def run(args: argparse.Namespace) -> int:
-    raise CliError("demo is not built yet")
+    from bridge.server import BackgroundServer
+    from bridge.settings import BridgeSettings
+    from lanechange.errors import CliError
+    from lanechange.policies import make_controller_factory
+    from lanechange.report import lap_table
+    from mock_sim.client import run_laps
+
+    if args.laps < 1:
+        raise CliError("--laps must be at least 1")
+    policy = args.policy or default_policy()
+    factory = make_controller_factory(policy=policy, map_path=args.map, model_path=args.model)
+    settings = BridgeSettings(host="127.0.0.1", port=0)
+    print(f"demo: policy {policy}, {args.laps} lap(s), traffic {args.traffic}, seed {args.seed}")
+    with BackgroundServer(settings, factory) as server:
+        print(f"demo: bridge listening on {server.url}; mock simulator connecting ...", flush=True)
+        laps = run_laps(
+            server.url,
+            laps=args.laps,
+            seed=args.seed,
+            traffic=args.traffic,
+            map_path=args.map,
+            ticks_per_cycle=args.ticks_per_cycle,
+        )
+    print(lap_table(laps))
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    summary = {"policy": policy, "seed": args.seed, "traffic": args.traffic, "laps": laps}
+    args.json.write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"demo: JSON summary written to {args.json}")
+    incidents = sum(sum(lap["incidents"].values()) for lap in laps)
+    if incidents or not all(lap["completed_lap"] for lap in laps):
+        print("demo: the lap had incidents or did not complete (see the table)", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,165 @@
+"""DQN maths (Mnih et al. 2015, as the paper uses it): epsilon-greedy acting, the TD target from
+a target network synced every C steps, Huber loss, Adam.
+
+Invariant: a non-finite loss or gradient never reaches the weights. Such an update is skipped
+and counted; `MAX_CONSECUTIVE_NONFINITE` in a row raise `TrainingDiverged` so the caller can stop
+with the last good checkpoint intact.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from agent.network import ACTIONS, QNetwork
+from agent.replay import Batch
+
+MAX_CONSECUTIVE_NONFINITE = 3
+
+
+class TrainingDiverged(RuntimeError):
+    """Several updates in a row had a non-finite loss or gradient."""
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Hyper-parameters. The epsilon schedule is the paper's (Eq. 8); the paper gives no others,
+    so these are ours, chosen for a decision period of about a second and ~300 decisions a lap."""
+
+    gamma: float = 0.95
+    learning_rate: float = 5e-4
+    batch_size: int = 64
+    target_sync_steps: int = 500  # C: env steps between copies of the online net to the target
+    learning_starts: int = 200  # transitions in the replay before the first update
+    train_every: int = 1  # env steps per gradient update
+    replay_capacity: int = 50_000  # per side of the split buffer
+    max_grad_norm: float = 10.0
+    epsilon_start: float = 1.0
+    epsilon_decay: float = 0.99985
+    epsilon_min: float = 0.03
+
+    def to_dict(self) -> dict[str, float | int]:
+        return asdict(self)
+
+
+def epsilon(step: int, config: DQNConfig = DQNConfig()) -> float:
+    """max(eps0 * decay^step, eps_min), the paper's Eq. 8."""
+    return max(config.epsilon_start * config.epsilon_decay**step, config.epsilon_min)
+
+
+def obs_tensors(obs: dict[str, np.ndarray], device: torch.device) -> tuple[torch.Tensor, ...]:
+    """One observation as a batch of one."""
+    grid = torch.as_tensor(obs["grid"], device=device).unsqueeze(0)
+    vector = torch.as_tensor(obs["vector"], device=device).unsqueeze(0)
+    return grid, vector
+
+
+def td_loss(online: nn.Module, target: nn.Module, batch: Batch, gamma: float,
+            device: torch.device) -> torch.Tensor:
+    """Huber loss between Q(s, a) and r + gamma * (1 - done) * max_a' Q_target(s', a')."""
+    grid = torch.as_tensor(batch.grid, device=device)
+    vector = torch.as_tensor(batch.vector, device=device)
+    action = torch.as_tensor(batch.action, device=device)
+    reward = torch.as_tensor(batch.reward, device=device)
+    next_grid = torch.as_tensor(batch.next_grid, device=device)
+    next_vector = torch.as_tensor(batch.next_vector, device=device)
+    done = torch.as_tensor(batch.done, device=device)
+    with torch.no_grad():
+        next_q = target(next_grid, next_vector).max(dim=1).values
+        td_target = reward + gamma * (1.0 - done) * next_q
+    q = online(grid, vector).gather(1, action.unsqueeze(1)).squeeze(1)
+    return nn.functional.smooth_l1_loss(q, td_target)
+
+
+class DQN:
+    """Online and target networks, optimizer and the counters that go with them."""
+
+    def __init__(self, config: DQNConfig = DQNConfig(), device: str = "cpu",
+                 seed: int = 0) -> None:
+        self.config = config
+        self.device = torch.device(device)
+        torch.manual_seed(seed)
+        self.online = QNetwork().to(self.device)
+        self.target = copy.deepcopy(self.online)
+        self.target.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.learning_rate)
+        self.steps = 0  # env steps taken (drives epsilon and target sync)
+        self.updates = 0  # gradient updates applied
+        self.target_syncs = 0
+        self.nonfinite_skipped = 0
+        self.consecutive_nonfinite = 0
+
+    @property
+    def epsilon(self) -> float:
+        return epsilon(self.steps, self.config)
+
+    def greedy(self, obs: dict[str, np.ndarray]) -> int:
+        with torch.no_grad():
+            q = self.online(*obs_tensors(obs, self.device))[0]
+        if not bool(torch.isfinite(q).all()):
+            return 0  # a broken net keeps the lane rather than acting on NaN
+        return int(torch.argmax(q).item())
+
+    def act(self, obs: dict[str, np.ndarray], rng: np.random.Generator) -> int:
+        """Epsilon-greedy at the current step's epsilon."""
+        if rng.random() < self.epsilon:
+            return int(rng.integers(0, ACTIONS))
+        return self.greedy(obs)
+
+    def on_step(self) -> None:
+        """Count one env step; copy the online net to the target every C steps."""
+        self.steps += 1
+        if self.steps % self.config.target_sync_steps == 0:
+            self.sync_target()
+
+    def sync_target(self) -> None:
+        self.target.load_state_dict(self.online.state_dict())
+        self.target_syncs += 1
+
+    def update(self, batch: Batch) -> float | None:
+        """One gradient step. Returns the loss, or None when it was skipped as non-finite."""
+        loss = td_loss(self.online, self.target, batch, self.config.gamma, self.device)
+        if not bool(torch.isfinite(loss)):
+            return self._skip()
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        try:
+            nn.utils.clip_grad_norm_(
+                self.online.parameters(), self.config.max_grad_norm, error_if_nonfinite=True
+            )
+        except RuntimeError:
+            self.optimizer.zero_grad(set_to_none=True)
+            return self._skip()
+        self.optimizer.step()
+        self.updates += 1
+        self.consecutive_nonfinite = 0
+        return float(loss.item())
+
+    def _skip(self) -> None:
+        self.nonfinite_skipped += 1
+        self.consecutive_nonfinite += 1
+        if self.consecutive_nonfinite >= MAX_CONSECUTIVE_NONFINITE:
+            raise TrainingDiverged(
+                f"{self.consecutive_nonfinite} updates in a row had a non-finite loss or gradient"
+            )
+        return None
+
+    def counters(self) -> dict[str, int]:
+        return {
+            "steps": self.steps,
+            "updates": self.updates,
+            "target_syncs": self.target_syncs,
+            "nonfinite_skipped": self.nonfinite_skipped,
+            "consecutive_nonfinite": self.consecutive_nonfinite,
+        }
+
+    def set_counters(self, counters: dict[str, int]) -> None:
+        self.steps = int(counters["steps"])
+        self.updates = int(counters["updates"])
+        self.target_syncs = int(counters["target_syncs"])
+        self.nonfinite_skipped = int(counters["nonfinite_skipped"])
+        self.consecutive_nonfinite = int(counters["consecutive_nonfinite"])

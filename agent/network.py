@@ -1,0 +1,46 @@
+"""The Q-network (Fig. 4 of the paper): a CNN over the 1x45x3 grid fused with the 3-vector.
+
+The paper draws two inputs (grid through convolutions, vector through a dense layer), fused by
+dense layers into one Q-value per action; it gives no layer sizes, so these are ours, kept small
+so that a training lap costs about a second on one CPU core:
+
+    grid 1x45x3 -> conv 16 (5x3, same) -> ReLU -> conv 32 (5x3, stride 3 along s, no lane pad)
+                -> ReLU -> 32x15x1 = 480
+    vector 3    -> dense 32 -> ReLU
+    concat 512  -> dense 128 -> ReLU -> dense 3 (Q for keep, left, right)
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from agent.state import COLUMNS, GRID_SHAPE, ROWS, VECTOR_SIZE
+
+ACTIONS = 3
+
+
+class QNetwork(nn.Module):
+    def __init__(self) -> None:
+        super().__init__()
+        self.conv = nn.Sequential(
+            nn.Conv2d(1, 16, kernel_size=(5, 3), padding=(2, 1)),
+            nn.ReLU(),
+            nn.Conv2d(16, 32, kernel_size=(5, 3), stride=(3, 1), padding=(2, 0)),
+            nn.ReLU(),
+            nn.Flatten(),
+        )
+        with torch.no_grad():
+            conv_out = self.conv(torch.zeros(1, *GRID_SHAPE)).shape[1]
+        self.vector = nn.Sequential(nn.Linear(VECTOR_SIZE, 32), nn.ReLU())
+        self.head = nn.Sequential(
+            nn.Linear(conv_out + 32, 128), nn.ReLU(), nn.Linear(128, ACTIONS)
+        )
+
+    def forward(self, grid: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
+        """grid (B, 1, 45, 3), vector (B, 3) -> Q-values (B, 3)."""
+        features = torch.cat([self.conv(grid), self.vector(vector)], dim=1)
+        return self.head(features)
+
+
+assert GRID_SHAPE == (1, ROWS, COLUMNS)

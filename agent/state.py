@@ -1,0 +1,84 @@
+"""The paper's state (Sec. III-B.1 and Fig. 4): a 45x3 occupancy grid plus a 3-vector.
+
+Grid: rows are 2 m slices of the road along s, from 60 m ahead of the ego (row 0) to 30 m
+behind it (row 44); columns are the three lanes (0 left .. 2 right), absolute, so the ego's
+column moves with it. Every car fills 4 consecutive rows (8 m, the span of a 5.5 m car in the
+worst alignment) in its lane, centred on its reported s. The ego's cells hold its normalised
+speed (positive), other cars' cells hold minus their normalised speed, empty cells hold 1.
+The ego is written last, so it is never hidden by a car that overlaps it.
+
+Normalised speed: v_mph / 100, clipped to [0, 0.499]. The ego never exceeds 50 MPH, so for it
+this is exact and inside the paper's [0, 0.5); traffic can drive up to 60 MPH and is clipped
+at the top of the range (the sign, not the magnitude, says who is who; the safety check, not
+the grid, handles fast cars behind).
+
+Vector: (normalised ego speed, 1 if a lane exists to the left of the ego's lane, 1 if one
+exists to the right). All arrays are float32.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.scene import Scene
+
+ROWS = 45
+COLUMNS = 3
+ROW_M = 2.0
+AHEAD_M = 60.0
+BEHIND_M = 30.0
+CAR_ROWS = 4
+EMPTY = 1.0
+MPS_TO_MPH = 2.23693629
+SPEED_SCALE_MPH = 100.0
+MAX_NORMALISED_SPEED = 0.499
+
+GRID_SHAPE = (1, ROWS, COLUMNS)  # one channel for the CNN
+VECTOR_SIZE = 3
+
+
+def normalised_speed(speed_mps: float) -> float:
+    """Speed in MPH / 100, clipped into [0, 0.499] (the paper's [0, 0.5))."""
+    value = speed_mps * MPS_TO_MPH / SPEED_SCALE_MPH
+    return float(min(max(value, 0.0), MAX_NORMALISED_SPEED))
+
+
+def car_rows(gap_m: float) -> range:
+    """Grid rows covered by a car whose centre is `gap_m` ahead of the ego (negative: behind).
+
+    Row r spans gaps [60 - 2(r + 1), 60 - 2r). A car spans [gap - 4, gap + 4) -> 4 rows,
+    clipped to the grid (a car half out of range shows only its visible part).
+    """
+    first = int(np.floor((AHEAD_M - (gap_m + CAR_ROWS * ROW_M / 2.0)) / ROW_M))
+    return range(max(first, 0), min(first + CAR_ROWS, ROWS))
+
+
+def encode_grid(scene: Scene) -> np.ndarray:
+    """The 1x45x3 grid of `scene` (see the module docstring for the layout)."""
+    grid = np.full(GRID_SHAPE, EMPTY, dtype=np.float32)
+    for car in scene.cars:
+        if not 0 <= car.lane < COLUMNS:
+            continue
+        for row in car_rows(car.gap_m):
+            grid[0, row, car.lane] = -normalised_speed(car.speed_mps)
+    if 0 <= scene.ego_lane < COLUMNS:
+        for row in car_rows(0.0):
+            grid[0, row, scene.ego_lane] = normalised_speed(scene.ego_speed_mps)
+    return grid
+
+
+def encode_vector(scene: Scene) -> np.ndarray:
+    """(normalised ego speed, left lane exists, right lane exists)."""
+    return np.array(
+        [
+            normalised_speed(scene.ego_speed_mps),
+            1.0 if scene.has_lane(scene.ego_lane - 1) else 0.0,
+            1.0 if scene.has_lane(scene.ego_lane + 1) else 0.0,
+        ],
+        dtype=np.float32,
+    )
+
+
+def encode(scene: Scene) -> dict[str, np.ndarray]:
+    """The observation the env emits and the network takes: {"grid": 1x45x3, "vector": 3}."""
+    return {"grid": encode_grid(scene), "vector": encode_vector(scene)}
