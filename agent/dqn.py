@@ -58,8 +58,9 @@ def obs_tensors(obs: dict[str, np.ndarray], device: torch.device) -> tuple[torch
     return grid, vector
 
 
-def td_loss(online: nn.Module, target: nn.Module, batch: Batch, gamma: float,
-            device: torch.device) -> torch.Tensor:
+def td_loss(
+    online: nn.Module, target: nn.Module, batch: Batch, gamma: float, device: torch.device
+) -> torch.Tensor:
     """Huber loss between Q(s, a) and r + gamma * (1 - done) * max_a' Q_target(s', a')."""
     grid = torch.as_tensor(batch.grid, device=device)
     vector = torch.as_tensor(batch.vector, device=device)
@@ -78,8 +79,7 @@ def td_loss(online: nn.Module, target: nn.Module, batch: Batch, gamma: float,
 class DQN:
     """Online and target networks, optimizer and the counters that go with them."""
 
-    def __init__(self, config: DQNConfig = DQNConfig(), device: str = "cpu",
-                 seed: int = 0) -> None:
+    def __init__(self, config: DQNConfig = DQNConfig(), device: str = "cpu", seed: int = 0) -> None:
         self.config = config
         self.device = torch.device(device)
         torch.manual_seed(seed)

@@ -33,9 +33,7 @@ class QNetwork(nn.Module):
         with torch.no_grad():
             conv_out = self.conv(torch.zeros(1, *GRID_SHAPE)).shape[1]
         self.vector = nn.Sequential(nn.Linear(VECTOR_SIZE, 32), nn.ReLU())
-        self.head = nn.Sequential(
-            nn.Linear(conv_out + 32, 128), nn.ReLU(), nn.Linear(128, ACTIONS)
-        )
+        self.head = nn.Sequential(nn.Linear(conv_out + 32, 128), nn.ReLU(), nn.Linear(128, ACTIONS))
 
     def forward(self, grid: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
         """grid (B, 1, 45, 3), vector (B, 3) -> Q-values (B, 3)."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 
@@ -47,8 +48,14 @@ class RingBuffer:
         self.position = 0
         self.size = 0
 
-    def add(self, obs: dict[str, np.ndarray], action: int, reward: float,
-            next_obs: dict[str, np.ndarray], done: bool) -> None:
+    def add(
+        self,
+        obs: dict[str, np.ndarray],
+        action: int,
+        reward: float,
+        next_obs: dict[str, np.ndarray],
+        done: bool,
+    ) -> None:
         i = self.position
         self.grid[i] = obs["grid"]
         self.vector[i] = obs["vector"]
@@ -74,8 +81,14 @@ class SplitReplayBuffer:
     def __len__(self) -> int:
         return self.keep.size + self.change.size
 
-    def add(self, obs: dict[str, np.ndarray], action: int, reward: float,
-            next_obs: dict[str, np.ndarray], done: bool) -> None:
+    def add(
+        self,
+        obs: dict[str, np.ndarray],
+        action: int,
+        reward: float,
+        next_obs: dict[str, np.ndarray],
+        done: bool,
+    ) -> None:
         side = self.keep if action == 0 else self.change
         side.add(obs, action, reward, next_obs, done)
 
@@ -97,8 +110,8 @@ class SplitReplayBuffer:
         columns = [np.concatenate(col) for col in zip(*parts, strict=True)]
         return Batch(*columns)
 
-    def save(self, path: Path) -> None:
-        """Write both sides to an open binary file path as .npz (only the filled rows)."""
+    def save_to(self, handle: IO[bytes]) -> None:
+        """Write both sides to an open binary file as .npz (only the filled rows)."""
         arrays: dict[str, np.ndarray] = {}
         for name, side in (("keep", self.keep), ("change", self.change)):
             arrays[f"{name}.meta"] = np.array(
@@ -106,8 +119,7 @@ class SplitReplayBuffer:
             )
             for field in FIELDS:
                 arrays[f"{name}.{field}"] = getattr(side, field)[: side.size]
-        with open(path, "wb") as handle:
-            np.savez(handle, **arrays)
+        np.savez(handle, **arrays)
 
     @classmethod
     def load(cls, path: Path) -> SplitReplayBuffer:

@@ -89,9 +89,7 @@ def car_ahead(scene: Scene, horizon_m: float = CAR_AHEAD_HORIZON_M) -> bool:
 
 
 def _box_centres(x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    return np.stack(
-        [x - BOX_OFFSET_M * np.cos(yaw), y - BOX_OFFSET_M * np.sin(yaw)], axis=-1
-    )
+    return np.stack([x - BOX_OFFSET_M * np.cos(yaw), y - BOX_OFFSET_M * np.sin(yaw)], axis=-1)
 
 
 def overlapping_cars(telemetry: Telemetry) -> list[int]:
@@ -101,12 +99,8 @@ def overlapping_cars(telemetry: Telemetry) -> list[int]:
     rows = np.asarray(telemetry.sensor_fusion, dtype=np.float64)
     ego_yaw = math.radians(telemetry.yaw_deg)
     speed = np.hypot(rows[:, 3], rows[:, 4])
-    yaw = np.where(
-        speed >= MIN_HEADING_SPEED_MPS, np.arctan2(rows[:, 4], rows[:, 3]), ego_yaw
-    )
-    ego = _box_centres(
-        np.array([telemetry.x_m]), np.array([telemetry.y_m]), np.array([ego_yaw])
-    )[0]
+    yaw = np.where(speed >= MIN_HEADING_SPEED_MPS, np.arctan2(rows[:, 4], rows[:, 3]), ego_yaw)
+    ego = _box_centres(np.array([telemetry.x_m]), np.array([telemetry.y_m]), np.array([ego_yaw]))[0]
     others = _box_centres(rows[:, 1], rows[:, 2], yaw)
     delta = others - ego
     near = np.hypot(delta[:, 0], delta[:, 1]) <= math.hypot(CAR_LENGTH_M, CAR_WIDTH_M)

@@ -23,7 +23,8 @@ MAX_CONTROL_POINTS = 200
 # but tight enough that decimal-comma garbage and absurd magnitudes are rejected.
 MAX_ABS_XY_M = 100_000.0
 S_RANGE_M = (-1_000.0, 100_000.0)
-EGO_ABS_D_M = 100.0
+EGO_D_RANGE_M = (-20.0, 32.0)  # three 4 m lanes span d in [0, 12]
+END_PATH_ABS_D_M = 100.0  # end_path_d is computed with a quirk and can be metres off (§5.3)
 OTHER_ABS_D_M = 1_000.0  # parked cars sit at d ~ -280 before traffic spawns (PROTOCOL.md §3.1)
 YAW_RANGE_DEG = (-360.0, 720.0)
 SPEED_RANGE_MPH = (0.0, 250.0)
@@ -34,7 +35,12 @@ MAX_SENSOR_ID = 1_000_000
 Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 XY = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-MAX_ABS_XY_M, le=MAX_ABS_XY_M)]
 S = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=S_RANGE_M[0], le=S_RANGE_M[1])]
-EgoD = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-EGO_ABS_D_M, le=EGO_ABS_D_M)]
+EgoD = Annotated[
+    float, Field(strict=True, allow_inf_nan=False, ge=EGO_D_RANGE_M[0], le=EGO_D_RANGE_M[1])
+]
+EndD = Annotated[
+    float, Field(strict=True, allow_inf_nan=False, ge=-END_PATH_ABS_D_M, le=END_PATH_ABS_D_M)
+]
 OtherD = Annotated[
     float, Field(strict=True, allow_inf_nan=False, ge=-OTHER_ABS_D_M, le=OTHER_ABS_D_M)
 ]
@@ -63,7 +69,7 @@ class Telemetry(BaseModel):
     previous_path_x: tuple[XY, ...] = Field(max_length=MAX_PATH_POINTS)
     previous_path_y: tuple[XY, ...] = Field(max_length=MAX_PATH_POINTS)
     end_path_s_m: S = Field(alias="end_path_s")
-    end_path_d_m: EgoD = Field(alias="end_path_d")
+    end_path_d_m: EndD = Field(alias="end_path_d")
     # Rows are [id, x, y, vx, vy, s, d] in m and m/s.
     sensor_fusion: tuple[SensorRow, ...] = Field(max_length=MAX_SENSOR_ROWS)
 

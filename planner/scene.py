@@ -3,14 +3,23 @@
 Lanes are numbered 0 (left, next to the centre line) to 2 (right). Gaps are signed distances
 along the track from the ego's s to the other car's s, wrapped into [-L/2, L/2) so that a car
 just past the start/finish line is still "ahead". Parked (off-road) and far cars are dropped.
+`build_scene` makes one from validated telemetry and the track.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from planner.messages import Telemetry
+    from planner.track import Track
 
 LANE_WIDTH_M = 4.0
 LANE_COUNT = 3
+MPH_TO_MPS = 0.44704
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,3 +61,72 @@ class Scene:
 
     def has_lane(self, lane: int) -> bool:
         return 0 <= lane < self.lane_count
+
+
+def lane_of(d_m: float) -> int:
+    """Lane index of a lateral offset: 0 for d < 4, 1 for [4, 8), 2 for d >= 8 (clipped)."""
+    return min(LANE_COUNT - 1, max(0, int(d_m // LANE_WIDTH_M)))
+
+
+def lane_centre_m(lane: int) -> float:
+    return (lane + 0.5) * LANE_WIDTH_M
+
+
+# Cars whose own Frenet d falls outside this band are off our carriageway.
+_ROAD_D_MIN_M = -1.0
+_ROAD_D_MAX_M = LANE_COUNT * LANE_WIDTH_M + 1.0
+
+
+def build_scene(
+    telemetry: Telemetry,
+    track: Track,
+    *,
+    target_lane: int | None = None,
+    lane_change_active: bool = False,
+    range_m: float = 200.0,
+) -> Scene:
+    """One SI snapshot from validated telemetry, on our own Frenet frame.
+
+    The ego and every car get their s and d from their (x, y) through `track.to_frenet`, so gaps
+    and lanes are consistent with the planned path; the simulator's reported s and d are only
+    used to drop parked cars (d < 0, off-road at start). `end_path_s/d` are never read: the
+    simulator computes them against the wrong segment (PROTOCOL.md §5.3).
+    """
+    rows = [r for r in telemetry.sensor_fusion if 0.0 <= r[6] <= 16.0]
+    xs = np.array([telemetry.x_m] + [r[1] for r in rows])
+    ys = np.array([telemetry.y_m] + [r[2] for r in rows])
+    s_all, d_all = track.to_frenet(xs, ys)
+    ego_s = float(s_all[0])
+    ego_d = float(d_all[0])
+    ego_speed = telemetry.speed_mph * MPH_TO_MPS
+    ego_lane = lane_of(ego_d)
+    cars: list[SceneCar] = []
+    if rows:
+        gaps = track.wrap_gap(s_all[1:] - ego_s)
+        for k, row in enumerate(rows):
+            d = float(d_all[k + 1])
+            gap = float(gaps[k])
+            if not (_ROAD_D_MIN_M <= d <= _ROAD_D_MAX_M) or abs(gap) > range_m:
+                continue
+            speed = float(np.hypot(row[3], row[4]))
+            cars.append(
+                SceneCar(
+                    id=int(row[0]),
+                    lane=lane_of(d),
+                    s_m=float(s_all[k + 1]),
+                    d_m=d,
+                    gap_m=gap,
+                    speed_mps=speed,
+                    rel_speed_mps=speed - ego_speed,
+                )
+            )
+    return Scene(
+        ego_s_m=ego_s,
+        ego_d_m=ego_d,
+        ego_speed_mps=ego_speed,
+        ego_lane=ego_lane,
+        target_lane=ego_lane if target_lane is None else target_lane,
+        lane_change_active=lane_change_active,
+        cars=tuple(cars),
+        track_length_m=track.max_s,
+    )

@@ -1,18 +1,103 @@
-"""`lanechange train` (placeholder until its issue lands; replaced, never kept)."""
+"""`lanechange train`: train the paper's rule-based DQN on the mock simulator, in-process."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from lanechange.errors import CliError
+HELP = "train the rule-based DQN on the mock simulator (checkpoints, metrics CSV, Fig. 5 PNG)"
+DESCRIPTION = """\
+Train the paper's DQN lane-change policy on the headless mock simulator, in-process: one episode
+is one lap, one step one decision period, with the planner's controller and (by default) the
+rule-based safety check between the network and the road, as in the paper's rule-based DQN.
 
-HELP = "(train: not built yet)"
-DESCRIPTION = HELP
+Writes into --out: checkpoints/ (one per episode, atomic; --resume continues from the last),
+metrics.csv (one row per episode), model.safetensors + model.json (the greedy policy's weights
+and their sha256; pass it to serve/evaluate with --model) and training.png (mean speed and lane
+changes per episode, like the paper's Fig. 5).
+
+Simulator seeds for training are 1000*SEED + episode, kept apart from evaluation's.
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    del parser
+    parser.add_argument("--episodes", type=int, default=100, help="laps to train (default: 100)")
+    parser.add_argument("--seed", type=int, default=0, help="run seed, 0..999 (default: 0)")
+    parser.add_argument(
+        "--map", type=Path, default=None, help="highway_map.csv (default: generated track)"
+    )
+    parser.add_argument("--traffic", default="udacity", help="traffic model (default: udacity)")
+    parser.add_argument(
+        "--out", type=Path, default=Path("runs/train"), help="run folder (default: runs/train)"
+    )
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    parser.add_argument(
+        "--device", choices=("cpu", "cuda"), default="cpu", help="torch device (default: cpu)"
+    )
+    parser.add_argument(
+        "--ticks-per-cycle",
+        type=int,
+        default=None,
+        help="physics ticks per telemetry frame in training (default: 5; see agent/env.py)",
+    )
+    parser.add_argument(
+        "--no-safety-check",
+        action="store_true",
+        help="train without the rule-based constraint (the paper's plain DQN)",
+    )
+    parser.add_argument(
+        "--max-steps",
+        type=int,
+        default=None,
+        help="cap decisions per episode (smoke runs; default: a full lap)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
-    raise CliError("train is not built yet")
+    import torch
+
+    from agent.checkpoint import CheckpointError
+    from agent.dqn import TrainingDiverged
+    from agent.env import EnvConfig
+    from agent.train import TrainArgs, TrainError, train
+    from lanechange.errors import CliError
+
+    if args.map is not None and not args.map.is_file():
+        raise CliError(f"map file {args.map} not found; pass a highway_map.csv or omit --map")
+    torch.set_num_threads(1)  # the network is tiny: one thread is fastest and deterministic
+    env = EnvConfig(
+        map_path=args.map,
+        traffic=args.traffic,
+        safety_check=not args.no_safety_check,
+        max_steps=args.max_steps,
+    )
+    if args.ticks_per_cycle is not None:
+        if args.ticks_per_cycle < 1:
+            raise CliError("--ticks-per-cycle must be at least 1")
+        env = EnvConfig(**{**env.__dict__, "ticks_per_cycle": args.ticks_per_cycle})
+    train_args = TrainArgs(
+        episodes=args.episodes,
+        seed=args.seed,
+        out=args.out,
+        resume=args.resume,
+        device=args.device,
+        env=env,
+    )
+    try:
+        result = train(train_args, progress=not args.no_progress)
+    except (TrainError, CheckpointError) as error:
+        raise CliError(str(error)) from error
+    except TrainingDiverged as error:
+        raise CliError(f"{error}; the last good checkpoint in {args.out} is intact") from error
+    rows = result.rows
+    tail = rows[-10:]
+    mph = sum(r["avg_speed_mph"] for r in tail) / len(tail)
+    changes = sum(r["lane_changes"] for r in tail) / len(tail)
+    print(
+        f"train: {result.episodes_done} episodes in {result.wall_s:.1f} s wall; "
+        f"last {len(tail)}: {mph:.2f} MPH, {changes:.1f} lane changes per lap"
+    )
+    print(f"train: model {result.model_path} (+ .json manifest)")
+    print(f"train: metrics {args.out / 'metrics.csv'}, figure {result.figure_path}")
+    return 0

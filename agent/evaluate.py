@@ -1,0 +1,114 @@
+"""Table II of the paper, with intervals: run each policy for N laps on evaluation seeds and
+summarise average speed, lane changes per lap and safety rate (share of laps without a
+collision), plus the monitor incidents and the safety check's vetoes.
+
+The laps themselves come from `agent.rollout.run_lap` (in-process, the same controller the
+bridge uses); this module only chooses seeds (agent/seeds.py: never a training seed) and does
+the statistics, the Markdown table and the JSON record.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+from agent.seeds import eval_seed
+from agent.stats import mean_ci95, wilson_ci95
+
+DEFAULT_POLICIES = ("random", "rule-based", "dqn", "rule-based-dqn")
+INCIDENT_KINDS = ("max_accel", "max_jerk", "speed_limit", "out_of_lane", "collision")
+PAPER_TABLE_II = {
+    "random": (44.59, 152.60, 0.6),
+    "rule-based": (45.22, 8.40, 0.6),
+    "dqn": (46.16, 37.40, 0.2),
+    "rule-based-dqn": (46.99, 8.80, 0.8),
+}
+
+LapRunner = Callable[[str, int], Mapping[str, Any]]
+"""(policy name, simulator seed) -> one lap summary: avg_speed_mph, lane_changes,
+completed_lap, collisions, incidents {kind: count}, and optionally vetoes."""
+
+
+def _ci(values: Sequence[float]) -> tuple[float, list[float]]:
+    mean, (low, high) = mean_ci95(values)
+    return mean, [low, high]
+
+
+def summarise(laps: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """One policy's Table II row (plus incidents and vetoes) from its lap summaries."""
+    n = len(laps)
+    speed, speed_ci = _ci([float(lap["avg_speed_mph"]) for lap in laps])
+    changes, changes_ci = _ci([float(lap["lane_changes"]) for lap in laps])
+    vetoes, vetoes_ci = _ci([float(lap.get("vetoes", 0)) for lap in laps])
+    safe = sum(1 for lap in laps if int(lap["collisions"]) == 0)
+    safety, safety_ci = wilson_ci95(safe, n)
+    incidents = {
+        kind: sum(int(lap.get("incidents", {}).get(kind, 0)) for lap in laps)
+        for kind in INCIDENT_KINDS
+    }
+    return {
+        "episodes": n,
+        "avg_speed_mph": round(speed, 3),
+        "avg_speed_mph_ci95": [round(v, 3) for v in speed_ci],
+        "avg_lane_changes": round(changes, 3),
+        "avg_lane_changes_ci95": [round(v, 3) for v in changes_ci],
+        "safety_rate": round(safety, 4),
+        "safety_rate_ci95": [round(v, 4) for v in safety_ci],
+        "completed_laps": sum(1 for lap in laps if lap["completed_lap"]),
+        "incidents": incidents,
+        "incidents_total": sum(incidents.values()),
+        "avg_vetoes": round(vetoes, 3),
+        "avg_vetoes_ci95": [round(v, 3) for v in vetoes_ci],
+        "laps": [dict(lap) for lap in laps],
+    }
+
+
+def evaluate(
+    policies: Sequence[str],
+    episodes: int,
+    seed: int,
+    run_lap: LapRunner,
+    on_lap: Callable[[str, int, Mapping[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Every policy on the same evaluation seeds; returns {"policies": {...}, "seeds": [...]}."""
+    seeds = [eval_seed(seed, lap) for lap in range(episodes)]
+    results: dict[str, Any] = {}
+    for name in policies:
+        laps = []
+        for sim_seed in seeds:
+            lap = dict(run_lap(name, sim_seed))
+            lap["sim_seed"] = sim_seed
+            laps.append(lap)
+            if on_lap is not None:
+                on_lap(name, sim_seed, lap)
+        results[name] = summarise(laps)
+    return {"policies": results, "seeds": seeds}
+
+
+def _pm(value: float, ci: Sequence[float]) -> str:
+    return f"{value:.2f} ± {(ci[1] - ci[0]) / 2:.2f}"
+
+
+def markdown_table(policies: Mapping[str, Mapping[str, Any]], paper: bool = True) -> str:
+    """Table II as Markdown: mean ± half-width of the 95% interval; the paper's figures beside."""
+    header = (
+        "| policy | avg speed (MPH) | lane changes / lap | safety rate | incidents | vetoes / lap |"
+    )
+    if paper:
+        header += " paper (MPH / changes / safety) |"
+    lines = [header, "|" + "|".join("---" for _ in range(header.count("|") - 1)) + "|"]
+    for name, row in policies.items():
+        low, high = row["safety_rate_ci95"]
+        cells = [
+            name,
+            _pm(row["avg_speed_mph"], row["avg_speed_mph_ci95"]),
+            _pm(row["avg_lane_changes"], row["avg_lane_changes_ci95"]),
+            f"{row['safety_rate']:.2f} [{low:.2f}, {high:.2f}]",
+            str(row["incidents_total"]),
+            _pm(row["avg_vetoes"], row["avg_vetoes_ci95"]),
+        ]
+        if paper:
+            ref = PAPER_TABLE_II.get(name)
+            cells.append(f"{ref[0]:.2f} / {ref[1]:.1f} / {ref[2]:.1f}" if ref else "")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

@@ -1,0 +1,64 @@
+"""PNG charts: the paper's Fig. 5 (training) and a Table II bar chart (evaluation).
+
+matplotlib is imported inside each function with the Agg backend, so importing this module
+costs nothing and never needs a display.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_training(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
+    """Mean speed and lane changes per training episode (Fig. 5 of the paper)."""
+    plt = _pyplot()
+    episodes = [int(r["episode"]) + 1 for r in rows]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    top.plot(episodes, [float(r["avg_speed_mph"]) for r in rows], color="tab:red")
+    top.set_ylabel("average speed (MPH)")
+    top.grid(alpha=0.3)
+    bottom.plot(episodes, [int(r["lane_changes"]) for r in rows], color="tab:blue")
+    bottom.set_ylabel("lane changes")
+    bottom.set_xlabel("episode")
+    bottom.grid(alpha=0.3)
+    fig.suptitle("Rule-based DQN during training")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_evaluation(policies: Mapping[str, Mapping[str, Any]], path: Path) -> Path:
+    """Average speed, lane changes and safety rate per policy, with 95% intervals."""
+    plt = _pyplot()
+    names = list(policies)
+    panels = (
+        ("avg_speed_mph", "average speed (MPH)"),
+        ("avg_lane_changes", "lane changes per lap"),
+        ("safety_rate", "safety rate"),
+    )
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.6))
+    for axis, (key, label) in zip(axes, panels, strict=True):
+        values = [float(policies[n][key]) for n in names]
+        low = [values[i] - float(policies[n][f"{key}_ci95"][0]) for i, n in enumerate(names)]
+        high = [float(policies[n][f"{key}_ci95"][1]) - values[i] for i, n in enumerate(names)]
+        axis.bar(names, values, yerr=[low, high], capsize=4, color="tab:gray")
+        axis.set_title(label)
+        axis.tick_params(axis="x", rotation=30)
+        if key == "avg_speed_mph":
+            axis.set_ylim(min(values) - 3, 50)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,170 @@
+"""In-process laps: the mock simulator's API driving a planner controller, no socket, no torch.
+
+Same code path as the bridge minus the websocket: each frame is the JSON object the wire would
+carry, validated by `planner.messages.Telemetry`, answered by the same controller. Used by the
+evaluation, the planner benchmark and the lap-matrix check (`python -m agent.rollout --matrix`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from mock_sim.api import MockSim
+from mock_sim.track import default_map_path
+from planner.config import PlannerConfig
+from planner.lane_controller import LaneChangeController
+from planner.messages import Telemetry
+from planner.policies import KeepLanePolicy, RandomPolicy, RuleBasedPolicy
+from planner.track import Track
+
+DEFAULT_MAX_SIM_S = 900.0  # a lap takes ~330 s at 47 MPH; 900 s means the car is stuck
+
+# The policies this torch-free runner can build by name (lanechange.policies adds the DQN ones).
+_POLICIES: dict[str, tuple[Callable[[int], Any], bool]] = {
+    "keep-lane": (lambda seed: KeepLanePolicy(), True),
+    "rule-based": (lambda seed: RuleBasedPolicy(), True),
+    "random": (lambda seed: RandomPolicy(seed), True),
+}
+
+_TRACKS: dict[Path, Track] = {}
+
+
+def load_track(map_path: Path | None) -> Track:
+    """The planner's Track for a map file (None: the generated default), cached per path."""
+    path = Path(map_path) if map_path is not None else default_map_path()
+    if path not in _TRACKS:
+        _TRACKS[path] = Track.from_csv(path)
+    return _TRACKS[path]
+
+
+def make_controller(
+    policy_name: str,
+    map_path: Path | None = None,
+    seed: int = 0,
+    config: PlannerConfig | None = None,
+) -> LaneChangeController:
+    if policy_name not in _POLICIES:
+        raise ValueError(f"unknown policy {policy_name!r}; choose from {', '.join(_POLICIES)}")
+    build, safety = _POLICIES[policy_name]
+    return LaneChangeController(
+        load_track(map_path), build(seed), config or PlannerConfig(), safety_check=safety
+    )
+
+
+def run_lap(
+    policy: str | LaneChangeController,
+    map_path: Path | None = None,
+    traffic: str = "udacity",
+    seed: int = 0,
+    ticks_per_cycle: int = 1,
+    max_sim_s: float = DEFAULT_MAX_SIM_S,
+) -> dict[str, Any]:
+    """Drive one lap in-process; the mock's lap summary plus the controller's counters."""
+    controller = make_controller(policy, map_path, seed) if isinstance(policy, str) else policy
+    sim = MockSim(map_path, traffic, seed)
+    sim.reset(seed)
+    max_ticks = int(max_sim_s / 0.02)
+    started = time.perf_counter()
+    frames = 0
+    while not sim.lap_completed and sim.ticks < max_ticks:
+        telemetry = Telemetry.model_validate(sim.telemetry())
+        control = controller.on_telemetry(telemetry)
+        sim.apply_control(control.next_x, control.next_y)
+        sim.advance(ticks_per_cycle)
+        frames += 1
+    summary = sim.lap_summary()
+    stats = controller.stats
+    summary.update(
+        {
+            "frames": frames,
+            "decisions": stats.decisions,
+            "lane_changes_started": stats.lane_changes,
+            "vetoes": stats.vetoes,
+            "illegal": stats.illegal,
+            "resets": stats.resets,
+            "wall_s": time.perf_counter() - started,
+            "ticks_per_cycle": ticks_per_cycle,
+            "seed": seed,
+            "traffic": traffic,
+            "map": str(map_path) if map_path is not None else "generated",
+        }
+    )
+    summary.update({f"monitor_{k}": v for k, v in sim.monitor_values().items()})
+    return summary
+
+
+def total_incidents(summary: dict[str, Any]) -> int:
+    return int(sum(summary["incidents"].values()))
+
+
+def run_matrix(
+    policies: Sequence[str],
+    maps: Sequence[Path | None],
+    ticks: Sequence[int],
+    seeds: Sequence[int],
+    traffic: str = "udacity",
+    out: Callable[[str], None] = print,
+) -> list[dict[str, Any]]:
+    """Every combination, one lap each; prints one table row per (policy, map, K)."""
+    rows: list[dict[str, Any]] = []
+    out(
+        f"{'policy':<11} {'map':<10} {'K':>2} {'laps':>4} {'done':>4} {'incid':>5} "
+        f"{'avg_mph':>7} {'min_mph':>7} {'lc':>5} {'veto':>5} {'maxacc':>6} {'maxjerk':>7}"
+    )
+    for policy in policies:
+        for map_path in maps:
+            for k in ticks:
+                laps = [run_lap(policy, map_path, traffic, s, k) for s in seeds]
+                rows.extend(laps)
+                speeds = [lap["avg_speed_mph"] for lap in laps]
+                name = "real" if map_path is not None else "generated"
+                out(
+                    f"{policy:<11} {name:<10} {k:>2} {len(laps):>4} "
+                    f"{sum(lap['completed_lap'] for lap in laps):>4} "
+                    f"{sum(total_incidents(lap) for lap in laps):>5} "
+                    f"{sum(speeds) / len(speeds):>7.2f} {min(speeds):>7.2f} "
+                    f"{sum(lap['lane_changes'] for lap in laps) / len(laps):>5.1f} "
+                    f"{sum(lap['vetoes'] for lap in laps) / len(laps):>5.1f} "
+                    f"{max(lap['monitor_max_accel_mps2'] for lap in laps):>6.2f} "
+                    f"{max(lap['monitor_max_abs_jerk_mps3'] for lap in laps):>7.2f}"
+                )
+    return rows
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agent.rollout", description=__doc__)
+    parser.add_argument("--matrix", action="store_true", help="the full lap matrix of issue 4")
+    parser.add_argument(
+        "--policy", action="append", help="policies (default keep-lane, rule-based)"
+    )
+    parser.add_argument("--real-map", type=Path, help="the real highway_map.csv (for --matrix)")
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--ticks", type=int, action="append", help="ticks per cycle (default 1, 3)")
+    parser.add_argument("--traffic", default="udacity")
+    args = parser.parse_args(argv)
+    policies = args.policy or ["keep-lane", "rule-based"]
+    real = args.real_map
+    if real is None:
+        guess = Path(__file__).resolve().parents[2] / "shared" / "udacity" / "highway_map.csv"
+        real = guess if guess.is_file() else None
+    maps: list[Path | None] = [None] + ([real] if real is not None else [])
+    if real is None:
+        print(
+            "real map not found: pass --real-map PATH; running the generated map only",
+            file=sys.stderr,
+        )
+    ticks = args.ticks or [1, 3]
+    seeds = range(args.seeds) if args.matrix else range(min(args.seeds, 1))
+    rows = run_matrix(policies, maps, ticks, list(seeds), args.traffic)
+    bad = [r for r in rows if not r["completed_lap"] or total_incidents(r)]
+    print(f"{len(rows)} laps, {len(bad)} with an incident or not completed")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

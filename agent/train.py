@@ -1,0 +1,238 @@
+"""The training loop, CleanRL style: one visible loop over episodes and decisions, driven by
+one documented arguments object.
+
+Per decision: epsilon-greedy action, one env step (one decision period), the transition into
+the split replay, one Adam step on a half-keep/half-change batch, the target synced every C
+steps. Per episode (one lap): a metrics row, an atomic checkpoint, the exported model. Resume
+restores everything a straight run would have in memory at that episode boundary, so on CPU a
+resumed run gives bit-identical weights.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from agent import checkpoint, model_io, plots
+from agent.dqn import DQN, DQNConfig
+from agent.env import EnvConfig, LaneChangeEnv
+from agent.replay import SplitReplayBuffer
+from agent.seeds import MAX_EPISODES, train_seed
+
+log = logging.getLogger(__name__)
+
+METRICS = "metrics.csv"
+MODEL = "model.safetensors"
+FIGURE = "training.png"
+CHECKPOINTS = "checkpoints"
+METRIC_FIELDS = (
+    "episode",
+    "sim_seed",
+    "steps",
+    "total_steps",
+    "epsilon",
+    "reward_sum",
+    "avg_speed_mph",
+    "lane_changes",
+    "asked_changes",
+    "illegal_changes",
+    "vetoes",
+    "collision_decisions",
+    "monitor_collisions",
+    "monitor_incidents",
+    "completed_lap",
+    "sim_time_s",
+    "loss_mean",
+    "nonfinite_skipped",
+    "wall_s",
+)
+
+
+class TrainError(ValueError):
+    """A training run that cannot start as asked (the CLI prints it in one line)."""
+
+
+@dataclass(frozen=True)
+class TrainArgs:
+    """Everything a training run depends on.
+
+    episodes: laps to train in total (a resumed run continues up to this number).
+    seed: run seed (0..999): network init, exploration and replay sampling, and the episodes'
+        simulator seeds (agent/seeds.py keeps them apart from evaluation's).
+    out: run folder: checkpoints/, metrics.csv, model.safetensors (+ .json), training.png.
+    resume: continue from out/checkpoints/latest.json.
+    device: "cpu" or "cuda".
+    env: the training env (map, traffic, ticks per cycle, safety check, caps).
+    dqn: the DQN hyper-parameters.
+    """
+
+    episodes: int = 100
+    seed: int = 0
+    out: Path = Path("runs/train")
+    resume: bool = False
+    device: str = "cpu"
+    env: EnvConfig = field(default_factory=EnvConfig)
+    dqn: DQNConfig = field(default_factory=DQNConfig)
+
+
+@dataclass
+class TrainResult:
+    episodes_done: int
+    rows: list[dict[str, Any]]
+    model_path: Path
+    figure_path: Path | None
+    wall_s: float
+    dqn: DQN
+
+
+def _write_metrics(path: Path, rows: list[dict[str, Any]]) -> None:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=METRIC_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    checkpoint.atomic_write_bytes(path, buffer.getvalue().encode())
+
+
+def _describe(args: TrainArgs) -> dict[str, Any]:
+    described = asdict(args)
+    described["out"] = str(args.out)
+    described["env"]["map_path"] = str(args.env.map_path) if args.env.map_path else None
+    return described
+
+
+def train(
+    args: TrainArgs,
+    progress: bool = True,
+    on_episode: Callable[[dict[str, Any]], None] | None = None,
+) -> TrainResult:
+    """Run (or resume) a training run; returns its per-episode metrics and the model path."""
+    if not 1 <= args.episodes <= MAX_EPISODES:
+        raise TrainError(f"--episodes must be between 1 and {MAX_EPISODES}")
+    train_seed(args.seed, 0)  # validates the run seed
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise TrainError("--device cuda asked but torch sees no CUDA device; use --device cpu")
+    root = args.out / CHECKPOINTS
+    checkpoint.clean_stale(root)
+    found = checkpoint.latest(root)
+    if found is not None and not args.resume:
+        raise TrainError(f"{args.out} already holds a run; pass --resume or choose another --out")
+
+    torch.use_deterministic_algorithms(True)
+    if found is not None:
+        dqn, replay, state = checkpoint.load(found, device=args.device)
+        rng = checkpoint.restore_rng(state)
+        trainer = state["trainer"]
+        start = int(trainer["episode"]) + 1
+        rows: list[dict[str, Any]] = list(trainer["metrics"])
+        wall_before = float(trainer["wall_s"])
+        log.info("resuming %s at episode %d", found, start + 1)
+    else:
+        dqn = DQN(args.dqn, device=args.device, seed=args.seed)
+        replay = SplitReplayBuffer(args.dqn.replay_capacity)
+        rng = np.random.default_rng(args.seed)
+        start, rows, wall_before = 0, [], 0.0
+    config = dqn.config
+    env = LaneChangeEnv(args.env)
+    model_path = args.out / MODEL
+    started = time.perf_counter()
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.episodes, initial=start, unit="lap", dynamic_ncols=True)
+    try:
+        for episode in range(start, args.episodes):
+            episode_started = time.perf_counter()
+            sim_seed = train_seed(args.seed, episode)
+            obs, info = env.reset(seed=sim_seed)
+            steps, reward_sum, losses = 0, 0.0, []
+            done = False
+            while not done:
+                action = dqn.act(obs, rng)
+                next_obs, reward, terminated, truncated, info = env.step(action)
+                replay.add(obs, action, float(reward), next_obs, terminated)
+                dqn.on_step()
+                steps += 1
+                reward_sum += float(reward)
+                if len(replay) >= config.learning_starts and dqn.steps % config.train_every == 0:
+                    loss = dqn.update(replay.sample(config.batch_size, rng))
+                    if loss is not None:
+                        losses.append(loss)
+                obs = next_obs
+                done = terminated or truncated
+            summary = info["episode"]
+            row = {
+                "episode": episode,
+                "sim_seed": sim_seed,
+                "steps": steps,
+                "total_steps": dqn.steps,
+                "epsilon": round(dqn.epsilon, 6),
+                "reward_sum": round(reward_sum, 4),
+                "avg_speed_mph": round(float(summary["avg_speed_mph"]), 3),
+                "lane_changes": int(summary["lane_changes"]),
+                "asked_changes": int(summary["asked_changes"]),
+                "illegal_changes": int(summary["illegal_changes"]),
+                "vetoes": int(summary["vetoes"]),
+                "collision_decisions": int(summary["collision_decisions"]),
+                "monitor_collisions": int(summary["monitor_collisions"]),
+                "monitor_incidents": int(summary["monitor_incidents"]),
+                "completed_lap": bool(summary["completed_lap"]),
+                "sim_time_s": round(float(summary["sim_time_s"]), 2),
+                "loss_mean": round(float(np.mean(losses)), 6) if losses else "",
+                "nonfinite_skipped": dqn.nonfinite_skipped,
+                "wall_s": round(time.perf_counter() - episode_started, 3),
+            }
+            rows.append(row)
+            wall_s = wall_before + time.perf_counter() - started
+            trainer = {
+                "episode": episode,
+                "metrics": rows,
+                "wall_s": wall_s,
+                "args": _describe(args),
+            }
+            checkpoint.save(root, f"ep-{episode:06d}", dqn, replay, rng, trainer)
+            _write_metrics(args.out / METRICS, rows)
+            model_io.export(
+                dqn.online,
+                model_path,
+                {
+                    "episodes": episode + 1,
+                    "train_wall_s": round(wall_s, 1),
+                    "args": _describe(args),
+                },
+            )
+            if bar is not None:
+                bar.set_postfix(
+                    mph=row["avg_speed_mph"], changes=row["lane_changes"], eps=f"{dqn.epsilon:.2f}"
+                )
+                bar.update(1)
+            if on_episode is not None:
+                on_episode(row)
+    finally:
+        if bar is not None:
+            bar.close()
+        env.close()
+    figure = plots.plot_training(rows, args.out / FIGURE) if rows else None
+    return TrainResult(
+        episodes_done=len(rows),
+        rows=rows,
+        model_path=model_path,
+        figure_path=figure,
+        wall_s=wall_before + time.perf_counter() - started,
+        dqn=dqn,
+    )
+
+
+def with_overrides(args: TrainArgs, **env_overrides: Any) -> TrainArgs:
+    """A copy of `args` with some env fields replaced (handy for tests and the CLI)."""
+    return replace(args, env=replace(args.env, **env_overrides))

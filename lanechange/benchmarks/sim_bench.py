@@ -1,0 +1,55 @@
+"""Mock simulator speed: simulated seconds per wall second, in-process, no planner.
+
+One world, a constant-speed lane-keeping path (mock_sim.driver.LaneKeeper) sent every cycle,
+traffic scattered on the road so every car is active from the first tick. Figures:
+- sim_realtime_factor: 12 cars, 10 ticks per cycle (control + advance, no telemetry);
+- sim_realtime_factor_200: the same with 200 cars;
+- sim_cost_ratio_200_vs_12: wall cost per tick at 200 cars over that at 12 (target <= 10);
+- sim_realtime_factor_telemetry_k1: 12 cars, telemetry + control every tick (the websocket
+  lock-step workload, without the socket).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+
+def _factor(n_cars: int, ticks: int, ticks_per_cycle: int, telemetry: bool, repeats: int) -> float:
+    from mock_sim.api import MockSim
+    from mock_sim.driver import LaneKeeper
+
+    best = 0.0
+    for rep in range(repeats):
+        sim = MockSim(n_cars=n_cars, start="scattered", seed=rep)
+        driver = LaneKeeper(sim.track)
+        consumed = 0
+        start = time.perf_counter()
+        while sim.ticks < ticks:
+            if telemetry:
+                sim.telemetry()
+            x, y = driver.points(consumed)
+            sim.apply_control(x, y)
+            sim.advance(ticks_per_cycle)
+            consumed += ticks_per_cycle
+        wall = time.perf_counter() - start
+        best = max(best, sim.sim_time_s / wall)
+    return best
+
+
+def run(quick: bool) -> dict[str, Any]:
+    ticks = 3000 if quick else 15000
+    repeats = 1 if quick else 3
+    f12 = _factor(12, ticks, 10, False, repeats)
+    f200 = _factor(200, ticks // 3, 10, False, repeats)
+    ftel = _factor(12, ticks // 5, 1, True, repeats)
+    return {
+        "sim_realtime_factor": round(f12, 1),
+        "sim_realtime_factor_200": round(f200, 1),
+        "sim_cost_ratio_200_vs_12": round(f12 / f200, 2),
+        "sim_realtime_factor_telemetry_k1": round(ftel, 1),
+    }
+
+
+if __name__ == "__main__":
+    print(run(quick=True))

@@ -1,0 +1,89 @@
+"""The simulator's own Frenet routine (PROTOCOL.md §5.1), quirks included.
+
+Invariant: the waypoint used is the one closest to the *owner* car, not to the point, so
+`end_path_s/d` (point = last path point, owner = ego) is projected on the ego's segment (§5.3).
+The projection is unsigned and unclamped; the sign of d comes from the fixed map centre
+(1000, 2000); results are float32 like the simulator's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mock_sim.track import Track
+
+MAP_CENTRE_XY = (1000.0, 2000.0)
+
+
+def closest_waypoint(track: Track, x: float, y: float) -> int:
+    """Index of the waypoint closest to (x, y); the first one wins on ties (strict <)."""
+    d2 = (track.x - x) ** 2 + (track.y - y) ** 2
+    return int(np.argmin(d2))
+
+
+def closest_waypoint_near(track: Track, x: float, y: float, hint: int) -> int:
+    """closest_waypoint by a local search from `hint` (the previous answer); exact for a car that
+    moved less than half a segment since, which holds for one 0.02 s tick."""
+    n = track.n
+    xs, ys = track.x, track.y
+    best = hint
+    best_d2 = (xs[hint] - x) ** 2 + (ys[hint] - y) ** 2
+    for step in (1, -1):
+        i = (hint + step) % n
+        while True:
+            d2 = (xs[i] - x) ** 2 + (ys[i] - y) ** 2
+            if d2 < best_d2 or (d2 == best_d2 and i < best):
+                best, best_d2 = i, d2
+                i = (i + step) % n
+            else:
+                break
+    return int(best)
+
+
+def frenet_from_waypoint(track: Track, px: float, py: float, c: int) -> tuple[float, float]:
+    """(s, d) of point p, given c = the waypoint closest to the owner car. May be NaN."""
+    n = track.n
+    wx, wy = float(track.x[c]), float(track.y[c])
+    dirx, diry = -float(track.ny[c]), float(track.nx[c])
+    nxt = (c + 1) % n if (wx - px) * dirx + (wy - py) * diry < 0.0 else c
+    prv = (nxt - 1) % n
+    ax, ay = float(track.x[prv]), float(track.y[prv])
+    vx, vy = float(track.x[nxt]) - ax, float(track.y[nxt]) - ay
+    qx, qy = px - ax, py - ay
+    vv = vx * vx + vy * vy
+    t = (qx * vx + qy * vy) / vv if vv > 0.0 else math.nan
+    projx, projy = t * vx, t * vy
+    d = math.hypot(qx - projx, qy - projy)
+    s = float(track.s_cum[prv]) + math.hypot(projx, projy)
+    cx, cy = MAP_CENTRE_XY
+    footx, footy = ax + projx, ay + projy
+    if math.hypot(cx - px, cy - py) <= math.hypot(cx - footx, cy - footy):
+        d = -d
+    return float(np.float32(s)), float(np.float32(d))
+
+
+def frenet_many(
+    track: Track, px: np.ndarray, py: np.ndarray, owner_x: np.ndarray, owner_y: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised frenet for points p owned by cars at owner (arrays of equal length)."""
+    n = track.n
+    d2 = (track.x[None, :] - owner_x[:, None]) ** 2 + (track.y[None, :] - owner_y[:, None]) ** 2
+    c = np.argmin(d2, axis=1)
+    dirx, diry = -track.ny[c], track.nx[c]
+    ahead = (track.x[c] - px) * dirx + (track.y[c] - py) * diry < 0.0
+    nxt = np.where(ahead, (c + 1) % n, c)
+    prv = (nxt - 1) % n
+    ax, ay = track.x[prv], track.y[prv]
+    vx, vy = track.x[nxt] - ax, track.y[nxt] - ay
+    qx, qy = px - ax, py - ay
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (qx * vx + qy * vy) / (vx * vx + vy * vy)
+    projx, projy = t * vx, t * vy
+    d = np.hypot(qx - projx, qy - projy)
+    s = track.s_cum[prv] + np.hypot(projx, projy)
+    cx, cy = MAP_CENTRE_XY
+    inner = np.hypot(cx - px, cy - py) <= np.hypot(cx - (ax + projx), cy - (ay + projy))
+    d = np.where(inner, -d, d)
+    return s.astype(np.float32), d.astype(np.float32)

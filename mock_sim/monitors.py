@@ -1,0 +1,206 @@
+"""The simulator's incident monitors (PROTOCOL.md §7), as pure maths plus a per-tick state.
+
+Invariant: these are ground truth kept by the simulator and never sent on the wire. Speeds are
+m/s, dt = 0.02 s. Incidents are counted as events: a rising edge of each flag (a flag that
+stays raised for many ticks counts once).
+
+- acceleration: every 10 ticks over the last 10 samples, a_T = (mean v - previous mean v)/0.2
+  (previous mean starts at 0), a_N = mean v^2 * mean curvature of the 8 position triplets,
+  flag when sqrt(a_T^2 + a_N^2) >= 10; the flag holds until the next evaluation.
+- jerk: every 5 acceleration values, (mean of the 5 - previous mean)/1.0 s, flag when
+  |jerk| >= 10; held until the next evaluation.
+- speed: every tick, flag when speed > 50 MPH.
+- lane: every tick, flag when d < 0.8 or d > 11.2, or after more than 150 consecutive ticks
+  with 3.2 < d < 4.8 or 7.2 < d < 8.8.
+- collision: 4.47 x 2.43 m oriented boxes centred 0.157 m behind (x, y) along the heading.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+DT_S = 0.02
+MPS_TO_MPH = 2.23693629
+ACCEL_WINDOW = 10
+JERK_WINDOW = 5
+MAX_ACCEL_MPS2 = 10.0
+MAX_JERK_MPS3 = 10.0
+SPEED_LIMIT_MPH = 50.0
+STRADDLE_LIMIT_TICKS = 150
+CAR_LENGTH_M = 4.47
+CAR_WIDTH_M = 2.43
+BOX_BACK_OFFSET_M = 0.157
+# A triplet with theta = 180 degrees or |p3 - p1| = 0 adds this to the curvature sum.
+DEGENERATE_CURVATURE = 1_000_000.0
+
+Point = tuple[float, float]
+
+
+def triplet_curvature(p1: Point, p2: Point, p3: Point) -> float:
+    """2 sin(theta) / |p3 - p1| with theta the unsigned turn angle at p2 (simulator's rule)."""
+    ax, ay = p2[0] - p1[0], p2[1] - p1[1]
+    bx, by = p3[0] - p2[0], p3[1] - p2[1]
+    la, lb = math.hypot(ax, ay), math.hypot(bx, by)
+    if la == 0.0 or lb == 0.0:
+        return 0.0
+    chord = math.hypot(p3[0] - p1[0], p3[1] - p1[1])
+    cos_t = max(-1.0, min(1.0, (ax * bx + ay * by) / (la * lb)))
+    theta = math.acos(cos_t)
+    if chord == 0.0 or theta >= math.pi:
+        return DEGENERATE_CURVATURE
+    return 2.0 * math.sin(theta) / chord
+
+
+def mean_curvature(points: Sequence[Point]) -> float:
+    """Mean over the consecutive triplets (8 for a 10-sample window)."""
+    count = len(points) - 2
+    total = sum(triplet_curvature(points[i], points[i + 1], points[i + 2]) for i in range(count))
+    return total / count
+
+
+def total_acceleration(
+    speeds: Sequence[float], points: Sequence[Point], previous_mean_speed: float
+) -> tuple[float, float]:
+    """(a_total, mean speed) of one 10-sample window."""
+    mean_v = sum(speeds) / len(speeds)
+    a_t = (mean_v - previous_mean_speed) / (len(speeds) * DT_S)
+    a_n = mean_v * mean_v * mean_curvature(points)
+    return math.hypot(a_t, a_n), mean_v
+
+
+def car_box(x: float, y: float, heading_rad: float) -> np.ndarray:
+    """The 4 corners (4, 2) of a car's collision rectangle."""
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    cx, cy = x - BOX_BACK_OFFSET_M * c, y - BOX_BACK_OFFSET_M * s
+    hl, hw = CAR_LENGTH_M / 2.0, CAR_WIDTH_M / 2.0
+    corners = []
+    for lx, ly in ((hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw)):
+        corners.append((cx + lx * c - ly * s, cy + lx * s + ly * c))
+    return np.array(corners)
+
+
+def boxes_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Separating-axis test of two convex quadrilaterals (touching counts as contact)."""
+    for poly in (a, b):
+        for i in range(4):
+            ex, ey = poly[(i + 1) % 4] - poly[i]
+            axis = np.array([-ey, ex])
+            pa, pb = a @ axis, b @ axis
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True
+
+
+def cars_collide(a: tuple[float, float, float], b: tuple[float, float, float]) -> bool:
+    """Whether two cars (x, y, heading_rad) touch."""
+    return boxes_overlap(car_box(*a), car_box(*b))
+
+
+def lane_violation(d: float, straddle_ticks: int) -> tuple[bool, int]:
+    """(flag, new straddle counter) for one tick at lateral position d."""
+    if d < 0.8 or d > 11.2:
+        return True, straddle_ticks if (3.2 < d < 4.8 or 7.2 < d < 8.8) else 0
+    if 3.2 < d < 4.8 or 7.2 < d < 8.8:
+        straddle_ticks += 1
+    else:
+        straddle_ticks = 0
+    return straddle_ticks > STRADDLE_LIMIT_TICKS, straddle_ticks
+
+
+@dataclass
+class IncidentFlags:
+    """The flags of one tick (True while raised)."""
+
+    max_accel: bool = False
+    max_jerk: bool = False
+    speed_limit: bool = False
+    out_of_lane: bool = False
+    collision: bool = False
+
+    def as_dict(self) -> dict[str, bool]:
+        return {
+            "max_accel": self.max_accel,
+            "max_jerk": self.max_jerk,
+            "speed_limit": self.speed_limit,
+            "out_of_lane": self.out_of_lane,
+            "collision": self.collision,
+        }
+
+
+INCIDENT_NAMES = ("max_accel", "max_jerk", "speed_limit", "out_of_lane", "collision")
+
+
+@dataclass
+class EgoMonitor:
+    """Per-tick state of the monitors; `update` takes one tick's ego sample."""
+
+    speeds: list[float] = field(default_factory=list)
+    points: list[Point] = field(default_factory=list)
+    accel_values: list[float] = field(default_factory=list)
+    prev_mean_speed: float = 0.0
+    prev_mean_accel: float = 0.0
+    straddle_ticks: int = 0
+    flags: IncidentFlags = field(default_factory=IncidentFlags)
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(INCIDENT_NAMES, 0))
+    max_accel_seen: float = 0.0
+    max_jerk_seen: float = 0.0
+    last_accel: float = 0.0
+    last_jerk: float = 0.0
+
+    def update(self, x: float, y: float, speed_mps: float, d: float, collided: bool) -> None:
+        prev = self.flags
+        accel_flag, jerk_flag = prev.max_accel, prev.max_jerk
+        self.speeds.append(speed_mps)
+        self.points.append((x, y))
+        if len(self.speeds) == ACCEL_WINDOW:
+            a_total, self.prev_mean_speed = total_acceleration(
+                self.speeds, self.points, self.prev_mean_speed
+            )
+            self.speeds.clear()
+            self.points.clear()
+            self.last_accel = a_total
+            self.max_accel_seen = max(self.max_accel_seen, a_total)
+            accel_flag = a_total >= MAX_ACCEL_MPS2
+            self.accel_values.append(a_total)
+            if len(self.accel_values) == JERK_WINDOW:
+                mean_a = sum(self.accel_values) / JERK_WINDOW
+                jerk = (mean_a - self.prev_mean_accel) / (JERK_WINDOW * ACCEL_WINDOW * DT_S)
+                self.prev_mean_accel = mean_a
+                self.accel_values.clear()
+                self.last_jerk = jerk
+                self.max_jerk_seen = max(self.max_jerk_seen, abs(jerk))
+                jerk_flag = abs(jerk) >= MAX_JERK_MPS3
+        lane_flag, self.straddle_ticks = lane_violation(d, self.straddle_ticks)
+        new = IncidentFlags(
+            max_accel=accel_flag,
+            max_jerk=jerk_flag,
+            speed_limit=speed_mps * MPS_TO_MPH > SPEED_LIMIT_MPH,
+            out_of_lane=lane_flag,
+            collision=collided,
+        )
+        for name in INCIDENT_NAMES:
+            if getattr(new, name) and not getattr(prev, name):
+                self.counts[name] += 1
+        self.flags = new
+
+
+def monitor_path(
+    points: Sequence[Point],
+    d_values: Sequence[float] | None = None,
+    collisions: Sequence[bool] | None = None,
+) -> EgoMonitor:
+    """Run the monitors over a driven path sampled every 0.02 s (speed = last step / dt; the
+    first sample has speed 0, as a car starting at rest). Returns the final monitor state."""
+    mon = EgoMonitor()
+    prev = points[0]
+    for i, p in enumerate(points):
+        v = math.hypot(p[0] - prev[0], p[1] - prev[1]) / DT_S
+        d = 6.0 if d_values is None else d_values[i]
+        hit = False if collisions is None else collisions[i]
+        mon.update(p[0], p[1], v, d, hit)
+        prev = p
+    return mon

@@ -1,0 +1,252 @@
+"""One simulated world: the ego's perfect controller (PROTOCOL.md §4), traffic, monitors.
+
+Invariant: `tick()` is one 0.02 s FixedUpdate: the ego moves to its next path point (never to
+the last one), traffic steps, then the ego monitors sample. Frenet and telemetry are computed
+only when asked for. Everything random comes from the one numpy Generator given at reset.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from mock_sim import frenet, wire
+from mock_sim.monitors import (
+    CAR_LENGTH_M,
+    INCIDENT_NAMES,
+    EgoMonitor,
+    boxes_overlap,
+    car_box,
+)
+from mock_sim.track import Track
+from mock_sim.traffic import SENSE_TICKS, Traffic, TrafficConfig
+
+DT_S = 0.02
+MPS_TO_MPH = 2.23693629
+# Centres closer than this may touch (2 x half-diagonal of the box plus both 0.157 m offsets).
+_BROAD_PHASE_M = 2.0 * math.hypot(CAR_LENGTH_M / 2.0, 2.43 / 2.0) + 0.4
+
+
+class World:
+    """Ego + traffic + monitors on one track."""
+
+    def __init__(self, track: Track, traffic: TrafficConfig, seed: int) -> None:
+        self.track = track
+        self.traffic_config = traffic
+        self.reset(seed)
+
+    def reset(self, seed: int) -> None:
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        t = self.track
+        self.ticks = 0
+        self.x = float(np.float32(t.start_x))
+        self.y = float(np.float32(t.start_y))
+        self.yaw_rad = 0.0  # the scene's fixed start heading (+x)
+        self.speed_mps = 0.0
+        self.path_x: list[float] = []
+        self.path_y: list[float] = []
+        self.path_i = 0  # index of the next point to drive in path_x/path_y
+        self.wp = frenet.closest_waypoint(t, self.x, self.y)
+        self.s, self.d = frenet.frenet_from_waypoint(t, self.x, self.y, self.wp)
+        self.traffic = Traffic(t, self.traffic_config, self.rng)
+        if self.traffic_config.start == "scattered":
+            self.traffic.scatter(self.s)
+        self.monitor = EgoMonitor()
+        self.progress_s = 0.0  # unwrapped s driven since the lap began
+        self.distance_m = 0.0
+        self.lane = self._lane_of(self.d, default=1)
+        self.lane_changes = 0
+        self.collided_latch = False
+        self.controls_applied = 0
+        self.path_exhausted_ticks = 0
+
+    # -- control ----------------------------------------------------------------------------
+
+    def apply_control(self, next_x: Sequence[float], next_y: Sequence[float]) -> None:
+        """setControlPath with the closest-point trimming (§4). Values become float32 after a
+        7-significant-digit round trip, as the simulator stores them."""
+        n = len(next_x)
+        if len(next_y) < n:
+            raise ValueError(f"next_y has {len(next_y)} values for {n} in next_x")
+        if n == 0:
+            self.path_x, self.path_y, self.path_i = [], [], 0
+            self.controls_applied += 1
+            return
+        xs = wire.parse_control_floats(next_x)
+        ys = wire.parse_control_floats(next_y[:n])
+        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(ys))):
+            raise ValueError("control values must be finite numbers")
+        dist = np.hypot(xs.astype(np.float64) - self.x, ys.astype(np.float64) - self.y)
+        best = int(np.argmin(dist))  # first index wins on ties
+        # Drop 0..best-1 and the closest point itself; keep all when point 0 is ahead of the car
+        # ("behind path": closest is point 0 at a distance > 0).
+        start = best + 1 if best != 0 or dist[0] == 0.0 else 0
+        self.path_x = [float(v) for v in xs[start:]]
+        self.path_y = [float(v) for v in ys[start:]]
+        self.path_i = 0
+        self.controls_applied += 1
+
+    # -- stepping ---------------------------------------------------------------------------
+
+    def advance(self, ticks: int, on_tick: Callable[[World], None] | None = None) -> None:
+        for _ in range(ticks):
+            self.tick()
+            if on_tick is not None:
+                on_tick(self)
+
+    def tick(self) -> None:
+        t = self.track
+        traffic = self.traffic
+        if self.ticks >= traffic.next_check_tick:
+            traffic.spawn_check(self.ticks, self.x, self.y, self.wp)
+        # Ego: perfect_controller.FixedUpdate.
+        remaining = len(self.path_x) - self.path_i
+        if remaining >= 2:
+            i = self.path_i
+            nx, ny = self.path_x[i], self.path_y[i]
+            self.yaw_rad = math.atan2(self.path_y[i + 1] - self.y, self.path_x[i + 1] - self.x)
+            step = math.hypot(nx - self.x, ny - self.y)
+            self.speed_mps = step / DT_S
+            self.distance_m += step
+            self.x, self.y = nx, ny
+            self.path_i = i + 1
+        else:
+            if remaining == 1:
+                self.path_i += 1  # the last point is dropped, never driven to
+            else:
+                self.path_exhausted_ticks += 1
+            self.speed_mps = 0.0
+        # Ego Frenet (CarAIControl on the ego), for the lane monitor and lap progress.
+        self.wp = frenet.closest_waypoint_near(t, self.x, self.y, self.wp)
+        s, d = frenet.frenet_from_waypoint(t, self.x, self.y, self.wp)
+        if math.isfinite(s):
+            ds = s - self.s
+            if ds > t.max_s / 2.0:
+                ds -= t.max_s
+            elif ds < -t.max_s / 2.0:
+                ds += t.max_s
+            self.progress_s += ds
+            self.s, self.d = s, d
+        self._track_lane(self.d)
+        # Traffic: CarAIControl.FixedUpdate of every car.
+        if self.ticks % SENSE_TICKS == 0:
+            traffic.sense(self.ticks, self.x, self.y, self.speed_mps, self.s, self.d)
+        traffic.step(self.ticks)
+        collided = self._ego_collides()
+        if collided:
+            self.collided_latch = True
+        self.monitor.update(self.x, self.y, self.speed_mps, self.d, collided)
+        self.ticks += 1
+
+    def _ego_collides(self) -> bool:
+        tr = self.traffic
+        dx = tr.x - self.x
+        dy = tr.y - self.y
+        d2 = dx * dx + dy * dy
+        if d2.min() > _BROAD_PHASE_M * _BROAD_PHASE_M:
+            return False
+        ego_box = car_box(self.x, self.y, self.yaw_rad)
+        headings = tr.headings()
+        for i in np.flatnonzero(d2 <= _BROAD_PHASE_M * _BROAD_PHASE_M):
+            if tr.active[i] and boxes_overlap(
+                ego_box, car_box(float(tr.x[i]), float(tr.y[i]), float(headings[i]))
+            ):
+                return True
+        return False
+
+    @staticmethod
+    def _lane_of(d: float, default: int) -> int:
+        for lane in range(3):
+            if 4.0 * lane + 0.8 <= d <= 4.0 * lane + 3.2:
+                return lane
+        return default
+
+    def _track_lane(self, d: float) -> None:
+        # A lane change counts when the ego settles inside another lane (outside the straddle
+        # bands), so weaving on a lane line is not counted twice.
+        lane = self._lane_of(d, default=self.lane)
+        if lane != self.lane:
+            self.lane_changes += 1
+            self.lane = lane
+
+    # -- telemetry --------------------------------------------------------------------------
+
+    def telemetry_frame(self) -> str:
+        """The data telemetry frame exactly as the simulator prints it."""
+        t = self.track
+        tr = self.traffic
+        px = np.array(self.path_x[self.path_i :], dtype=np.float32)
+        py = np.array(self.path_y[self.path_i :], dtype=np.float32)
+        if px.size:
+            end_s, end_d = frenet.frenet_from_waypoint(
+                t, float(px[-1]), float(py[-1]), frenet.closest_waypoint(t, self.x, self.y)
+            )
+        else:
+            end_s, end_d = 0.0, 0.0
+        s, d = frenet.frenet_from_waypoint(
+            t, self.x, self.y, frenet.closest_waypoint(t, self.x, self.y)
+        )
+        car_s, car_d = frenet.frenet_many(t, tr.x, tr.y, tr.x, tr.y)
+        car_s = np.nan_to_num(car_s, nan=0.0)
+        car_d = np.nan_to_num(car_d, nan=0.0)
+        vx, vy = tr.velocities()
+        fusion = np.stack([tr.x, tr.y, vx, vy, car_s, car_d], axis=1)
+        yaw_deg = math.degrees(self.yaw_rad) % 360.0
+        return wire.encode_telemetry(
+            self.x,
+            self.y,
+            yaw_deg,
+            self.speed_mps * MPS_TO_MPH,
+            s,
+            d,
+            px,
+            py,
+            end_s,
+            end_d,
+            fusion,
+        )
+
+    def telemetry(self) -> dict[str, Any]:
+        """The telemetry object as a server gets it after JSON decoding."""
+        frame = self.telemetry_frame()
+        decoded: dict[str, Any] = json.loads(frame[2:])[1]
+        return decoded
+
+    # -- ground truth -----------------------------------------------------------------------
+
+    def incident_flags(self) -> dict[str, bool]:
+        return self.monitor.flags.as_dict()
+
+    def incident_counts(self) -> dict[str, int]:
+        return {name: self.monitor.counts[name] for name in INCIDENT_NAMES}
+
+    def ego_state(self) -> dict[str, float]:
+        return {
+            "x_m": self.x,
+            "y_m": self.y,
+            "yaw_rad": self.yaw_rad,
+            "speed_mps": self.speed_mps,
+            "s_m": self.s,
+            "d_m": self.d,
+            "lane": float(self.lane),
+        }
+
+    def traffic_state(self) -> list[dict[str, float]]:
+        tr = self.traffic
+        vx, vy = tr.velocities()
+        return [
+            {
+                "id": int(i),
+                "x_m": round(float(tr.x[i]), 3),
+                "y_m": round(float(tr.y[i]), 3),
+                "vx_mps": round(float(vx[i]), 3),
+                "vy_mps": round(float(vy[i]), 3),
+                "lat_m": round(float(tr.lat[i]), 3),
+            }
+            for i in np.flatnonzero(tr.active)
+        ]

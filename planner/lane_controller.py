@@ -1,0 +1,425 @@
+"""LaneChangeController: the per-connection state machine from telemetry to a path.
+
+One call per data telemetry frame: `on_telemetry` = `observe` (sync with what the simulator
+consumed, build the scene) + ask the policy when a decision is due + `plan` (decide, then
+extend the path). The training env uses the split API so that one env step is one decision.
+
+Invariants:
+- We keep exact float64 copies of every point we sent (with their s, d, speed, acceleration)
+  and re-send the first unconsumed ones unchanged; consumed = len(sent) - len(previous_path).
+  The simulator's rounded `previous_path` is only used to check that count.
+- Every new point continues the last kept point with continuous speed and acceleration
+  (jerk-limited) and a C2 lateral plan, so the simulator's monitors see a smooth path whatever
+  the number of points consumed between frames.
+- Simulated time advances by 0.02 s per consumed point; decisions happen every
+  `decision_period_s` of it, only while the ego is settled in a lane (never mid-change).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import weakref
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.actions import Action, Policy
+from planner.config import PlannerConfig
+from planner.errors import MapMismatchError
+from planner.lateral import LateralPlan
+from planner.messages import Control, Telemetry
+from planner.safety import check_lane_change, cars_to_check, predict_ego
+from planner.scene import LANE_COUNT, Scene, build_scene, lane_centre_m, lane_of
+from planner.speed import curve_speed_envelope, speed_profile
+from planner.track import MAP_MISMATCH_M, Track
+
+log = logging.getLogger("planner")
+
+DT_S = 0.02
+MPH_TO_MPS = 0.44704
+LANE_CHANGE_PEAK_FACTOR = 10.0 / math.sqrt(3.0)  # quintic: peak d'' = 5.77 * width / T^2
+MATCH_TOLERANCE_M = 0.05  # previous_path[0] vs our copy (float32 + 7 digits is ~1 mm)
+MISMATCH_FRAMES = 3  # consecutive frames off the map before MapMismatchError (glitch proof)
+FloatArray = NDArray[np.float64]
+
+_ENVELOPES: weakref.WeakKeyDictionary[Track, dict[PlannerConfig, FloatArray]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _envelope(track: Track, config: PlannerConfig) -> FloatArray:
+    per_track = _ENVELOPES.setdefault(track, {})
+    if config not in per_track:
+        per_track[config] = curve_speed_envelope(track, config)
+    return per_track[config]
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """What happened to one policy decision."""
+
+    sim_time_s: float
+    lane: int  # the lane the ego was settled in
+    action_asked: Action
+    action_taken: Action
+    illegal: bool  # LEFT from lane 0 or RIGHT from the last lane: the car stays
+    vetoed: bool  # cancelled by the safety check (or too slow to change lanes)
+    veto_reason: str = ""
+    target_lane: int = -1
+
+
+@dataclass(slots=True)
+class ControllerStats:
+    frames: int = 0
+    decisions: int = 0
+    lane_changes: int = 0  # lane changes started
+    vetoes: int = 0
+    illegal: int = 0
+    resets: int = 0  # path restarted from telemetry (first frame, lost sync)
+
+
+@dataclass(slots=True)
+class _Path:
+    """Points sent and not yet consumed, with the state we planned for each."""
+
+    x: FloatArray
+    y: FloatArray
+    s: FloatArray  # unwrapped s (keeps growing past max_s)
+    d: FloatArray
+    v: FloatArray
+    a: FloatArray
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    def tail(self, start: int, stop: int | None = None) -> _Path:
+        sl = slice(start, stop)
+        return _Path(self.x[sl], self.y[sl], self.s[sl], self.d[sl], self.v[sl], self.a[sl])
+
+
+def _empty_path() -> _Path:
+    e = np.zeros(0)
+    return _Path(e, e, e, e, e, e)
+
+
+@dataclass(slots=True)
+class _PointState:
+    x: float
+    y: float
+    s: float
+    d: float
+    v: float
+    a: float
+
+
+@dataclass
+class LaneChangeController:
+    """Controller (planner.controller.Controller) with the paper's low level.
+
+    `policy` is asked at decision points; `safety_check` switches the rule-based constraint.
+    """
+
+    track: Track
+    policy: Policy
+    config: PlannerConfig = field(default_factory=PlannerConfig)
+    safety_check: bool = True
+
+    stats: ControllerStats = field(default_factory=ControllerStats, init=False)
+    last_decision: Decision | None = field(default=None, init=False)
+    scene: Scene | None = field(default=None, init=False)
+    sim_time_s: float = field(default=0.0, init=False)
+
+    def __post_init__(self) -> None:
+        self._env = _envelope(self.track, self.config)
+        self._sent: _Path | None = None
+        self._remaining = _empty_path()
+        self._car = _PointState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._plan = LateralPlan.hold(lane_centre_m(1), 0.0)
+        self._lane = 1
+        self._target_lane = 1
+        self._lane_change_active = False
+        self._last_decision_time_s: float | None = None
+        self._mismatch_frames = 0
+        self._observed = False
+
+    # ---- public state -------------------------------------------------------------------
+    @property
+    def lane(self) -> int:
+        """The lane the ego is in (the origin lane during a change)."""
+        return self._lane
+
+    @property
+    def target_lane(self) -> int:
+        return self._target_lane
+
+    @property
+    def lane_change_active(self) -> bool:
+        return self._lane_change_active
+
+    @property
+    def settled(self) -> bool:
+        """In a lane, not changing, on the lane centre."""
+        return (
+            not self._lane_change_active
+            and self._plan.done_at(self._car.s)
+            and abs(self._car.d - lane_centre_m(self._lane)) < self.config.settle_tolerance_m
+        )
+
+    # ---- Controller protocol ------------------------------------------------------------
+    def on_telemetry(self, telemetry: Telemetry) -> Control:
+        scene = self.observe(telemetry)
+        action = self.policy.act(scene) if self.decision_due() else None
+        return self.plan(action)
+
+    # ---- split API ----------------------------------------------------------------------
+    def observe(self, telemetry: Telemetry) -> Scene:
+        """Take one frame: check the map, sync with the consumed points, build the scene."""
+        self._check_map(telemetry)
+        self._sync(telemetry)
+        self.stats.frames += 1
+        if self._lane_change_active and self._plan.done_at(self._car.s):
+            self._lane_change_active = False
+            self._lane = self._target_lane
+        self.scene = build_scene(
+            telemetry,
+            self.track,
+            target_lane=self._target_lane,
+            lane_change_active=self._lane_change_active,
+            range_m=self.config.scene_range_m,
+        )
+        self._observed = True
+        return self.scene
+
+    def decision_due(self) -> bool:
+        """True when the policy should be asked now: settled and a period has passed."""
+        if not self.settled:
+            return False
+        last = self._last_decision_time_s
+        return last is None or self.sim_time_s - last >= self.config.decision_period_s - 1e-9
+
+    def plan(self, action: Action | None) -> Control:
+        """Apply a decision (None: none this frame), then answer the path to send."""
+        if not self._observed:
+            raise RuntimeError("plan() needs observe(telemetry) first")
+        self._observed = False
+        if action is not None:
+            self._decide(Action(action))
+        return self._extend()
+
+    # ---- observing ----------------------------------------------------------------------
+    def _check_map(self, t: Telemetry) -> None:
+        if self.track.mismatch_m(t.x_m, t.y_m, t.s_m, t.d_m) <= MAP_MISMATCH_M:
+            self._mismatch_frames = 0
+            return
+        self._mismatch_frames += 1
+        # The first frame of a connection is trusted at once; later, only a persistent
+        # mismatch counts (the simulator glitches s, d near the start/finish line).
+        if self.stats.frames == 0 or self._mismatch_frames >= MISMATCH_FRAMES:
+            self.track.check_fits(t.x_m, t.y_m, t.s_m, t.d_m)
+
+    def _sync(self, t: Telemetry) -> None:
+        sent = self._sent
+        n_prev = len(t.previous_path_x)
+        if sent is None:
+            self._reset(t)
+            return
+        n = len(sent)
+        consumed = n - n_prev
+        if not self._matches(sent, consumed, t):
+            consumed = self._search_match(sent, t)
+        if consumed < 0:
+            log.warning("previous_path does not continue the points we sent: restarting the path")
+            self._reset(t)
+            return
+        self.sim_time_s += consumed * DT_S
+        if n_prev == 0:
+            # Everything used: the car stops short of the last point (it is never driven to).
+            car = n - 2 if n >= 2 else n - 1
+            self._remaining = _empty_path()
+        else:
+            car = consumed - 1
+            self._remaining = sent.tail(consumed)
+        if car >= 0:
+            self._car = _PointState(
+                float(sent.x[car]),
+                float(sent.y[car]),
+                float(sent.s[car]),
+                float(sent.d[car]),
+                float(sent.v[car]),
+                float(sent.a[car]),
+            )
+
+    @staticmethod
+    def _matches(sent: _Path, consumed: int, t: Telemetry) -> bool:
+        n_prev = len(t.previous_path_x)
+        if consumed < 0 or consumed > len(sent):
+            return False
+        if n_prev == 0:
+            return True
+        return (
+            abs(sent.x[consumed] - t.previous_path_x[0]) < MATCH_TOLERANCE_M
+            and abs(sent.y[consumed] - t.previous_path_y[0]) < MATCH_TOLERANCE_M
+        )
+
+    @staticmethod
+    def _search_match(sent: _Path, t: Telemetry) -> int:
+        """Index of previous_path[0] among the sent points, or -1."""
+        if not t.previous_path_x or len(sent) == 0:
+            return -1
+        dist = np.hypot(sent.x - t.previous_path_x[0], sent.y - t.previous_path_y[0])
+        j = int(np.argmin(dist))
+        if dist[j] < MATCH_TOLERANCE_M and len(sent) - j >= len(t.previous_path_x):
+            return j
+        return -1
+
+    def _reset(self, t: Telemetry) -> None:
+        """Start the path from the telemetry pose (first frame, or sync lost)."""
+        s_arr, d_arr = self.track.to_frenet(t.x_m, t.y_m)
+        s = float(s_arr[0])
+        d = float(d_arr[0])
+        self._car = _PointState(t.x_m, t.y_m, s, d, t.speed_mph * MPH_TO_MPS, 0.0)
+        self._remaining = _empty_path()
+        self._lane = lane_of(d)
+        self._target_lane = self._lane
+        self._lane_change_active = False
+        centre = lane_centre_m(self._lane)
+        if abs(d - centre) < 1e-3:
+            self._plan = LateralPlan.hold(centre, s)
+        else:
+            self._plan = LateralPlan.between(
+                s, d, 0.0, 0.0, s + self.config.recentre_distance_m, centre
+            )
+        self.stats.resets += 1
+
+    # ---- deciding -----------------------------------------------------------------------
+    def _anchor(self) -> tuple[_PointState, int]:
+        """The last point kept from the previous path (the car itself if none) and how many."""
+        keep = min(len(self._remaining), self.config.keep_points)
+        if keep == 0:
+            return self._car, 0
+        r = self._remaining
+        i = keep - 1
+        return (
+            _PointState(
+                float(r.x[i]), float(r.y[i]), float(r.s[i]), float(r.d[i]), float(r.v[i]), float(r.a[i])
+            ),
+            keep,
+        )
+
+    def _decide(self, asked: Action) -> None:
+        cfg = self.config
+        self.stats.decisions += 1
+        self._last_decision_time_s = self.sim_time_s
+        lane = self._lane
+        step = {Action.KEEP: 0, Action.LEFT: -1, Action.RIGHT: 1}[asked]
+        target = lane + step
+        illegal = not 0 <= target < LANE_COUNT
+        vetoed = False
+        reason = ""
+        taken = Action.KEEP
+        if illegal:
+            self.stats.illegal += 1
+            reason = f"no lane to the {'left' if step < 0 else 'right'} of lane {lane}"
+        elif step != 0 and not self.settled:
+            reason = "lane change in progress"
+        elif step != 0:
+            candidate = self._lane_change_plan(target)
+            if self._car.v < cfg.lane_change_min_speed_mps:
+                vetoed = True
+                reason = f"speed {self._car.v:.1f} m/s below {cfg.lane_change_min_speed_mps} m/s"
+            elif self.safety_check and self.scene is not None:
+                ego = predict_ego(
+                    candidate, self._car.s, self._car.v, cfg.safety_horizon_s, cfg.safety_step_s
+                )
+                cars = cars_to_check(self.scene, target, cfg.follow_corridor_m)
+                verdict = check_lane_change(ego, cars, cfg.safety_distance_m)
+                if not verdict.safe:
+                    vetoed = True
+                    reason = verdict.reason
+            if vetoed:
+                self.stats.vetoes += 1
+                log.info("lane change %s vetoed at t=%.2f s: %s", asked.name, self.sim_time_s, reason)
+            else:
+                taken = asked
+                self._plan = candidate
+                self._target_lane = target
+                self._lane_change_active = True
+                self.stats.lane_changes += 1
+        self.last_decision = Decision(
+            sim_time_s=self.sim_time_s,
+            lane=lane,
+            action_asked=asked,
+            action_taken=taken,
+            illegal=illegal,
+            vetoed=vetoed,
+            veto_reason=reason,
+            target_lane=target if taken != Action.KEEP else lane,
+        )
+
+    def _lane_change_plan(self, target: int) -> LateralPlan:
+        """Quintic from the anchor to the target centre, long enough for the lateral budget."""
+        cfg = self.config
+        anchor, _ = self._anchor()
+        v = max(anchor.v, cfg.lane_change_min_speed_mps)
+        # Worst road curvature over the longest change, at this speed.
+        s_probe = anchor.s + np.linspace(0.0, v * cfg.lane_change_max_s, 24)
+        a_road = float(np.abs(self.track.curvature(s_probe)).max()) * v * v * 1.1
+        budget = max(cfg.lane_change_lateral_budget_mps2 - a_road, 0.8)
+        width = abs(lane_centre_m(target) - anchor.d)
+        duration = math.sqrt(LANE_CHANGE_PEAK_FACTOR * width / budget)
+        duration = min(cfg.lane_change_max_s, max(cfg.lane_change_min_s, duration))
+        d0, slope, curv = self._plan.derivatives(anchor.s)
+        return LateralPlan.between(
+            anchor.s, d0, slope, curv, anchor.s + v * duration, lane_centre_m(target)
+        )
+
+    # ---- planning -----------------------------------------------------------------------
+    def _leaders(self, anchor_s: float, t_anchor_s: float) -> list[tuple[float, float]]:
+        """(gap from the anchor, speed) of the cars in our corridor ahead, nearest first."""
+        scene = self.scene
+        if scene is None:
+            return []
+        cfg = self.config
+        centres = {lane_centre_m(self._lane), lane_centre_m(self._target_lane)}
+        ahead = self._car.s - anchor_s  # <= 0: the anchor is ahead of the car
+        out = []
+        for c in scene.cars:
+            if c.gap_m <= 0.0:
+                continue
+            near_us = abs(c.d_m - self._car.d) < cfg.follow_corridor_m
+            if not near_us and min(abs(c.d_m - x) for x in centres) >= cfg.follow_corridor_m:
+                continue
+            out.append((c.gap_m + c.speed_mps * t_anchor_s + ahead, c.speed_mps))
+        out.sort()
+        return out[:3]
+
+    def _extend(self) -> Control:
+        cfg = self.config
+        anchor, keep = self._anchor()
+        kept = self._remaining.tail(0, keep)
+        n_new = cfg.horizon_points - keep
+        env_idx = int(math.fmod(anchor.s, self.track.max_s)) % len(self._env)
+        v_cap = min(cfg.cruise_speed_mps, float(self._env[env_idx]))
+        leaders = self._leaders(anchor.s, keep * DT_S)
+        v, a, dist = speed_profile(anchor.v, anchor.a, n_new, leaders, v_cap, cfg)
+        # Geometry: a fine grid along the lateral plan, then points at the planned distances.
+        span = float(dist[-1]) * 1.15 + 1.0
+        s_grid = anchor.s + np.linspace(0.0, span, max(8, int(span / 0.5) + 2))
+        xg, yg = self.track.to_xy(s_grid, self._plan.d(s_grid))
+        xg[0] = anchor.x
+        yg[0] = anchor.y
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(xg), np.diff(yg)))])
+        s_new = np.interp(dist, cum, s_grid)
+        d_new = self._plan.d(s_new)
+        x_new, y_new = self.track.to_xy(s_new, d_new)
+        self._sent = _Path(
+            np.concatenate([kept.x, x_new]),
+            np.concatenate([kept.y, y_new]),
+            np.concatenate([kept.s, s_new]),
+            np.concatenate([kept.d, d_new]),
+            np.concatenate([kept.v, v]),
+            np.concatenate([kept.a, a]),
+        )
+        return Control(tuple(self._sent.x.tolist()), tuple(self._sent.y.tolist()))

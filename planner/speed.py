@@ -1,0 +1,107 @@
+"""Rule-based longitudinal control: cruise just under 50 MPH, follow a leader, brake for cut-ins.
+
+The acceleration rule is IDM+ (Treiber's Intelligent Driver Model in its min() form) with a
+proportional free-road term, so the car reaches its cruise speed promptly:
+    a = min(k (v_cap - v), a_max (1 - (s* / s)^2)),  s* = s0 + v T + v (v - v_l) / (2 sqrt(a_max b))
+clipped to [-max_decel, a_max] and rate-limited (jerk) before it is integrated every 0.02 s.
+Leaders are predicted at constant speed over the planned horizon. `v_cap` is the cruise speed
+lowered, where the road curves, so that lateral acceleration stays under a budget.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.config import PlannerConfig
+from planner.track import Track
+
+DT_S = 0.02
+FloatArray = NDArray[np.float64]
+
+
+def curve_speed_envelope(track: Track, config: PlannerConfig, step_m: float = 1.0) -> FloatArray:
+    """Allowed speed every `step_m` of s: curvature cap for the worst lane, with braking lead-in.
+
+    Index i is s = i * step_m. The cap at each s is sqrt(a_lat / |kappa|) at the most curved of
+    the lane offsets 0..12 m; a backward pass then lowers the speed before each curve so that
+    it can be reached at the comfortable deceleration.
+    """
+    s = np.arange(0.0, track.max_s, step_m)
+    kappa = track.curvature(s)
+    worst = np.zeros_like(kappa)
+    for d in (0.0, 6.0, 12.0):
+        worst = np.maximum(worst, np.abs(kappa / np.maximum(1.0 + kappa * d, 0.1)))
+    cap = np.minimum(config.cruise_speed_mps, np.sqrt(config.lateral_accel_max_mps2 / np.maximum(worst, 1e-9)))
+    env = cap.copy()
+    two_b_ds = 2.0 * 0.5 * config.comfort_decel_mps2 * step_m
+    n = len(env)
+    for _ in range(2):  # twice around the loop handles the wrap
+        for i in range(n - 1, -1, -1):
+            nxt = env[(i + 1) % n]
+            env[i] = min(env[i], math.sqrt(nxt * nxt + two_b_ds))
+    return env
+
+
+def follow_accel(
+    v: float, gap_net_m: float, v_leader: float, v_cap: float, config: PlannerConfig
+) -> float:
+    """IDM interaction term for one leader at bumper-to-bumper gap `gap_net_m`."""
+    a_max = config.max_accel_mps2
+    s_star = config.min_gap_m + max(
+        0.0,
+        v * config.time_gap_s
+        + v * (v - v_leader) / (2.0 * math.sqrt(a_max * config.comfort_decel_mps2)),
+    )
+    ratio = s_star / max(gap_net_m, 0.1)
+    return a_max * (1.0 - ratio * ratio)
+
+
+def speed_profile(
+    v0: float,
+    a0: float,
+    n: int,
+    leaders: Sequence[tuple[float, float]],
+    v_cap: float,
+    config: PlannerConfig,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Speeds, accelerations and cumulative distances for n steps of 0.02 s from (v0, a0).
+
+    `leaders` are (centre-to-centre gap at the start in m, speed in m/s) of cars in our way.
+    """
+    vs = np.empty(n)
+    accs = np.empty(n)
+    dist = np.empty(n)
+    v = v0
+    a = a0
+    travelled = 0.0
+    k = config.speed_gain_per_s
+    a_max = config.max_accel_mps2
+    a_min = -config.max_decel_mps2
+    comfort = config.comfort_decel_mps2
+    for i in range(n):
+        t = i * DT_S
+        a_cmd = min(a_max, max(-comfort, k * (v_cap - v)))
+        for gap0, v_l in leaders:
+            gap_net = gap0 + v_l * t - travelled - config.car_length_m
+            a_cmd = min(a_cmd, follow_accel(v, gap_net, v_l, v_cap, config))
+        a_cmd = max(a_min, a_cmd)
+        jerk = config.emergency_jerk_mps3 if min(a_cmd, a) < -comfort else config.max_jerk_mps3
+        a += max(-jerk * DT_S, min(jerk * DT_S, a_cmd - a))
+        v_next = v + a * DT_S
+        if v_next > v_cap and a > 0.0:
+            # Reach the cap exactly, never pass it; ease the acceleration off.
+            v_next = max(v, v_cap)
+            a = 0.0 if v >= v_cap else (v_next - v) / DT_S
+        if v_next < 0.0:
+            v_next = 0.0
+            a = 0.0
+        travelled += v_next * DT_S
+        v = v_next
+        vs[i] = v
+        accs[i] = a
+        dist[i] = travelled
+    return vs, accs, dist

@@ -1,0 +1,220 @@
+"""Track: the road centre line as a smooth closed curve, and Frenet <-> Cartesian maths on it.
+
+The map is sparse (waypoints 16-93 m apart). The simulator measures s and d against the
+straight polyline through the waypoints, so its lane monitors follow that polyline. An
+interpolating spline bulges up to 1.3 m away from it between far waypoints on curves, which
+would put the outer lanes outside the simulator's lane limits. So the centre line is a
+least-squares periodic cubic B-spline fitted to the densely sampled polyline (uniform knots
+about 30 m apart): C2-smooth and within about 0.8 m of the polyline on the real map.
+
+Invariants:
+- s is the spline parameter, equal to the polyline's arc length at the knots' scale; it runs
+  over [0, max_s) where max_s is the closed polyline's length (6945.554 m on the real map), so
+  it agrees with the simulator's s to about a metre. Every function takes any real s and wraps it.
+- d is signed, positive to the right of travel (the map's dx, dy side), lanes at d = 2, 6, 10.
+- `to_xy(*to_frenet(x, y))` returns (x, y) within micrometres for points within 12 m of the
+  centre line (curvature radius here is > 100 m, so the projection is unique).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+from planner.errors import MapError, MapMismatchError
+
+FloatArray = NDArray[np.float64]
+
+KNOT_SPACING_M = 30.0
+MIN_WAYPOINTS = 4
+# Telemetry whose (s, d) lands farther than this from its (x, y) on our map: wrong map.
+MAP_MISMATCH_M = 20.0
+
+# Uniform cubic B-spline on one knot interval, as a polynomial in t in [0, 1):
+# value = sum_k coef[k] * basis_k(t), basis_k(t) = BASIS[k] @ [1, t, t^2, t^3].
+_BASIS = (
+    np.array(
+        [
+            [1.0, -3.0, 3.0, -1.0],
+            [4.0, 0.0, -6.0, 3.0],
+            [1.0, 3.0, 3.0, -3.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+    / 6.0
+)
+
+
+def _basis_values(t: FloatArray) -> FloatArray:
+    """The 4 basis weights at each t, shape (n, 4)."""
+    powers = np.stack([np.ones_like(t), t, t * t, t * t * t], axis=1)
+    result: FloatArray = powers @ _BASIS.T
+    return result
+
+
+def load_waypoints(path: Path) -> FloatArray:
+    """Read a `x y s dx dy` map file; raise MapError with one clear line when it is unusable."""
+    path = Path(path)
+    if not path.is_file():
+        raise MapError(f"map file not found: {path} (pass --map PATH to a highway_map.csv)")
+    try:
+        rows = [line.split() for line in path.read_text().splitlines() if line.strip()]
+        data = np.array(rows, dtype=np.float64)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise MapError(
+            f"map file {path} is not 5 numeric columns 'x y s dx dy' per line: {exc}"
+        ) from None
+    if data.ndim != 2 or data.shape[1] != 5:
+        raise MapError(f"map file {path}: every line must have 5 numbers 'x y s dx dy'")
+    if len(data) < MIN_WAYPOINTS:
+        raise MapError(f"map file {path}: needs at least {MIN_WAYPOINTS} waypoints, got {len(data)}")
+    if not np.isfinite(data).all():
+        raise MapError(f"map file {path}: contains NaN or infinite values")
+    return data
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """Smooth closed centre line with vectorised Frenet conversions. Build with `from_csv`."""
+
+    waypoints_xy: FloatArray  # (N, 2) map waypoints, as read
+    max_s: float  # closed polyline length: s wraps here
+    knot_spacing_m: float
+    _poly: FloatArray = field(repr=False)  # (nk, 4, 2): per knot interval, coefficients of t^j
+    _tree: cKDTree = field(repr=False)
+    _table_s: FloatArray = field(repr=False)
+
+    # ---- construction -------------------------------------------------------------------
+    @classmethod
+    def from_csv(cls, path: Path | str) -> Track:
+        return cls.from_waypoints(load_waypoints(Path(path))[:, :2], source=str(path))
+
+    @classmethod
+    def from_waypoints(cls, xy: ArrayLike, source: str = "waypoints") -> Track:
+        pts = np.asarray(xy, dtype=np.float64)
+        closed = np.vstack([pts, pts[:1]])
+        seg = np.hypot(*np.diff(closed, axis=0).T)
+        if (seg <= 1e-6).any():
+            raise MapError(f"map {source}: two consecutive waypoints coincide (row {seg.argmin()})")
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        max_s = float(cum[-1])
+        nk = max(8, round(max_s / KNOT_SPACING_M))
+        h = max_s / nk
+        # Dense samples of the polyline, every ~0.5 m, fitted in the least-squares sense.
+        s_fit = np.linspace(0.0, max_s, max(4 * nk, int(max_s / 0.5)), endpoint=False)
+        idx = np.clip(np.searchsorted(cum, s_fit, side="right") - 1, 0, len(pts) - 1)
+        frac = (s_fit - cum[idx]) / seg[idx]
+        target = closed[idx] + (closed[idx + 1] - closed[idx]) * frac[:, None]
+        u = s_fit / h
+        i = np.floor(u).astype(np.int64)
+        w = _basis_values(u - i)
+        design = np.zeros((len(s_fit), nk))
+        rows = np.arange(len(s_fit))
+        for k in range(4):
+            np.add.at(design, (rows, (i - 1 + k) % nk), w[:, k])
+        coef, *_ = np.linalg.lstsq(design, target, rcond=None)
+        padded = coef[(np.arange(nk + 3) - 1) % nk]
+        # Interval i: point(t) = sum_k padded[i + k] * basis_k(t) = sum_j poly[i, j] * t^j.
+        windows = padded[np.arange(nk)[:, None] + np.arange(4)]  # (nk, 4 basis, 2)
+        poly = np.einsum("kj,ikc->ijc", _BASIS, windows)
+        # Nearest-sample table for the Frenet initial guess (every ~1 m).
+        table_s = np.linspace(0.0, max_s, int(max_s) + 1, endpoint=False)
+        track = cls(pts, max_s, h, poly, cKDTree(np.zeros((1, 2))), table_s)
+        object.__setattr__(track, "_tree", cKDTree(track.centre(table_s)))
+        return track
+
+    # ---- spline evaluation --------------------------------------------------------------
+    def _local(self, s: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Per-point polynomial coefficients (n, 4, 2) and local parameter t (n, 1)."""
+        nk = len(self._poly)
+        u = np.mod(s, self.max_s) / self.knot_spacing_m
+        i = np.minimum(u.astype(np.int64), nk - 1)
+        return self._poly[i], (u - i)[:, None]
+
+    def _eval(self, s: FloatArray, nu: int) -> FloatArray:
+        """nu-th derivative (0, 1, 2) of the centre line at s, shape (n, 2)."""
+        p, t = self._local(s)
+        h = self.knot_spacing_m
+        if nu == 0:
+            return ((p[:, 3] * t + p[:, 2]) * t + p[:, 1]) * t + p[:, 0]
+        if nu == 1:
+            return ((3.0 * p[:, 3] * t + 2.0 * p[:, 2]) * t + p[:, 1]) / h
+        return (6.0 * p[:, 3] * t + 2.0 * p[:, 2]) / (h * h)
+
+    def centre(self, s: ArrayLike) -> FloatArray:
+        """Centre-line points at s, shape (n, 2)."""
+        return self._eval(np.atleast_1d(np.asarray(s, dtype=np.float64)), 0)
+
+    def curvature(self, s: ArrayLike) -> FloatArray:
+        """Signed curvature of the centre line (1/m), positive turning left."""
+        s = np.atleast_1d(np.asarray(s, dtype=np.float64))
+        d1 = self._eval(s, 1)
+        d2 = self._eval(s, 2)
+        speed = np.hypot(d1[:, 0], d1[:, 1])
+        result: FloatArray = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
+        return result
+
+    def to_xy(self, s: ArrayLike, d: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Frenet (s, d) to map (x, y); s may be any real number (wrapped)."""
+        s_arr, d_arr = np.broadcast_arrays(
+            np.atleast_1d(np.asarray(s, dtype=np.float64)),
+            np.atleast_1d(np.asarray(d, dtype=np.float64)),
+        )
+        s_arr = s_arr.ravel()
+        d_arr = d_arr.ravel()
+        q, t = self._local(s_arr)
+        p = ((q[:, 3] * t + q[:, 2]) * t + q[:, 1]) * t + q[:, 0]
+        tan = (3.0 * q[:, 3] * t + 2.0 * q[:, 2]) * t + q[:, 1]
+        norm = np.hypot(tan[:, 0], tan[:, 1])
+        # Right-hand normal of the tangent (tx, ty) is (ty, -tx).
+        x = p[:, 0] + d_arr * tan[:, 1] / norm
+        y = p[:, 1] - d_arr * tan[:, 0] / norm
+        return x, y
+
+    def to_frenet(self, x: ArrayLike, y: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Map (x, y) to Frenet (s in [0, max_s), d), by nearest sample then Newton steps."""
+        px = np.atleast_1d(np.asarray(x, dtype=np.float64)).ravel()
+        py = np.atleast_1d(np.asarray(y, dtype=np.float64)).ravel()
+        p = np.stack([px, py], axis=1)
+        _, idx = self._tree.query(p)
+        s = self._table_s[idx]
+        h = self.knot_spacing_m
+        for _ in range(3):
+            q, t = self._local(s)
+            r = ((q[:, 3] * t + q[:, 2]) * t + q[:, 1]) * t + q[:, 0] - p
+            c1 = ((3.0 * q[:, 3] * t + 2.0 * q[:, 2]) * t + q[:, 1]) / h
+            c2 = (6.0 * q[:, 3] * t + 2.0 * q[:, 2]) / (h * h)
+            f = (r * c1).sum(axis=1)
+            fp = (c1 * c1).sum(axis=1) + (r * c2).sum(axis=1)
+            s = s - f / fp
+        q, t = self._local(s)
+        c = ((q[:, 3] * t + q[:, 2]) * t + q[:, 1]) * t + q[:, 0]
+        tan = (3.0 * q[:, 3] * t + 2.0 * q[:, 2]) * t + q[:, 1]
+        norm = np.hypot(tan[:, 0], tan[:, 1])
+        d = ((p[:, 0] - c[:, 0]) * tan[:, 1] - (p[:, 1] - c[:, 1]) * tan[:, 0]) / norm
+        return np.mod(s, self.max_s), d
+
+    # ---- helpers ------------------------------------------------------------------------
+    def wrap_gap(self, ds: ArrayLike) -> FloatArray:
+        """Wrap an s difference into [-max_s/2, max_s/2)."""
+        half = 0.5 * self.max_s
+        result: FloatArray = np.mod(np.asarray(ds, dtype=np.float64) + half, self.max_s) - half
+        return result
+
+    def mismatch_m(self, x: float, y: float, s: float, d: float) -> float:
+        """Distance between a reported position and where its reported (s, d) lies on this map."""
+        mx, my = self.to_xy(s, d)
+        return float(np.hypot(mx[0] - x, my[0] - y))
+
+    def check_fits(self, x: float, y: float, s: float, d: float) -> None:
+        """Raise MapMismatchError when telemetry (x, y, s, d) cannot come from this map."""
+        gap = self.mismatch_m(x, y, s, d)
+        if gap > MAP_MISMATCH_M:
+            raise MapMismatchError(
+                f"telemetry does not fit the loaded map (position {gap:.0f} m from its s, d): "
+                "the simulator drives another track; pass the right file with --map"
+            )
