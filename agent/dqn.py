@@ -163,3 +163,9 @@ class DQN:
         self.target_syncs = int(counters["target_syncs"])
         self.nonfinite_skipped = int(counters["nonfinite_skipped"])
         self.consecutive_nonfinite = int(counters["consecutive_nonfinite"])
+
+
+def configure_threads(threads: int = 1) -> None:
+    """Torch intra-op threads. The network is tiny, so one thread is the fastest (no sync cost)
+    and leaves the other cores to the simulator; the CLI calls this, library code never does."""
+    torch.set_num_threads(threads)

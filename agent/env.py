@@ -10,15 +10,17 @@ paper's (agent/reward.py), computed from telemetry only.
 Same code path as the bridge: each frame is the JSON object the wire would carry, validated by
 `planner.messages.Telemetry`, fed to the same `LaneChangeController`. Only the socket is gone.
 
-Ticks per cycle: 5 by default (one telemetry frame every 0.1 s of simulated time). The planner
-extends its unconsumed path every frame and handles any number of consumed points, and the
-decision period (about a second) spans many frames, so this changes nothing the agent sees
-except the speed of training: a lap costs about a fifth of the controller calls of K = 1.
+Ticks per cycle: 10 by default (one telemetry frame every 0.2 s of simulated time, five per
+one-second decision period). The planner keeps exact copies of its points and handles 1 to 15
+consumed per frame, so the lap is driven the same way (zero incidents in our checks); what the
+agent sees is unchanged, and a training lap costs a tenth of the frames of lockstep (K = 1).
+The cost: collisions are looked for in every fifth of a second rather than every tick.
+Evaluation (agent/rollout.py) drives laps at K = 1, like a fast real simulator.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +39,7 @@ from planner.lane_controller import LaneChangeController
 from planner.messages import Telemetry
 from planner.scene import Scene
 
-DEFAULT_TICKS_PER_CYCLE = 5
+DEFAULT_TICKS_PER_CYCLE = 10
 MAX_LAP_SIM_S = 900.0  # a lap takes about 330 s at 47 MPH; 900 s means the car is stuck
 
 
@@ -55,7 +57,7 @@ class EnvConfig:
     max_steps: int | None = None
     max_sim_s: float = MAX_LAP_SIM_S
     reward: RewardConfig = PAPER_REWARD
-    planner: PlannerConfig = PlannerConfig()
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
 
 
 class _NoPolicy:

@@ -112,3 +112,36 @@ def markdown_table(policies: Mapping[str, Mapping[str, Any]], paper: bool = True
             cells.append(f"{ref[0]:.2f} / {ref[1]:.1f} / {ref[2]:.1f}" if ref else "")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def make_lap_runner(
+    map_path: Any = None,
+    traffic: str = "udacity",
+    ticks_per_cycle: int = 1,
+    model_path: Any = None,
+) -> LapRunner:
+    """In-process laps for the four Table II policies (and keep-lane): the planner's own policies
+    through `agent.rollout`, the DQN ones with the model loaded once (the shipped one when
+    `model_path` is None); `dqn` runs without the safety check, `rule-based-dqn` with it."""
+    from agent.policy import DQNPolicy
+    from agent.rollout import load_track, make_controller, run_lap
+    from planner.config import PlannerConfig
+    from planner.lane_controller import LaneChangeController
+
+    dqn_policy: list[DQNPolicy] = []
+
+    def runner(name: str, sim_seed: int) -> Mapping[str, Any]:
+        if name in ("dqn", "rule-based-dqn"):
+            if not dqn_policy:
+                dqn_policy.append(DQNPolicy.from_file(model_path))
+            controller = LaneChangeController(
+                load_track(map_path),
+                dqn_policy[0],
+                PlannerConfig(),
+                safety_check=name == "rule-based-dqn",
+            )
+        else:
+            controller = make_controller(name, map_path, sim_seed)
+        return run_lap(controller, map_path, traffic, sim_seed, ticks_per_cycle)
+
+    return runner

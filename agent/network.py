@@ -4,10 +4,13 @@ The paper draws two inputs (grid through convolutions, vector through a dense la
 dense layers into one Q-value per action; it gives no layer sizes, so these are ours, kept small
 so that a training lap costs about a second on one CPU core:
 
-    grid 1x45x3 -> conv 16 (5x3, same) -> ReLU -> conv 32 (5x3, stride 3 along s, no lane pad)
-                -> ReLU -> 32x15x1 = 480
+    grid 1x45x3 -> conv 16 (4x3, stride 2 along s, lane pad 1) -> ReLU -> 16x22x3
+                -> conv 32 (4x3, stride 2 along s, no lane pad) -> ReLU -> 32x11x1 = 352
     vector 3    -> dense 32 -> ReLU
-    concat 512  -> dense 128 -> ReLU -> dense 3 (Q for keep, left, right)
+    concat 384  -> dense 128 -> ReLU -> dense 3 (Q for keep, left, right)
+
+The strides along s halve the cost of a training step against unstrided convolutions (the
+update is most of a training lap's CPU time) for no loss we could measure.
 """
 
 from __future__ import annotations
@@ -24,9 +27,9 @@ class QNetwork(nn.Module):
     def __init__(self) -> None:
         super().__init__()
         self.conv = nn.Sequential(
-            nn.Conv2d(1, 16, kernel_size=(5, 3), padding=(2, 1)),
+            nn.Conv2d(1, 16, kernel_size=(4, 3), stride=(2, 1), padding=(1, 1)),
             nn.ReLU(),
-            nn.Conv2d(16, 32, kernel_size=(5, 3), stride=(3, 1), padding=(2, 0)),
+            nn.Conv2d(16, 32, kernel_size=(4, 3), stride=(2, 1), padding=(1, 0)),
             nn.ReLU(),
             nn.Flatten(),
         )

@@ -9,6 +9,7 @@ The projection is unsigned and unclamped; the sign of d comes from the fixed map
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 
@@ -27,7 +28,7 @@ def closest_waypoint_near(track: Track, x: float, y: float, hint: int) -> int:
     """closest_waypoint by a local search from `hint` (the previous answer); exact for a car that
     moved less than half a segment since, which holds for one 0.02 s tick."""
     n = track.n
-    xs, ys = track.x, track.y
+    xs, ys = track.xl, track.yl
     best = hint
     best_d2 = (xs[hint] - x) ** 2 + (ys[hint] - y) ** 2
     for step in (1, -1):
@@ -39,29 +40,33 @@ def closest_waypoint_near(track: Track, x: float, y: float, hint: int) -> int:
                 i = (i + step) % n
             else:
                 break
-    return int(best)
+    return best
 
 
 def frenet_from_waypoint(track: Track, px: float, py: float, c: int) -> tuple[float, float]:
     """(s, d) of point p, given c = the waypoint closest to the owner car. May be NaN."""
     n = track.n
-    wx, wy = float(track.x[c]), float(track.y[c])
-    dirx, diry = -float(track.ny[c]), float(track.nx[c])
+    xs, ys = track.xl, track.yl
+    wx, wy = xs[c], ys[c]
+    dirx, diry = -track.nyl[c], track.nxl[c]
     nxt = (c + 1) % n if (wx - px) * dirx + (wy - py) * diry < 0.0 else c
     prv = (nxt - 1) % n
-    ax, ay = float(track.x[prv]), float(track.y[prv])
-    vx, vy = float(track.x[nxt]) - ax, float(track.y[nxt]) - ay
+    ax, ay = xs[prv], ys[prv]
+    vx, vy = xs[nxt] - ax, ys[nxt] - ay
     qx, qy = px - ax, py - ay
     vv = vx * vx + vy * vy
     t = (qx * vx + qy * vy) / vv if vv > 0.0 else math.nan
     projx, projy = t * vx, t * vy
     d = math.hypot(qx - projx, qy - projy)
-    s = float(track.s_cum[prv]) + math.hypot(projx, projy)
+    s = track.s_cum_l[prv] + math.hypot(projx, projy)
     cx, cy = MAP_CENTRE_XY
-    footx, footy = ax + projx, ay + projy
-    if math.hypot(cx - px, cy - py) <= math.hypot(cx - footx, cy - footy):
+    if math.hypot(cx - px, cy - py) <= math.hypot(cx - ax - projx, cy - ay - projy):
         d = -d
-    return float(np.float32(s)), float(np.float32(d))
+    fs, fd = _F32_PAIR.unpack(_F32_PAIR.pack(s, d))
+    return fs, fd
+
+
+_F32_PAIR = struct.Struct("ff")  # one round trip through float32 for both values
 
 
 def frenet_many(

@@ -95,6 +95,37 @@ def boxes_overlap(a: np.ndarray, b: np.ndarray) -> bool:
     return True
 
 
+def car_corners(x: float, y: float, heading_rad: float) -> tuple[float, ...]:
+    """car_box as a flat tuple (x0, y0, ..., x3, y3) of plain floats, for the per-tick check."""
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    cx, cy = x - BOX_BACK_OFFSET_M * c, y - BOX_BACK_OFFSET_M * s
+    hl, hw = CAR_LENGTH_M / 2.0, CAR_WIDTH_M / 2.0
+    return (
+        cx + hl * c - hw * s,
+        cy + hl * s + hw * c,
+        cx + hl * c + hw * s,
+        cy + hl * s - hw * c,
+        cx - hl * c + hw * s,
+        cy - hl * s - hw * c,
+        cx - hl * c - hw * s,
+        cy - hl * s + hw * c,
+    )
+
+
+def corners_overlap(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """boxes_overlap on car_corners tuples, in plain float arithmetic."""
+    for poly in (a, b):
+        for i in range(0, 8, 2):
+            j = (i + 2) % 8
+            # Axis (-ey, ex) of edge i -> i+1.
+            px, py = poly[i + 1] - poly[j + 1], poly[j] - poly[i]
+            pa = [a[k] * px + a[k + 1] * py for k in (0, 2, 4, 6)]
+            pb = [b[k] * px + b[k + 1] * py for k in (0, 2, 4, 6)]
+            if max(pa) < min(pb) or max(pb) < min(pa):
+                return False
+    return True
+
+
 def cars_collide(a: tuple[float, float, float], b: tuple[float, float, float]) -> bool:
     """Whether two cars (x, y, heading_rad) touch."""
     return boxes_overlap(car_box(*a), car_box(*b))
@@ -174,18 +205,42 @@ class EgoMonitor:
                 self.last_jerk = jerk
                 self.max_jerk_seen = max(self.max_jerk_seen, abs(jerk))
                 jerk_flag = abs(jerk) >= MAX_JERK_MPS3
-        lane_flag, self.straddle_ticks = lane_violation(d, self.straddle_ticks)
-        new = IncidentFlags(
-            max_accel=accel_flag,
-            max_jerk=jerk_flag,
-            speed_limit=speed_mps * MPS_TO_MPH > SPEED_LIMIT_MPH,
-            out_of_lane=lane_flag,
-            collision=collided,
-        )
-        for name in INCIDENT_NAMES:
-            if getattr(new, name) and not getattr(prev, name):
-                self.counts[name] += 1
-        self.flags = new
+        # lane_violation, inlined (hot path).
+        straddling = 3.2 < d < 4.8 or 7.2 < d < 8.8
+        if d < 0.8 or d > 11.2:
+            lane_flag = True
+            if not straddling:
+                self.straddle_ticks = 0
+        else:
+            self.straddle_ticks = self.straddle_ticks + 1 if straddling else 0
+            lane_flag = self.straddle_ticks > STRADDLE_LIMIT_TICKS
+        speed_flag = speed_mps * MPS_TO_MPH > SPEED_LIMIT_MPH
+        if not (accel_flag or jerk_flag or speed_flag or lane_flag or collided):
+            # Nothing raised (the usual tick): no rising edge; flags drop if any were up.
+            p = prev
+            if p.max_accel or p.max_jerk or p.speed_limit or p.out_of_lane or p.collision:
+                self.flags = IncidentFlags()
+            return
+        counts = self.counts
+        # Rising edges only: a flag held for many ticks is one incident.
+        if accel_flag and not prev.max_accel:
+            counts["max_accel"] += 1
+        if jerk_flag and not prev.max_jerk:
+            counts["max_jerk"] += 1
+        if speed_flag and not prev.speed_limit:
+            counts["speed_limit"] += 1
+        if lane_flag and not prev.out_of_lane:
+            counts["out_of_lane"] += 1
+        if collided and not prev.collision:
+            counts["collision"] += 1
+        if (
+            accel_flag != prev.max_accel
+            or jerk_flag != prev.max_jerk
+            or speed_flag != prev.speed_limit
+            or lane_flag != prev.out_of_lane
+            or collided != prev.collision
+        ):
+            self.flags = IncidentFlags(accel_flag, jerk_flag, speed_flag, lane_flag, collided)
 
 
 def monitor_path(

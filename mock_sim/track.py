@@ -43,6 +43,12 @@ class Track:
     start_x: float
     start_y: float
     path: Path
+    # Plain-list copies for the scalar per-tick code (indexing a list is much faster).
+    xl: tuple[float, ...] = ()
+    yl: tuple[float, ...] = ()
+    nxl: tuple[float, ...] = ()
+    nyl: tuple[float, ...] = ()
+    s_cum_l: tuple[float, ...] = ()
 
     @property
     def n(self) -> int:
@@ -76,10 +82,29 @@ def _load_cached(path: Path) -> Track:
     if abs(x[0] - _REAL_FIRST_WAYPOINT[0]) < 1e-3 and abs(y[0] - _REAL_FIRST_WAYPOINT[1]) < 1e-3:
         start_x, start_y = _REAL_START_XY
     else:
-        start_x, start_y = frenet_to_xy_on_segments(x, y, s_cum, seg_len, _START_S_M, _START_D_M)
+        sx, sy = frenet_to_xy_on_segments(x, y, s_cum, seg_len, _START_S_M, _START_D_M)
+        # Like the scene's 909.48, 1128.67: a start the 7-digit wire format shows exactly.
+        start_x, start_y = float(f"{sx:.7g}"), float(f"{sy:.7g}")
     for arr in (x, y, s_csv, nx, ny, s_cum, seg_len):
         arr.setflags(write=False)
-    return Track(x, y, s_csv, nx, ny, s_cum, seg_len, max_s, start_x, start_y, path)
+    return Track(
+        x,
+        y,
+        s_csv,
+        nx,
+        ny,
+        s_cum,
+        seg_len,
+        max_s,
+        start_x,
+        start_y,
+        path,
+        tuple(x.tolist()),
+        tuple(y.tolist()),
+        tuple(nx.tolist()),
+        tuple(ny.tolist()),
+        tuple(s_cum.tolist()),
+    )
 
 
 def frenet_to_xy_on_segments(

@@ -23,7 +23,8 @@ from mock_sim.track import Track
 
 DT_S = 0.02
 MPS_TO_MPH = 2.23693629
-SENSE_TICKS = 5  # sensing cadence; a modelling choice (the simulator senses every tick)
+SENSE_TICKS = 10  # sensing/throttle cadence (0.2 s): a modelling choice for speed; the
+# simulator senses every tick
 SENSOR_AHEAD_M = 2.03
 RAY_LENGTH_M = 50.0  # [UNCONF] the scene's ray length is not readable
 HALF_LENGTH_M = 4.47 / 2.0
@@ -33,6 +34,8 @@ HALF_WIDTH_M = 2.43 / 2.0
 ACCEL_FULL_MPS2 = 8.0
 BRAKE_FULL_MPS2 = 10.0
 DRAG_PER_S = 0.1
+PARKED_LENGTH_M = 1e12
+SLACK_M = 3.0  # how far the ego may move before collision candidates are recomputed
 LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
 
 # Parking area of the first frame (PROTOCOL.md §3.1): cars 0, 1 and 11 as observed; the others
@@ -73,7 +76,7 @@ TRAFFIC_PROFILES: dict[str, TrafficConfig] = {
         respawn_count=(2, 5),
         max_distance_m=150.0,
         behind_offsets=(-2, -1),
-        ahead_offsets=(2, 3, 4),
+        ahead_offsets=(2, 3),
         lane_clear_gap_m=10.0,
         lane_clear_steps=20,
         lane_change_min_steps=60,
@@ -140,16 +143,24 @@ class Traffic:
         self.queue: list[int] = []
         # Chord geometry cache: the current chord (k-1 -> k): start A, unit direction U, length
         # L; the next chord (k -> k+1) likewise (A2, U2, L2). Parked cars: A = A2 = parking
-        # spot, U = 0, L = inf, so every position formula gives the spot.
+        # spot, U = 0, L = PARKED_LENGTH_M (never reached): every position formula gives the spot.
+        # Stored as (2, n) arrays (row 0 x, row 1 y) so one numpy call serves both axes; the
+        # per-axis names are row views of them.
         self.px, self.py = parking_positions(n)
-        self.ax, self.ay = self.px.copy(), self.py.copy()
-        self.ax2, self.ay2 = self.px.copy(), self.py.copy()
-        self.ux, self.uy = np.zeros(n), np.zeros(n)
-        self.ux2, self.uy2 = np.zeros(n), np.zeros(n)
-        self.length = np.full(n, np.inf)
-        self.length2 = np.full(n, np.inf)
-        self.x = self.px.copy()
-        self.y = self.py.copy()
+        parked = np.stack((self.px, self.py))
+        self._a, self._a2 = parked.copy(), parked.copy()
+        self._u, self._u2 = np.zeros((2, n)), np.zeros((2, n))
+        self.ax, self.ay = self._a
+        self.ax2, self.ay2 = self._a2
+        self.ux, self.uy = self._u
+        self.ux2, self.uy2 = self._u2
+        self.length = np.full(n, PARKED_LENGTH_M)
+        self.length2 = np.full(n, PARKED_LENGTH_M)
+        self._xy = parked.copy()  # current positions; self.x, self.y are its rows
+        self.x, self.y = self._xy
+        self._track_xy = np.stack((track.x, track.y))
+        self._track_nxy = np.stack((track.nx, track.ny))
+        self._rows = np.arange(n)
         self.changing = False
         self.next_check_tick = 0
         self._accel_gain = np.full(n, ACCEL_FULL_MPS2)
@@ -160,11 +171,14 @@ class Traffic:
         self.plan_j = -1  # column of the last tick taken from the plan
         self._pv = np.zeros((n, 1))
         self._pd = np.zeros((n, 1))
-        self._px = self.x[:, None].copy()
-        self._py = self.y[:, None].copy()
+        self._pxy = self._xy[:, :, None].copy()
+        self._px, self._py = self._pxy
         self._pnext = np.zeros((n, 1), dtype=bool)
         self._plat = np.zeros((n, 1))
         self.j_next = np.zeros(n, dtype=bool)  # car is on its next chord at the current tick
+        self.candidates = np.zeros(0, dtype=np.int64)
+        self.candidate_list: list[int] = []  # the same, as Python ints
+        self.candidates_ref: tuple[float, float] | None = None
 
     # -- geometry ---------------------------------------------------------------------------
 
@@ -178,15 +192,44 @@ class Traffic:
         return ax, ay, dx / length, dy / length, length
 
     def _refresh_chords(self, idx: np.ndarray) -> None:
+        # The same arithmetic as _chord, on stacked (2, len(idx)) arrays; the end of the current
+        # chord is the start of the next one.
         n_wp = self.track.n
         k = self.k[idx] % n_wp
         lat = self.lat[idx]
-        ax, ay, ux, uy, length = self._chord((k - 1) % n_wp, k, lat)
-        self.ax[idx], self.ay[idx], self.ux[idx], self.uy[idx] = ax, ay, ux, uy
+        txy, tnxy = self._track_xy, self._track_nxy
+        prev_k, next_k = (k - 1) % n_wp, (k + 1) % n_wp
+        p0 = txy[:, prev_k] + tnxy[:, prev_k] * lat
+        p1 = txy[:, k] + tnxy[:, k] * lat
+        p2 = txy[:, next_k] + tnxy[:, next_k] * lat
+        d1 = p1 - p0
+        d2 = p2 - p1
+        length = np.hypot(d1[0], d1[1])
+        length2 = np.hypot(d2[0], d2[1])
+        self._a[:, idx] = p0
+        self._u[:, idx] = d1 / length
         self.length[idx] = length
-        ax, ay, ux, uy, length = self._chord(k, (k + 1) % n_wp, lat)
-        self.ax2[idx], self.ay2[idx], self.ux2[idx], self.uy2[idx] = ax, ay, ux, uy
-        self.length2[idx] = length
+        self._a2[:, idx] = p1
+        self._u2[:, idx] = d2 / length2
+        self.length2[idx] = length2
+
+    def _next_chords(self, idx: np.ndarray) -> None:
+        """_refresh_chords after k += 1 for idx: the old next chord (computed from the same
+        waypoints and lat) becomes the current one, so only the new next chord is computed."""
+        n_wp = self.track.n
+        self._a[:, idx] = self._a2[:, idx]
+        self._u[:, idx] = self._u2[:, idx]
+        self.length[idx] = self.length2[idx]
+        k = self.k[idx] % n_wp
+        next_k = (k + 1) % n_wp
+        lat = self.lat[idx]
+        txy, tnxy = self._track_xy, self._track_nxy
+        p1 = txy[:, k] + tnxy[:, k] * lat
+        d2 = txy[:, next_k] + tnxy[:, next_k] * lat - p1
+        length2 = np.hypot(d2[0], d2[1])
+        self._a2[:, idx] = p1
+        self._u2[:, idx] = d2 / length2
+        self.length2[idx] = length2
 
     def _place(self, i: int, waypoint: int, lat: float, vmax_mph: float) -> None:
         self._interrupt_plan()
@@ -241,20 +284,32 @@ class Traffic:
         others = self.active.copy()
         others[i] = False
         ox, oy = self.x[others], self.y[others]
+        behind, ahead = cfg.behind_offsets, cfg.ahead_offsets
+        n_behind, n_ahead = len(behind), len(ahead)
+        # Every spot a try can pick (offset x lane) is judged once, with the same arithmetic.
+        offsets = (*behind, *ahead)
+        wps = np.array([(ego_wp + o) % t.n for o in offsets])
+        lats = np.array([2.0, 6.0, 10.0])
+        sx = t.x[wps][:, None] + t.nx[wps][:, None] * lats[None, :]
+        sy = t.y[wps][:, None] + t.ny[wps][:, None] * lats[None, :]
+        if ox.size:
+            gap = np.hypot(ox[None, None, :] - sx[:, :, None], oy[None, None, :] - sy[:, :, None])
+            clear = (np.min(gap, axis=2) > cfg.spawn_clearance_m).tolist()
+        else:
+            clear = [[True] * 3 for _ in offsets]
+        integers, random = rng.integers, rng.random
+        # rng.choice(seq) draws exactly integers(0, len(seq)); the cheaper call keeps the stream.
         for _ in range(cfg.spawn_tries):
-            lane = int(rng.integers(3))
-            if rng.random() < 0.5:
-                offset = int(rng.choice(cfg.behind_offsets))
-                vmax_mph = 50.0 + 10.0 * float(rng.random())
+            lane = int(integers(3))
+            if random() < 0.5:
+                row = int(integers(0, n_behind))
+                vmax_mph = 50.0 + 10.0 * float(random())
             else:
-                offset = int(rng.choice(cfg.ahead_offsets))
-                vmax_mph = 50.0 - 10.0 * float(rng.random())
-            wp = (ego_wp + offset) % t.n
-            lat = 2.0 + 4.0 * lane
-            sx, sy = t.x[wp] + t.nx[wp] * lat, t.y[wp] + t.ny[wp] * lat
-            if ox.size and np.min(np.hypot(ox - sx, oy - sy)) <= cfg.spawn_clearance_m:
+                row = n_behind + int(integers(0, n_ahead))
+                vmax_mph = 50.0 - 10.0 * float(random())
+            if not clear[row][lane]:
                 continue
-            self._place(i, wp, lat, vmax_mph)
+            self._place(i, int(wps[row]), 2.0 + 4.0 * lane, vmax_mph)
             return True
         return False
 
@@ -267,8 +322,9 @@ class Traffic:
             self._plan(tick)
         j = self.plan_j + 1
         self.plan_j = j
-        self.x = self._px[:, j]
-        self.y = self._py[:, j]
+        xy = self._pxy[:, :, j]
+        self._xy = xy
+        self.x, self.y = xy
         self.v = self._pv[:, j]
         self.j_next = self._pnext[:, j]
         if j == self.plan_len - 1:
@@ -289,48 +345,51 @@ class Traffic:
         pv = v0[:, None] + accel[:, None] * cols[None, :]
         np.minimum(pv, self.vmax[:, None], out=pv)  # parked cars: vmax 0, so they stay
         np.maximum(pv, 0.0, out=pv)
-        pd = (self.f * np.where(np.isfinite(self.length), self.length, 0.0))[:, None] + np.cumsum(
-            pv, axis=1
-        ) * DT_S
+        pd = (self.f * self.length)[:, None] + np.cumsum(pv, axis=1) * DT_S
         over = pd - self.length[:, None]
         on_next = over >= 0.0
+        # Positions as (2, n, m): x and y in one pass.
+        pxy = self._a[:, :, None] + self._u[:, :, None] * pd
         if on_next.any():
-            px = np.where(
-                on_next,
-                self.ax2[:, None] + self.ux2[:, None] * over,
-                self.ax[:, None] + self.ux[:, None] * pd,
-            )
-            py = np.where(
-                on_next,
-                self.ay2[:, None] + self.uy2[:, None] * over,
-                self.ay[:, None] + self.uy[:, None] * pd,
-            )
-        else:
-            px = self.ax[:, None] + self.ux[:, None] * pd
-            py = self.ay[:, None] + self.uy[:, None] * pd
+            pxy = np.where(on_next, self._a2[:, :, None] + self._u2[:, :, None] * over, pxy)
         plat = np.zeros((1, 1))
         if self.changing:
             gap = self.lat_target - self.lat
             reach = LANE_CHANGE_RATE_MPS * cols
             plat = np.clip(gap[:, None], -reach[None, :], reach[None, :])
             # Shift right of the chord direction (ux, uy) -> (uy, -ux).
-            px = px + plat * self.uy[:, None]
-            py = py - plat * self.ux[:, None]
+            pxy[0] += plat * self.uy[:, None]
+            pxy[1] -= plat * self.ux[:, None]
         self.plan_start, self.plan_len, self.plan_j = tick, m, -1
-        self._pv, self._pd, self._px, self._py = pv, pd, px, py
+        self.candidates_ref = None
+        self._pv, self._pd, self._pxy = pv, pd, pxy
+        self._px, self._py = pxy
         self._pnext, self._plat = on_next, plat
+
+    def near_candidates(self, x: float, y: float, radius_m: float) -> np.ndarray:
+        """Cars that may come within radius_m of (x, y) during the rest of the current plan,
+        provided (x, y) stays within SLACK_M of where it was at the first call for this plan."""
+        ref = self.candidates_ref
+        if ref is None or (ref[0] - x) ** 2 + (ref[1] - y) ** 2 > SLACK_M * SLACK_M:
+            r = radius_m + SLACK_M
+            dx = self._px - x
+            dy = self._py - y
+            near = np.min(dx * dx + dy * dy, axis=1) <= r * r
+            self.candidates = np.flatnonzero(near & self.active)
+            self.candidate_list = self.candidates.tolist()
+            self.candidates_ref = (x, y)
+        return self.candidates
 
     def _commit(self, j: int) -> None:
         """Make the plan's column j the car state (f, k, lat, v) and drop the plan."""
         d = self._pd[:, j]
         self.v = self._pv[:, j].copy()
-        finite = np.isfinite(self.length)
-        self.f = np.where(finite, d / np.where(finite, self.length, 1.0), 0.0)
+        self.f = d / self.length
         crossed = np.flatnonzero(self._pnext[:, j])
         if crossed.size:
             over = d[crossed] - self.length[crossed]
             self.k[crossed] = (self.k[crossed] + 1) % self.track.n
-            self._refresh_chords(crossed)
+            self._next_chords(crossed)
             self.f[crossed] = over / self.length[crossed]
         if self.changing:
             shift = self._plat[:, j] if self._plat.shape[0] == self.n else np.zeros(self.n)
@@ -342,8 +401,8 @@ class Traffic:
                 self.f[moving] = np.minimum(dist / self.length[moving], 0.999999)
             if np.all(np.abs(self.lat_target - self.lat) < 1e-9):
                 self.changing = False
-        self.x = self._px[:, j].copy()
-        self.y = self._py[:, j].copy()
+        self._xy = self._pxy[:, :, j].copy()
+        self.x, self.y = self._xy
         self.j_next = np.zeros(self.n, dtype=bool)
         self.plan_len = 0
         self.plan_j = -1
@@ -361,36 +420,52 @@ class Traffic:
     ) -> None:
         """Forward raycast to the nearest body ahead, desired speeds and lane-change decisions."""
         act = np.flatnonzero(self.active)
-        if act.size == 0:
+        na = act.size
+        if na == 0:
             return
         cfg = self.config
-        # Bodies: active cars plus the ego (last column).
-        bx = np.append(self.x[act], ego_x)
-        by = np.append(self.y[act], ego_y)
-        bv = np.append(self.v[act], ego_v)
-        ux, uy = self.ux[act], self.uy[act]
-        sx = self.x[act] + ux * SENSOR_AHEAD_M
-        sy = self.y[act] + uy * SENSOR_AHEAD_M
-        rx = bx[None, :] - sx[:, None]
-        ry = by[None, :] - sy[:, None]
-        lon = rx * ux[:, None] + ry * uy[:, None]
-        side = np.abs(rx * uy[:, None] - ry * ux[:, None])
+        # With every car active (the usual case) plain rows replace the fancy-indexed copies.
+        every = na == self.n
+        xy = self._xy if every else self._xy[:, act]
+        u = self._u if every else self._u[:, act]
+        # Bodies: active cars plus the ego (last column), x and y stacked.
+        body = np.empty((2, na + 1))
+        body[:, :na] = xy
+        body[0, na] = ego_x
+        body[1, na] = ego_y
+        bv = np.empty(na + 1)
+        bv[:na] = self.v if every else self.v[act]
+        bv[na] = ego_v
+        sensor = xy + u * SENSOR_AHEAD_M
+        rel = body[:, None, :] - sensor[:, :, None]
+        rx, ry = rel
+        ux, uy = u[0][:, None], u[1][:, None]
+        lon = rx * ux + ry * uy
+        side = np.abs(rx * uy - ry * ux)
         hit = (side < HALF_WIDTH_M + 0.3) & (lon > -HALF_LENGTH_M) & (lon < RAY_LENGTH_M)
-        hit[np.arange(act.size), np.arange(act.size)] = False
+        rows = self._rows[:na]
+        hit[rows, rows] = False
         dist = np.where(hit, np.maximum(lon - HALF_LENGTH_M, 0.0), np.inf)
         j = np.argmin(dist, axis=1)
-        hit_dist = dist[np.arange(act.size), j]
-        has_hit = np.isfinite(hit_dist)
+        hit_dist = dist[rows, j]
+        has_hit = hit_dist < np.inf
         lead_v = bv[j]
-        avoid_range = np.where(has_hit, (self.vmax_mph[act] - lead_v) / 2.0, 10.0)
+        vmax_mph = self.vmax_mph if every else self.vmax_mph[act]
+        avoid_range = np.where(has_hit, (vmax_mph - lead_v) / 2.0, 10.0)
         follow = has_hit & (hit_dist < avoid_range)
         # The unit bug: the leader's m/s becomes the desired speed in MPH.
         lead_mph = lead_v if cfg.unit_bug else lead_v * MPS_TO_MPH
-        self.desired_mph[act] = np.where(follow, lead_mph, self.vmax_mph[act])
-        phase = self.noise_phase[act] + tick * DT_S * 0.7
-        self._accel_gain[act] = ACCEL_FULL_MPS2 * (0.9 + 0.1 * (0.5 + 0.5 * np.sin(phase)))
+        phase = (self.noise_phase if every else self.noise_phase[act]) + tick * DT_S * 0.7
+        gain = ACCEL_FULL_MPS2 * (0.9 + 0.1 * (0.5 + 0.5 * np.sin(phase)))
+        if every:
+            self.desired_mph = np.where(follow, lead_mph, vmax_mph)
+            self._accel_gain = gain
+        else:
+            self.desired_mph[act] = np.where(follow, lead_mph, vmax_mph)
+            self._accel_gain[act] = gain
         blocked = follow | (~has_hit if cfg.spontaneous_lane_changes else False)
-        self._lane_decisions(tick, act, blocked, ego_s, ego_d)
+        if blocked.any():
+            self._lane_decisions(tick, act, blocked, ego_s, ego_d)
 
     def _lane_decisions(
         self, tick: int, act: np.ndarray, blocked: np.ndarray, ego_s: float, ego_d: float

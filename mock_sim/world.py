@@ -19,8 +19,8 @@ from mock_sim.monitors import (
     CAR_LENGTH_M,
     INCIDENT_NAMES,
     EgoMonitor,
-    boxes_overlap,
-    car_box,
+    car_corners,
+    corners_overlap,
 )
 from mock_sim.track import Track
 from mock_sim.traffic import SENSE_TICKS, Traffic, TrafficConfig
@@ -77,17 +77,18 @@ class World:
             self.path_x, self.path_y, self.path_i = [], [], 0
             self.controls_applied += 1
             return
-        xs = wire.parse_control_floats(next_x)
-        ys = wire.parse_control_floats(next_y[:n])
-        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(ys))):
+        both = wire.parse_control_floats([*next_x, *next_y[:n]])
+        if not np.isfinite(both).all():
             raise ValueError("control values must be finite numbers")
-        dist = np.hypot(xs.astype(np.float64) - self.x, ys.astype(np.float64) - self.y)
-        best = int(np.argmin(dist))  # first index wins on ties
+        both64 = both.astype(np.float64)
+        dist = np.hypot(both64[:n] - self.x, both64[n:] - self.y)
+        best = int(dist.argmin())  # first index wins on ties
         # Drop 0..best-1 and the closest point itself; keep all when point 0 is ahead of the car
         # ("behind path": closest is point 0 at a distance > 0).
         start = best + 1 if best != 0 or dist[0] == 0.0 else 0
-        self.path_x = [float(v) for v in xs[start:]]
-        self.path_y = [float(v) for v in ys[start:]]
+        values = both64.tolist()
+        self.path_x = values[start:n]
+        self.path_y = values[n + start :]
         self.path_i = 0
         self.controls_applied += 1
 
@@ -100,76 +101,95 @@ class World:
                 on_tick(self)
 
     def tick(self) -> None:
+        # Hot path: attributes are read into locals once (plain floats and lists throughout).
         t = self.track
         traffic = self.traffic
-        if self.ticks >= traffic.next_check_tick:
-            traffic.spawn_check(self.ticks, self.x, self.y, self.wp)
+        ticks = self.ticks
+        x, y = self.x, self.y
+        if ticks >= traffic.next_check_tick:
+            traffic.spawn_check(ticks, x, y, self.wp)
         # Ego: perfect_controller.FixedUpdate.
-        remaining = len(self.path_x) - self.path_i
+        path_x = self.path_x
+        i = self.path_i
+        remaining = len(path_x) - i
         if remaining >= 2:
-            i = self.path_i
-            nx, ny = self.path_x[i], self.path_y[i]
-            self.yaw_rad = math.atan2(self.path_y[i + 1] - self.y, self.path_x[i + 1] - self.x)
-            step = math.hypot(nx - self.x, ny - self.y)
-            self.speed_mps = step / DT_S
+            path_y = self.path_y
+            nx, ny = path_x[i], path_y[i]
+            self.yaw_rad = math.atan2(path_y[i + 1] - y, path_x[i + 1] - x)
+            step = math.hypot(nx - x, ny - y)
+            speed = step / DT_S
             self.distance_m += step
-            self.x, self.y = nx, ny
+            self.x, self.y = x, y = nx, ny
             self.path_i = i + 1
         else:
             if remaining == 1:
-                self.path_i += 1  # the last point is dropped, never driven to
+                self.path_i = i + 1  # the last point is dropped, never driven to
             else:
                 self.path_exhausted_ticks += 1
-            self.speed_mps = 0.0
+            speed = 0.0
+        self.speed_mps = speed
         # Ego Frenet (CarAIControl on the ego), for the lane monitor and lap progress.
-        self.wp = frenet.closest_waypoint_near(t, self.x, self.y, self.wp)
-        s, d = frenet.frenet_from_waypoint(t, self.x, self.y, self.wp)
+        self.wp = wp = frenet.closest_waypoint_near(t, x, y, self.wp)
+        s, d = frenet.frenet_from_waypoint(t, x, y, wp)
         if math.isfinite(s):
             ds = s - self.s
-            if ds > t.max_s / 2.0:
+            half = t.max_s / 2.0
+            if ds > half:
                 ds -= t.max_s
-            elif ds < -t.max_s / 2.0:
+            elif ds < -half:
                 ds += t.max_s
             self.progress_s += ds
             self.s, self.d = s, d
-        self._track_lane(self.d)
+        else:
+            s, d = self.s, self.d
+        self._track_lane(d)
         # Traffic: CarAIControl.FixedUpdate of every car.
-        if self.ticks % SENSE_TICKS == 0:
-            traffic.sense(self.ticks, self.x, self.y, self.speed_mps, self.s, self.d)
-        traffic.step(self.ticks)
+        if ticks % SENSE_TICKS == 0:
+            traffic.sense(ticks, x, y, speed, s, d)
+        traffic.step(ticks)
         collided = self._ego_collides()
         if collided:
             self.collided_latch = True
-        self.monitor.update(self.x, self.y, self.speed_mps, self.d, collided)
-        self.ticks += 1
+        self.monitor.update(x, y, speed, d, collided)
+        self.ticks = ticks + 1
 
     def _ego_collides(self) -> bool:
         tr = self.traffic
-        dx = tr.x - self.x
-        dy = tr.y - self.y
-        d2 = dx * dx + dy * dy
-        if d2.min() > _BROAD_PHASE_M * _BROAD_PHASE_M:
+        x, y = self.x, self.y
+        tr.near_candidates(x, y, _BROAD_PHASE_M)
+        cands = tr.candidate_list
+        if not cands:
             return False
-        ego_box = car_box(self.x, self.y, self.yaw_rad)
-        headings = tr.headings()
-        for i in np.flatnonzero(d2 <= _BROAD_PHASE_M * _BROAD_PHASE_M):
-            if tr.active[i] and boxes_overlap(
-                ego_box, car_box(float(tr.x[i]), float(tr.y[i]), float(headings[i]))
-            ):
+        ego_box = None
+        txs, tys = tr.x, tr.y
+        for i in cands:
+            cx, cy = float(txs[i]), float(tys[i])
+            if (cx - x) ** 2 + (cy - y) ** 2 > _BROAD_PHASE_M * _BROAD_PHASE_M:
+                continue
+            if ego_box is None:
+                ego_box = car_corners(x, y, self.yaw_rad)
+            if tr.j_next[i]:
+                heading = math.atan2(float(tr.uy2[i]), float(tr.ux2[i]))
+            else:
+                heading = math.atan2(float(tr.uy[i]), float(tr.ux[i]))
+            if corners_overlap(ego_box, car_corners(cx, cy, heading)):
                 return True
         return False
 
     @staticmethod
     def _lane_of(d: float, default: int) -> int:
-        for lane in range(3):
-            if 4.0 * lane + 0.8 <= d <= 4.0 * lane + 3.2:
-                return lane
+        if 0.8 <= d <= 3.2:
+            return 0
+        if 4.8 <= d <= 7.2:
+            return 1
+        if 8.8 <= d <= 11.2:
+            return 2
         return default
 
     def _track_lane(self, d: float) -> None:
         # A lane change counts when the ego settles inside another lane (outside the straddle
         # bands), so weaving on a lane line is not counted twice.
-        lane = self._lane_of(d, default=self.lane)
+        lane = self._lane_of(d, self.lane)
         if lane != self.lane:
             self.lane_changes += 1
             self.lane = lane

@@ -20,13 +20,17 @@ class PlannerConfig:
     settle_tolerance_m: float = 0.3  # |d - lane centre| that counts as settled in a lane
 
     # Speed control (rule-based, an IDM-style follower)
-    cruise_speed_mps: float = 49.5 * MPH_TO_MPS  # just under 50 MPH: 0.4426 m per 0.02 s
+    cruise_speed_mps: float = 49.6 * MPH_TO_MPS  # just under 50 MPH: 0.4435 m per 0.02 s
     speed_gain_per_s: float = 0.8  # free-road acceleration per m/s of speed error
-    max_accel_mps2: float = 2.5
+    max_accel_mps2: float = 3.0
     comfort_decel_mps2: float = 3.0  # IDM's b
-    max_decel_mps2: float = 6.0  # firm braking for cut-ins
+    max_decel_mps2: float = 8.0  # firm braking for cut-ins (lowered where the road curves)
     max_jerk_mps3: float = 3.0  # rate limit on the commanded acceleration
-    emergency_jerk_mps3: float = 7.0  # rate limit when braking harder than comfort
+    # Rate limit when braking harder than comfort. The simulator's jerk is the change of
+    # 1 s mean |a|, so a fast ramp to a bounded deceleration stays under its 10 m/s³.
+    emergency_jerk_mps3: float = 25.0
+    accel_budget_mps2: float = 9.0  # |a_T, a_N| the planner allows itself (monitor limit 10)
+    accel_noise_mps2: float = 3.0  # a_N the 7-digit rounding of our points adds (PROTOCOL §10)
     time_gap_s: float = 0.6  # desired time headway to a leader
     min_gap_m: float = 3.0  # bumper-to-bumper standstill gap
     car_length_m: float = 5.0  # centre-to-centre distance that means touching (4.47 m + margin)
@@ -35,7 +39,7 @@ class PlannerConfig:
 
     # Trajectory
     horizon_points: int = 50  # points sent per control (1 s)
-    keep_points: int = 10  # unconsumed points re-sent unchanged (0.2 s of latency cover)
+    keep_points: int = 6  # unconsumed points re-sent unchanged (0.12 s of latency cover)
     lane_change_min_s: float = 2.4  # duration of a lane change on a straight
     lane_change_max_s: float = 5.0
     lane_change_lateral_budget_mps2: float = 5.0  # road + lane-change lateral acceleration
@@ -45,7 +49,6 @@ class PlannerConfig:
     # Safety check (the paper's rule-based constraint)
     safety_distance_m: float = 10.0  # predicted ego-car distance below this vetoes a change
     safety_horizon_s: float = 5.0  # how far ahead the check predicts
-    safety_step_s: float = 0.05
 
     # Scene
     scene_range_m: float = 200.0  # cars farther along the road than this are dropped

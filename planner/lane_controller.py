@@ -27,10 +27,9 @@ from numpy.typing import NDArray
 
 from planner.actions import Action, Policy
 from planner.config import PlannerConfig
-from planner.errors import MapMismatchError
 from planner.lateral import LateralPlan
 from planner.messages import Control, Telemetry
-from planner.safety import check_lane_change, cars_to_check, predict_ego
+from planner.safety import EgoPrediction, cars_to_check, check_lane_change, predict_ego
 from planner.scene import LANE_COUNT, Scene, build_scene, lane_centre_m, lane_of
 from planner.speed import curve_speed_envelope, speed_profile
 from planner.track import MAP_MISMATCH_M, Track
@@ -41,7 +40,8 @@ DT_S = 0.02
 MPH_TO_MPS = 0.44704
 LANE_CHANGE_PEAK_FACTOR = 10.0 / math.sqrt(3.0)  # quintic: peak d'' = 5.77 * width / T^2
 MATCH_TOLERANCE_M = 0.05  # previous_path[0] vs our copy (float32 + 7 digits is ~1 mm)
-MISMATCH_FRAMES = 3  # consecutive frames off the map before MapMismatchError (glitch proof)
+MAP_CHECK_EVERY = 10
+MISMATCH_FRAMES = 3  # consecutive checks off the map before MapMismatchError (glitch proof)
 FloatArray = NDArray[np.float64]
 
 _ENVELOPES: weakref.WeakKeyDictionary[Track, dict[PlannerConfig, FloatArray]] = (
@@ -133,6 +133,8 @@ class LaneChangeController:
 
     def __post_init__(self) -> None:
         self._env = _envelope(self.track, self.config)
+        self._kappa = np.abs(self.track.curvature(np.arange(len(self._env), dtype=np.float64)))
+        self._plan_peak_curvature = 0.0
         self._sent: _Path | None = None
         self._remaining = _empty_path()
         self._car = _PointState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -210,6 +212,9 @@ class LaneChangeController:
 
     # ---- observing ----------------------------------------------------------------------
     def _check_map(self, t: Telemetry) -> None:
+        # Checked on the first frame and every MAP_CHECK_EVERY frames after (it is not free).
+        if self.stats.frames % MAP_CHECK_EVERY:
+            return
         if self.track.mismatch_m(t.x_m, t.y_m, t.s_m, t.d_m) <= MAP_MISMATCH_M:
             self._mismatch_frames = 0
             return
@@ -291,6 +296,7 @@ class LaneChangeController:
             self._plan = LateralPlan.between(
                 s, d, 0.0, 0.0, s + self.config.recentre_distance_m, centre
             )
+        self._plan_peak_curvature = self._plan.peak_curvature_per_m
         self.stats.resets += 1
 
     # ---- deciding -----------------------------------------------------------------------
@@ -303,7 +309,12 @@ class LaneChangeController:
         i = keep - 1
         return (
             _PointState(
-                float(r.x[i]), float(r.y[i]), float(r.s[i]), float(r.d[i]), float(r.v[i]), float(r.a[i])
+                float(r.x[i]),
+                float(r.y[i]),
+                float(r.s[i]),
+                float(r.d[i]),
+                float(r.v[i]),
+                float(r.a[i]),
             ),
             keep,
         )
@@ -330,9 +341,7 @@ class LaneChangeController:
                 vetoed = True
                 reason = f"speed {self._car.v:.1f} m/s below {cfg.lane_change_min_speed_mps} m/s"
             elif self.safety_check and self.scene is not None:
-                ego = predict_ego(
-                    candidate, self._car.s, self._car.v, cfg.safety_horizon_s, cfg.safety_step_s
-                )
+                ego = self._predict_ego(candidate, target)
                 cars = cars_to_check(self.scene, target, cfg.follow_corridor_m)
                 verdict = check_lane_change(ego, cars, cfg.safety_distance_m)
                 if not verdict.safe:
@@ -340,10 +349,13 @@ class LaneChangeController:
                     reason = verdict.reason
             if vetoed:
                 self.stats.vetoes += 1
-                log.info("lane change %s vetoed at t=%.2f s: %s", asked.name, self.sim_time_s, reason)
+                log.info(
+                    "lane change %s vetoed at t=%.2f s: %s", asked.name, self.sim_time_s, reason
+                )
             else:
                 taken = asked
                 self._plan = candidate
+                self._plan_peak_curvature = candidate.peak_curvature_per_m
                 self._target_lane = target
                 self._lane_change_active = True
                 self.stats.lane_changes += 1
@@ -357,6 +369,22 @@ class LaneChangeController:
             veto_reason=reason,
             target_lane=target if taken != Action.KEEP else lane,
         )
+
+    def _predict_ego(self, candidate: LateralPlan, target: int) -> EgoPrediction:
+        """The ego's planned trajectory for a change: lateral plan + planned speed profile."""
+        cfg = self.config
+        n = max(1, round(cfg.safety_horizon_s / DT_S))
+        car = self._car
+        saved = self._target_lane
+        self._target_lane = target  # leaders in both lanes, as during the change
+        leaders = self._leaders(car.s, 0.0)
+        self._target_lane = saved
+        env_idx = int(math.fmod(car.s, self.track.max_s)) % len(self._env)
+        v_cap = min(cfg.cruise_speed_mps, float(self._env[env_idx]))
+        _, _, dist = speed_profile(car.v, car.a, n, leaders, v_cap, cfg)
+        times = np.arange(n + 1, dtype=np.float64) * DT_S
+        ds = np.concatenate([[0.0], dist])
+        return predict_ego(candidate, car.s, times, ds)
 
     def _lane_change_plan(self, target: int) -> LateralPlan:
         """Quintic from the anchor to the target centre, long enough for the lateral budget."""
@@ -376,6 +404,15 @@ class LaneChangeController:
         )
 
     # ---- planning -----------------------------------------------------------------------
+    def _road_curvature_ahead(self, s: float, v: float) -> float:
+        """Worst |curvature| of the road over the next second (from a 1 m table)."""
+        n = len(self._kappa)
+        i = int(math.fmod(s, self.track.max_s)) % n
+        span = int(v) + 2
+        if i + span <= n:
+            return float(self._kappa[i : i + span].max())
+        return float(max(self._kappa[i:].max(), self._kappa[: i + span - n].max()))
+
     def _leaders(self, anchor_s: float, t_anchor_s: float) -> list[tuple[float, float]]:
         """(gap from the anchor, speed) of the cars in our corridor ahead, nearest first."""
         scene = self.scene
@@ -403,7 +440,10 @@ class LaneChangeController:
         env_idx = int(math.fmod(anchor.s, self.track.max_s)) % len(self._env)
         v_cap = min(cfg.cruise_speed_mps, float(self._env[env_idx]))
         leaders = self._leaders(anchor.s, keep * DT_S)
-        v, a, dist = speed_profile(anchor.v, anchor.a, n_new, leaders, v_cap, cfg)
+        kappa = self._road_curvature_ahead(anchor.s, anchor.v)
+        if not self._plan.done_at(anchor.s):
+            kappa += self._plan_peak_curvature
+        v, a, dist = speed_profile(anchor.v, anchor.a, n_new, leaders, v_cap, cfg, kappa)
         # Geometry: a fine grid along the lateral plan, then points at the planned distances.
         span = float(dist[-1]) * 1.15 + 1.0
         s_grid = anchor.s + np.linspace(0.0, span, max(8, int(span / 0.5) + 2))

@@ -72,5 +72,15 @@ class LateralPlan:
         duu = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))
         return d, du / length, duu / (length * length)
 
+    @property
+    def peak_curvature_per_m(self) -> float:
+        """max |d''(s)| over the plan (sampled), the lane change's own path curvature."""
+        if self.s1_m <= self.s0_m:
+            return 0.0
+        u = np.linspace(0.0, 1.0, 21)
+        _, _, c2, c3, c4, c5 = self.coef
+        duu = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))
+        return float(np.abs(duu).max()) / (self.length_m * self.length_m)
+
     def done_at(self, s_m: float) -> bool:
         return s_m >= self.s1_m

@@ -92,9 +92,7 @@ class MonitorReport:
         return self.speed_ok and self.accel_ok and self.jerk_ok
 
 
-def monitor(
-    x: ArrayLike, y: ArrayLike, *, phase: int = 0, from_rest: bool = True
-) -> MonitorReport:
+def monitor(x: ArrayLike, y: ArrayLike, *, phase: int = 0, from_rest: bool = True) -> MonitorReport:
     """Run the acceleration, jerk and speed monitors over visited positions x[0..n].
 
     x[0] is the position before the first step. `phase` shifts where the 10-sample windows

@@ -1,7 +1,8 @@
 """The paper's rule-based constraint: veto a lane change whose predicted trajectory comes too close.
 
-The ego's predicted trajectory is the lateral plan the change would follow, driven at the
-current speed; every car near the target lane is predicted at constant speed, keeping its d.
+The ego's predicted trajectory is the planned one: the lateral plan the change would follow,
+driven with the speed the longitudinal controller would plan (following the cars ahead in both
+lanes); every car near the target lane is predicted at constant speed, keeping its d.
 If at any sampled moment over the horizon the distance between the two (in the road frame:
 along-track and lateral) is below the threshold, the change is unsafe. Pure functions: the
 controller decides what to do with the verdict (cancel and keep the lane, count, log).
@@ -39,14 +40,14 @@ class SafetyVerdict:
 
 
 def predict_ego(
-    plan: LateralPlan, s_now_m: float, speed_mps: float, horizon_s: float, step_s: float
+    plan: LateralPlan, s_now_m: float, times_s: FloatArray, ds_m: FloatArray
 ) -> EgoPrediction:
-    """Constant-speed drive along `plan` from unwrapped s_now (the plan's own coordinate)."""
-    times = np.arange(0.0, horizon_s + 1e-9, step_s)
-    ds = speed_mps * times
-    s = s_now_m + ds
-    d = np.where(s < plan.s0_m, plan.d(np.full_like(s, plan.s0_m)), plan.d(s))
-    return EgoPrediction(times, ds, d)
+    """The ego along `plan` from unwrapped s_now, having driven ds_m[k] by times_s[k]."""
+    s = s_now_m + ds_m
+    d = plan.d(np.maximum(s, plan.s0_m))
+    return EgoPrediction(
+        np.asarray(times_s, dtype=np.float64), np.asarray(ds_m, dtype=np.float64), d
+    )
 
 
 def cars_to_check(scene: Scene, target_lane: int, corridor_m: float) -> list[SceneCar]:

@@ -95,7 +95,9 @@ def build_scene(
     rows = [r for r in telemetry.sensor_fusion if 0.0 <= r[6] <= 16.0]
     xs = np.array([telemetry.x_m] + [r[1] for r in rows])
     ys = np.array([telemetry.y_m] + [r[2] for r in rows])
-    s_all, d_all = track.to_frenet(xs, ys)
+    # The simulator's s is within a few metres of ours: a good Newton start (glitches fall back).
+    guess = np.array([telemetry.s_m] + [r[5] for r in rows])
+    s_all, d_all = track.to_frenet(xs, ys, guess)
     ego_s = float(s_all[0])
     ego_d = float(d_all[0])
     ego_speed = telemetry.speed_mph * MPH_TO_MPS

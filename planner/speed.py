@@ -35,7 +35,9 @@ def curve_speed_envelope(track: Track, config: PlannerConfig, step_m: float = 1.
     worst = np.zeros_like(kappa)
     for d in (0.0, 6.0, 12.0):
         worst = np.maximum(worst, np.abs(kappa / np.maximum(1.0 + kappa * d, 0.1)))
-    cap = np.minimum(config.cruise_speed_mps, np.sqrt(config.lateral_accel_max_mps2 / np.maximum(worst, 1e-9)))
+    cap = np.minimum(
+        config.cruise_speed_mps, np.sqrt(config.lateral_accel_max_mps2 / np.maximum(worst, 1e-9))
+    )
     env = cap.copy()
     two_b_ds = 2.0 * 0.5 * config.comfort_decel_mps2 * step_m
     n = len(env)
@@ -67,10 +69,13 @@ def speed_profile(
     leaders: Sequence[tuple[float, float]],
     v_cap: float,
     config: PlannerConfig,
+    path_curvature_per_m: float = 0.0,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Speeds, accelerations and cumulative distances for n steps of 0.02 s from (v0, a0).
 
     `leaders` are (centre-to-centre gap at the start in m, speed in m/s) of cars in our way.
+    `path_curvature_per_m` (road plus lane change, the worst ahead) lowers the deceleration
+    allowed, so that sqrt(a_T^2 + a_N^2) stays within the budget.
     """
     vs = np.empty(n)
     accs = np.empty(n)
@@ -80,17 +85,32 @@ def speed_profile(
     travelled = 0.0
     k = config.speed_gain_per_s
     a_max = config.max_accel_mps2
-    a_min = -config.max_decel_mps2
+    a_n = v0 * v0 * path_curvature_per_m + config.accel_noise_mps2
+    a_t_room = math.sqrt(max(config.accel_budget_mps2**2 - a_n * a_n, 0.0))
+    a_min = -max(config.comfort_decel_mps2, min(config.max_decel_mps2, a_t_room))
     comfort = config.comfort_decel_mps2
+    s0 = config.min_gap_m
+    t_gap = config.time_gap_s
+    inv_2sqrt_ab = 1.0 / (2.0 * math.sqrt(a_max * config.comfort_decel_mps2))
+    length = config.car_length_m
+    jerk_normal = config.max_jerk_mps3 * DT_S
+    jerk_emergency = config.emergency_jerk_mps3 * DT_S
     for i in range(n):
         t = i * DT_S
         a_cmd = min(a_max, max(-comfort, k * (v_cap - v)))
         for gap0, v_l in leaders:
-            gap_net = gap0 + v_l * t - travelled - config.car_length_m
-            a_cmd = min(a_cmd, follow_accel(v, gap_net, v_l, v_cap, config))
-        a_cmd = max(a_min, a_cmd)
-        jerk = config.emergency_jerk_mps3 if min(a_cmd, a) < -comfort else config.max_jerk_mps3
-        a += max(-jerk * DT_S, min(jerk * DT_S, a_cmd - a))
+            # IDM interaction term (see follow_accel), inlined: this loop is the hot path.
+            gap_net = gap0 + v_l * t - travelled - length
+            s_star = s0 + max(0.0, v * t_gap + v * (v - v_l) * inv_2sqrt_ab)
+            ratio = s_star / (gap_net if gap_net > 0.1 else 0.1)
+            a_follow = a_max * (1.0 - ratio * ratio)
+            if a_follow < a_cmd:
+                a_cmd = a_follow
+        if a_cmd < a_min:
+            a_cmd = a_min
+        jerk = jerk_emergency if (a_cmd < -comfort or a < -comfort) else jerk_normal
+        da = a_cmd - a
+        a += jerk if da > jerk else (-jerk if da < -jerk else da)
         v_next = v + a * DT_S
         if v_next > v_cap and a > 0.0:
             # Reach the cap exactly, never pass it; ease the acceleration off.

@@ -71,7 +71,9 @@ def load_waypoints(path: Path) -> FloatArray:
     if data.ndim != 2 or data.shape[1] != 5:
         raise MapError(f"map file {path}: every line must have 5 numbers 'x y s dx dy'")
     if len(data) < MIN_WAYPOINTS:
-        raise MapError(f"map file {path}: needs at least {MIN_WAYPOINTS} waypoints, got {len(data)}")
+        raise MapError(
+            f"map file {path}: needs at least {MIN_WAYPOINTS} waypoints, got {len(data)}"
+        )
     if not np.isfinite(data).all():
         raise MapError(f"map file {path}: contains NaN or infinite values")
     return data
@@ -81,7 +83,7 @@ def load_waypoints(path: Path) -> FloatArray:
 class Track:
     """Smooth closed centre line with vectorised Frenet conversions. Build with `from_csv`."""
 
-    waypoints_xy: FloatArray  # (N, 2) map waypoints, as read
+    waypoints_xy: FloatArray = field(repr=False)  # (N, 2) map waypoints, as read
     max_s: float  # closed polyline length: s wraps here
     knot_spacing_m: float
     _poly: FloatArray = field(repr=False)  # (nk, 4, 2): per knot interval, coefficients of t^j
@@ -175,28 +177,59 @@ class Track:
         y = p[:, 1] - d_arr * tan[:, 0] / norm
         return x, y
 
-    def to_frenet(self, x: ArrayLike, y: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """Map (x, y) to Frenet (s in [0, max_s), d), by nearest sample then Newton steps."""
+    def to_frenet(
+        self, x: ArrayLike, y: ArrayLike, s_guess: ArrayLike | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """Map (x, y) to Frenet (s in [0, max_s), d): Newton steps on the projection condition.
+
+        `s_guess` (e.g. the simulator's own s, within a few metres of ours) skips the
+        nearest-sample search; points where it does not converge are redone from that search.
+        """
         px = np.atleast_1d(np.asarray(x, dtype=np.float64)).ravel()
         py = np.atleast_1d(np.asarray(y, dtype=np.float64)).ravel()
         p = np.stack([px, py], axis=1)
+        if s_guess is None:
+            return self._project(p, self._nearest_sample_s(p))
+        s, d, ok = self._project_checked(
+            p, np.asarray(s_guess, dtype=np.float64).ravel(), iterations=2
+        )
+        if not ok.all():
+            bad = ~ok
+            s[bad], d[bad] = self._project(p[bad], self._nearest_sample_s(p[bad]))
+        return s, d
+
+    def _nearest_sample_s(self, p: FloatArray) -> FloatArray:
         _, idx = self._tree.query(p)
-        s = self._table_s[idx]
+        result: FloatArray = self._table_s[idx]
+        return result
+
+    def _project(self, p: FloatArray, s: FloatArray) -> tuple[FloatArray, FloatArray]:
+        s, d, _ = self._project_checked(p, s)
+        return s, d
+
+    def _project_checked(
+        self, p: FloatArray, s: FloatArray, iterations: int = 3
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """Newton on (c(s) - p) . c'(s) = 0; ok where the along-track residual is < 1e-5 m."""
         h = self.knot_spacing_m
-        for _ in range(3):
+        for _ in range(iterations):
             q, t = self._local(s)
             r = ((q[:, 3] * t + q[:, 2]) * t + q[:, 1]) * t + q[:, 0] - p
             c1 = ((3.0 * q[:, 3] * t + 2.0 * q[:, 2]) * t + q[:, 1]) / h
             c2 = (6.0 * q[:, 3] * t + 2.0 * q[:, 2]) / (h * h)
             f = (r * c1).sum(axis=1)
             fp = (c1 * c1).sum(axis=1) + (r * c2).sum(axis=1)
-            s = s - f / fp
+            step = f / np.where(fp > 0.1, fp, 0.1)
+            s = s - np.clip(step, -h, h)
         q, t = self._local(s)
         c = ((q[:, 3] * t + q[:, 2]) * t + q[:, 1]) * t + q[:, 0]
         tan = (3.0 * q[:, 3] * t + 2.0 * q[:, 2]) * t + q[:, 1]
         norm = np.hypot(tan[:, 0], tan[:, 1])
-        d = ((p[:, 0] - c[:, 0]) * tan[:, 1] - (p[:, 1] - c[:, 1]) * tan[:, 0]) / norm
-        return np.mod(s, self.max_s), d
+        r = p - c
+        d = (r[:, 0] * tan[:, 1] - r[:, 1] * tan[:, 0]) / norm
+        along = np.abs(r[:, 0] * tan[:, 0] + r[:, 1] * tan[:, 1]) / norm
+        ok = (along < 1e-5) & (np.abs(d) < 60.0)
+        return np.mod(s, self.max_s), d, ok
 
     # ---- helpers ------------------------------------------------------------------------
     def wrap_gap(self, ds: ArrayLike) -> FloatArray:

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from lanechange.errors import CliError
+
+if TYPE_CHECKING:
+    from agent.online import OnlineLearner
 
 HELP = "run the server the Udacity Term 3 simulator connects to (ws://127.0.0.1:4567)"
 DESCRIPTION = """\
@@ -26,10 +30,25 @@ Simulator on Windows, this server in WSL or Docker: forward port 4567 to the hos
 Numbers with decimal commas (a non-English locale) break the simulator's JSON: start it with
 LC_ALL=C or LANG=en_US.UTF-8, or set Windows' regional format to English (United States).
 
-Health and counters: GET http://127.0.0.1:4567/healthz (JSON).
+Health and counters: GET http://127.0.0.1:4567/healthz (JSON): connections, frames, decisions,
+vetoes, the last frame's latency (and, with --train, where learning stands). Every decision is
+logged at info level (time, lane, action asked and taken, veto reason, speed), with a summary
+line every 30 s (decisions, lane changes, vetoes, frame latency p50/p99).
+
+Online learning (--train --out DIR): the rule-based DQN learns from the connected simulator:
+epsilon-greedy decisions through the safety check, the paper's reward computed from telemetry,
+the same DQN and split replay as `lanechange train`, one gradient step per decision. One episode
+is one lap (from the telemetry's s); after each lap DIR gets an atomic checkpoint
+(checkpoints/), a metrics.csv row and model.safetensors (+ .json), which `serve --policy
+rule-based-dqn --model DIR/model.safetensors` drives with. The simulator may disconnect and
+reconnect at any time: the next connection continues the same learner. Examples:
+  lanechange serve --train --out runs/online --map PATH/TO/highway_map.csv
+  lanechange serve --train --out runs/online --model runs/train/model.safetensors
+  lanechange serve --train --out runs/online --resume     # continue after a restart
 """
 
 DEFAULT_POLICY = "rule-based"
+TRAIN_POLICY = "rule-based-dqn"
 
 
 def _port(text: str) -> int:
@@ -69,12 +88,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--policy",
-        default=DEFAULT_POLICY,
+        default=None,
         metavar="NAME",
         help=f"decision policy, e.g. keep-lane, rule-based, random (default {DEFAULT_POLICY})",
     )
     parser.add_argument(
-        "--model", type=Path, metavar="PATH", help="trained model file, for the DQN policies"
+        "--model",
+        type=Path,
+        metavar="PATH",
+        help="trained model file, for the DQN policies (with --train: the weights to start from)",
     )
     parser.add_argument(
         "--max-connections",
@@ -91,27 +113,85 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "so web pages cannot drive the car (the simulator sends none)",
     )
 
+    learn = parser.add_argument_group("online learning (--train)")
+    learn.add_argument(
+        "--train", action="store_true", help="learn online from the connected simulator"
+    )
+    learn.add_argument(
+        "--out", type=Path, metavar="DIR", help="run folder: checkpoints, metrics.csv, model"
+    )
+    learn.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
+    learn.add_argument(
+        "--resume", action="store_true", help="continue the run in --out (fresh when empty)"
+    )
+    learn.add_argument(
+        "--max-steps",
+        type=_positive,
+        default=None,
+        metavar="N",
+        help="end an episode after N decisions (smoke runs; default: a whole lap)",
+    )
+    learn.add_argument(
+        "--epsilon-start",
+        type=float,
+        default=None,
+        metavar="E",
+        help="exploration at the first decision (default 1.0; 0.1 with --model)",
+    )
+
+
+def _online_learner(args: argparse.Namespace) -> OnlineLearner:
+    from agent.checkpoint import CheckpointError
+    from agent.online import OnlineConfig, OnlineError, OnlineLearner
+
+    if args.out is None:
+        raise CliError("--train needs --out DIR for its checkpoints, metrics and model")
+    if args.policy not in (None, TRAIN_POLICY):
+        raise CliError(f"--train learns the {TRAIN_POLICY} policy; drop --policy {args.policy}")
+    config = OnlineConfig(
+        out=args.out,
+        seed=args.seed,
+        map_path=args.map,
+        init_model=args.model,
+        resume=args.resume,
+        max_steps=args.max_steps,
+        epsilon_start=args.epsilon_start,
+        torch_threads=1,
+    )
+    try:
+        return OnlineLearner(config)
+    except (OnlineError, CheckpointError) as error:
+        raise CliError(str(error).splitlines()[0]) from None
+    except (ValueError, OSError) as error:
+        raise CliError(str(error).splitlines()[0] if str(error) else repr(error)) from None
+
 
 def run(args: argparse.Namespace) -> int:
     # Heavy imports here, so `lanechange --help` stays fast.
+    from bridge.ops import OpsMonitor
     from bridge.server import BridgeStartError, run_server
     from bridge.settings import BridgeSettings
 
-    try:
-        from lanechange import policies  # the composition of planner (and agent) policies
-    except ModuleNotFoundError as error:
-        if error.name != "lanechange.policies":
-            raise
-        raise CliError("no policies are installed (lanechange/policies.py is missing)") from None
-
-    try:
-        factory = policies.make_controller_factory(
-            policy=args.policy, map_path=args.map, model_path=args.model
+    learning_only = [
+        flag
+        for flag, value in (
+            ("--out", args.out),
+            ("--resume", args.resume),
+            ("--max-steps", args.max_steps),
+            ("--epsilon-start", args.epsilon_start),
         )
-    except CliError:
-        raise
-    except (ValueError, OSError) as error:
-        raise CliError(str(error).splitlines()[0] if str(error) else repr(error)) from None
+        if value
+    ]
+    if learning_only and not args.train:
+        raise CliError(f"{learning_only[0]} is an option of online learning: add --train")
+    extras: list[Any] = []
+    if args.train:
+        learner = _online_learner(args)
+        factory: Any = learner.controller_factory
+        extras.append(learner.health)
+    else:
+        factory = _policy_factory(args)
+    ops = OpsMonitor()
     settings = BridgeSettings(
         host=args.host,
         port=args.port,
@@ -120,7 +200,28 @@ def run(args: argparse.Namespace) -> int:
         uvicorn_log_level="info" if getattr(args, "verbose", False) else "warning",
     )
     try:
-        run_server(settings, factory)
+        run_server(settings, ops.wrap(factory), health_extras=[ops.health, *extras])
     except BridgeStartError as error:
         raise CliError(str(error)) from None
+    finally:
+        if ops.frames:
+            ops.summary()
     return 0
+
+
+def _policy_factory(args: argparse.Namespace) -> Any:
+    try:
+        from lanechange import policies  # the composition of planner (and agent) policies
+    except ModuleNotFoundError as error:
+        if error.name != "lanechange.policies":
+            raise
+        raise CliError("no policies are installed (lanechange/policies.py is missing)") from None
+
+    try:
+        return policies.make_controller_factory(
+            policy=args.policy or DEFAULT_POLICY, map_path=args.map, model_path=args.model
+        )
+    except CliError:
+        raise
+    except (ValueError, OSError) as error:
+        raise CliError(str(error).splitlines()[0] if str(error) else repr(error)) from None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 HELP = "train the rule-based DQN on the mock simulator (checkpoints, metrics CSV, Fig. 5 PNG)"
@@ -55,17 +56,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
     from agent.checkpoint import CheckpointError
-    from agent.dqn import TrainingDiverged
+    from agent.dqn import TrainingDiverged, configure_threads
     from agent.env import EnvConfig
     from agent.train import TrainArgs, TrainError, train
     from lanechange.errors import CliError
 
     if args.map is not None and not args.map.is_file():
         raise CliError(f"map file {args.map} not found; pass a highway_map.csv or omit --map")
-    torch.set_num_threads(1)  # the network is tiny: one thread is fastest and deterministic
+    configure_threads(1)  # the network is tiny: one thread is fastest and deterministic
+    if not getattr(args, "verbose", False):
+        # One info line per veto is right for serving, noise under a progress bar.
+        logging.getLogger("planner").setLevel(logging.WARNING)
     env = EnvConfig(
         map_path=args.map,
         traffic=args.traffic,

@@ -1,0 +1,99 @@
+"""Incident monitors (PROTOCOL.md §7) on hand-computed paths."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mock_sim import monitors
+from mock_sim.monitors import cars_collide, monitor_path, triplet_curvature
+
+DT = 0.02
+
+
+def accelerating(a_mps2: float, ticks: int = 300) -> list[tuple[float, float]]:
+    return [(0.5 * a_mps2 * (i * DT) ** 2, 0.0) for i in range(ticks)]
+
+
+def test_straight_acceleration_at_12_flags() -> None:
+    mon = monitor_path(accelerating(12.0))
+    assert mon.counts["max_accel"] == 1  # one event, held while it lasts
+    assert mon.max_accel_seen == pytest.approx(12.0, rel=1e-6)
+
+
+def test_straight_acceleration_at_8_does_not_flag() -> None:
+    mon = monitor_path(accelerating(8.0))
+    assert mon.counts["max_accel"] == 0
+    assert mon.max_accel_seen == pytest.approx(8.0, rel=1e-6)
+
+
+def test_jerk_of_the_one_second_means() -> None:
+    # From rest at 12 m/s^2: acceleration samples 6.6, 12, 12, 12, 12 -> mean 10.92 after 1 s.
+    assert monitor_path(accelerating(12.0)).counts["max_jerk"] == 1
+    assert monitor_path(accelerating(8.0)).counts["max_jerk"] == 0
+
+
+def test_circle_normal_acceleration() -> None:
+    # 20 m/s on a 30 m radius: v^2/r = 13.3 m/s^2 (flag); on 50 m: 8 m/s^2 (no flag).
+    for radius, flagged in ((30.0, 1), (50.0, 0)):
+        w = 20.0 / radius
+        pts = [
+            (radius * math.sin(w * i * DT), radius * (1 - math.cos(w * i * DT))) for i in range(200)
+        ]
+        mon = monitors.EgoMonitor()
+        for i, p in enumerate(pts):
+            mon.update(p[0], p[1], 0.0 if i == 0 else 20.0, 6.0, False)
+        # The first window also sees the 0 -> 20 m/s step; count flags after it.
+        assert mon.counts["max_accel"] >= flagged
+        assert (mon.last_accel >= 10.0) == bool(flagged)
+
+
+def test_degenerate_triplets() -> None:
+    assert triplet_curvature((0, 0), (0, 0), (1, 0)) == 0.0  # zero-length step adds 0
+    assert triplet_curvature((0, 0), (1, 0), (0, 0)) == monitors.DEGENERATE_CURVATURE
+
+
+def test_speed_over_50_mph_for_one_step_flags() -> None:
+    limit_step = 50.0 / monitors.MPS_TO_MPH * DT  # 0.44704 m
+    slow = [(i * 0.44, 0.0) for i in range(20)]
+    assert monitor_path(slow).counts["speed_limit"] == 0
+    one_fast = [*slow, (slow[-1][0] + limit_step + 0.001, 0.0)]
+    assert monitor_path(one_fast).counts["speed_limit"] == 1
+
+
+def _lane_run(straddle_ticks: int) -> monitors.EgoMonitor:
+    ds = [6.0] * 10 + [4.0] * straddle_ticks + [6.0] * 10
+    pts = [(i * 0.4, 0.0) for i in range(len(ds))]
+    return monitor_path(pts, d_values=ds)
+
+
+def test_150_step_straddle_does_not_flag_151_does() -> None:
+    assert _lane_run(150).counts["out_of_lane"] == 0
+    assert _lane_run(151).counts["out_of_lane"] == 1
+
+
+def test_outside_the_road_flags_at_once() -> None:
+    for d in (0.79, 11.21, -3.0):
+        assert monitors.lane_violation(d, 0)[0]
+    for d in (0.8, 11.2, 6.0):
+        assert not monitors.lane_violation(d, 0)[0]
+
+
+def test_collision_boxes() -> None:
+    ego = (100.0, 50.0, 0.0)
+    assert cars_collide(ego, (104.4, 50.0, 0.0))  # 4.4 m apart, 4.47 m long: touching
+    assert not cars_collide(ego, (104.5, 50.0, 0.0))
+    assert cars_collide(ego, (100.0, 52.4, 0.0))  # 2.4 m apart, 2.43 m wide
+    assert not cars_collide(ego, (100.0, 52.5, 0.0))
+    # Rotated 90 degrees: its long side now spans y, its half width 1.215 along x.
+    assert cars_collide(ego, (100.0 + 2.235 - 0.157 + 1.2, 50.0, math.pi / 2))
+    assert not cars_collide(ego, (100.0 + 2.235 - 0.157 + 1.3, 50.0 + 0.157, math.pi / 2))
+
+
+def test_incidents_count_rising_edges() -> None:
+    mon = monitors.EgoMonitor()
+    hits = [False, True, True, True, False, True, False]
+    for i, hit in enumerate(hits):
+        mon.update(i * 0.4, 0.0, 20.0, 6.0, hit)
+    assert mon.counts["collision"] == 2

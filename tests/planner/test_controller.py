@@ -1,0 +1,128 @@
+"""The controller state machine: sync with consumed points, decisions, illegal actions,
+lane-change timing, map mismatch."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.actions import Action
+from planner.config import PlannerConfig
+from planner.errors import MapMismatchError
+from planner.lane_controller import LaneChangeController
+from planner.scene import Scene
+from planner.track import Track
+from tests.planner.harness import EgoSim, drive
+
+
+class Recorder:
+    """A policy that answers a fixed script and records when it was asked."""
+
+    def __init__(self, actions: list[Action] | None = None) -> None:
+        self.actions = actions or []
+        self.asked: list[Scene] = []
+
+    def act(self, scene: Scene) -> Action:
+        self.asked.append(scene)
+        return (
+            self.actions[len(self.asked) - 1]
+            if len(self.asked) <= len(self.actions)
+            else Action.KEEP
+        )
+
+
+def make(track: Track, policy: Recorder, **cfg: float) -> LaneChangeController:
+    return LaneChangeController(track, policy, PlannerConfig(**cfg))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("consumed", [1, 3, 7, 15])
+def test_resends_exact_copies_of_unconsumed_points(generated_track: Track, consumed: int) -> None:
+    c = make(generated_track, Recorder())
+    sim = EgoSim.at(generated_track, 200.0, 6.0)
+    first = c.on_telemetry(sim.telemetry(speed_mps=15.0))
+    sim.apply(first.next_x, first.next_y)
+    sim.advance(consumed)
+    second = c.on_telemetry(sim.telemetry())
+    keep = min(len(first.next_x) - consumed, c.config.keep_points)
+    assert second.next_x[:keep] == first.next_x[consumed : consumed + keep]
+    assert second.next_y[:keep] == first.next_y[consumed : consumed + keep]
+    assert len(second.next_x) == c.config.horizon_points
+    assert c.sim_time_s == pytest.approx(consumed * 0.02)
+
+
+def test_decisions_follow_the_period_in_sim_time(generated_track: Track) -> None:
+    policy = Recorder()
+    c = make(generated_track, policy, decision_period_s=0.5)
+    sim = EgoSim.at(generated_track, 300.0, 6.0)
+    drive(c, sim, 10.0, [1, 2, 3], start_speed_mps=15.0)
+    # The car starts on the lane centre: a decision every 0.5 s of sim time (to a frame).
+    assert 19 <= len(policy.asked) <= 21
+    assert c.stats.decisions == len(policy.asked)
+
+
+def test_illegal_actions_keep_the_lane_and_are_recorded(generated_track: Track) -> None:
+    policy = Recorder([Action.LEFT])
+    c = make(generated_track, policy)
+    sim = EgoSim.at(generated_track, 300.0, 2.0)  # lane 0: no lane to the left
+    drive(c, sim, 0.1, 1, start_speed_mps=15.0)
+    d = c.last_decision
+    assert d is not None and d.illegal and d.action_asked == Action.LEFT
+    assert d.action_taken == Action.KEEP and not d.vetoed
+    assert c.stats.illegal == 1 and not c.lane_change_active and c.lane == 0
+    policy2 = Recorder([Action.RIGHT])
+    c2 = make(generated_track, policy2)
+    sim2 = EgoSim.at(generated_track, 300.0, 10.0)  # lane 2: no lane to the right
+    drive(c2, sim2, 0.1, 1, start_speed_mps=15.0)
+    assert c2.last_decision is not None and c2.last_decision.illegal
+
+
+@pytest.mark.parametrize("consumed", [[1], [3], [15], [1, 15, 4]])
+def test_lane_change_is_quick_and_undisturbed(generated_track: Track, consumed: list[int]) -> None:
+    policy = Recorder([Action.LEFT, Action.LEFT, Action.LEFT])
+    c = make(generated_track, policy, decision_period_s=0.2)
+    sim = EgoSim.at(generated_track, 400.0, 6.0)
+    drive(c, sim, 1.0, consumed, start_speed_mps=20.0)
+    assert c.stats.lane_changes == 1 and c.lane_change_active and c.target_lane == 0
+    asked_at_start = len(policy.asked)
+    drive(c, sim, 7.0, consumed)
+    assert not c.lane_change_active and c.lane == 0
+    _, d = generated_track.to_frenet(np.array(sim.visited_x), np.array(sim.visited_y))
+    moving = np.flatnonzero(np.abs(np.diff(d)) > 1e-4)
+    duration_s = (moving[-1] - moving[0]) * 0.02
+    straddle_s = float(((d > 3.2) & (d < 4.8)).sum()) * 0.02
+    assert duration_s < 3.5 and straddle_s < 1.5
+    assert abs(d[-1] - 2.0) < 0.05
+    # No decision was asked while the change was under way; the next came once settled.
+    later = policy.asked[asked_at_start:]
+    assert all(not s.lane_change_active for s in later)
+    assert later and later[0].ego_lane == 0
+
+
+def test_slow_car_does_not_start_a_change(generated_track: Track) -> None:
+    c = make(generated_track, Recorder([Action.RIGHT]))
+    sim = EgoSim.at(generated_track, 300.0, 6.0)
+    drive(c, sim, 0.1, 1, start_speed_mps=0.0)
+    assert c.last_decision is not None and c.last_decision.vetoed
+    assert "speed" in c.last_decision.veto_reason and not c.lane_change_active
+
+
+def test_lost_sync_restarts_from_telemetry(generated_track: Track) -> None:
+    c = make(generated_track, Recorder())
+    sim = EgoSim.at(generated_track, 300.0, 6.0)
+    drive(c, sim, 1.0, 2, start_speed_mps=15.0)
+    assert c.stats.resets == 1
+    sim.path_x = [v + 5.0 for v in sim.path_x]  # not what we sent
+    control = c.on_telemetry(sim.telemetry())
+    assert c.stats.resets == 2 and len(control.next_x) == c.config.horizon_points
+
+
+def test_map_mismatch_is_raised(generated_track: Track, real_track: Track) -> None:
+    c = make(generated_track, Recorder())
+    sim = EgoSim.at(real_track, 124.8, 6.0)  # a frame from the real track
+    with pytest.raises(MapMismatchError, match="--map"):
+        c.on_telemetry(sim.telemetry(speed_mps=0.0))
+
+
+def test_plan_needs_observe(generated_track: Track) -> None:
+    with pytest.raises(RuntimeError):
+        make(generated_track, Recorder()).plan(None)
