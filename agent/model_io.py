@@ -84,3 +84,20 @@ def load(path: Path | None = None) -> QNetwork:
         raise ModelError(f"model file {path} does not fit this Q-network: {error}") from error
     network.eval()
     return network
+
+
+def ship(source: Path, destination: Path = DEFAULT_MODEL) -> Path:
+    """Verify a trained model and re-export it under `destination` (with its own manifest)."""
+    info = read_manifest(source).get("info", {})
+    return export(load(source), destination, {**info, "shipped_from": str(source)})
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) not in (2, 3):
+        print("usage: python -m agent.model_io TRAINED.safetensors [DEST.safetensors]")
+        raise SystemExit(2)
+    dest = Path(sys.argv[2]) if len(sys.argv) == 3 else DEFAULT_MODEL
+    shipped = ship(Path(sys.argv[1]), dest)
+    print(f"shipped {shipped} sha256 {read_manifest(shipped)['sha256']}")

@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import io
 import logging
+import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
@@ -126,6 +127,10 @@ def train(
     if found is not None and not args.resume:
         raise TrainError(f"{args.out} already holds a run; pass --resume or choose another --out")
 
+    # Determinism (RELIABILITY §8): bitwise on CPU; on CUDA as close as torch allows, which
+    # needs the cuBLAS workspace setting before CUDA initialises.
+    os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+    torch.backends.cudnn.benchmark = False
     torch.use_deterministic_algorithms(True)
     if found is not None:
         dqn, replay, state = checkpoint.load(found, device=args.device)

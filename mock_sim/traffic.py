@@ -10,6 +10,14 @@ numpy Generator.
 
 Invariant: arrays have one entry per reported car (ids 0..n-1); the hot path (`step`) has no
 per-car Python loop; parked cars (never spawned) keep fixed off-road positions.
+
+Lazy per-tick state: `_plan` computes every car's speed and position for each tick up to the
+end of the aligned block at once; `step` only moves the column pointer `_col`. `x`, `y`, `v`
+and `j_next` are properties reading that column (views: writing through them, as `_place`
+does after `_interrupt_plan`, edits the state the next plan starts from). `_commit` turns the
+column into chord state (k, f, lat) and leaves `_col` pointing at it, so x, y, v keep their
+values until the next plan; `j_next` reads all False once committed (the next chord has become
+the current one).
 """
 
 from __future__ import annotations
@@ -35,7 +43,8 @@ ACCEL_FULL_MPS2 = 8.0
 BRAKE_FULL_MPS2 = 10.0
 DRAG_PER_S = 0.1
 PARKED_LENGTH_M = 1e12
-SLACK_M = 3.0  # how far the ego may move before collision candidates are recomputed
+SLACK_M = 8.0  # how far the ego may move before collision candidates are recomputed (about
+# one 10-tick plan at full speed: one broad phase per plan)
 LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
 
 # Parking area of the first frame (PROTOCOL.md §3.1): cars 0, 1 and 11 as observed; the others
@@ -132,7 +141,6 @@ class Traffic:
         self.f = np.zeros(n)  # fraction along the chord
         self.lat = np.full(n, 6.0)
         self.lat_target = np.full(n, 6.0)
-        self.v = np.zeros(n)
         self.vmax = np.zeros(n)
         self.vmax_mph = np.zeros(n)
         self.desired_mph = np.zeros(n)
@@ -156,8 +164,6 @@ class Traffic:
         self.ux2, self.uy2 = self._u2
         self.length = np.full(n, PARKED_LENGTH_M)
         self.length2 = np.full(n, PARKED_LENGTH_M)
-        self._xy = parked.copy()  # current positions; self.x, self.y are its rows
-        self.x, self.y = self._xy
         self._track_xy = np.stack((track.x, track.y))
         self._track_nxy = np.stack((track.nx, track.ny))
         self._rows = np.arange(n)
@@ -165,20 +171,49 @@ class Traffic:
         self.next_check_tick = 0
         self._accel_gain = np.full(n, ACCEL_FULL_MPS2)
         self._cols = DT_S * np.arange(1, SENSE_TICKS + 1, dtype=np.float64)
-        # The current plan: states after each tick from plan_start (see _plan).
+        # The current plan: states after each tick from plan_start (see _plan). Before the
+        # first plan, a one-column plan holding the start state (parked, at rest).
         self.plan_start = 0
         self.plan_len = 0
         self.plan_j = -1  # column of the last tick taken from the plan
+        self._col = 0  # column of the current tick (kept after the plan is committed)
         self._pv = np.zeros((n, 1))
         self._pd = np.zeros((n, 1))
-        self._pxy = self._xy[:, :, None].copy()
+        self._pxy = parked[:, :, None].copy()
         self._px, self._py = self._pxy
         self._pnext = np.zeros((n, 1), dtype=bool)
         self._plat = np.zeros((n, 1))
-        self.j_next = np.zeros(n, dtype=bool)  # car is on its next chord at the current tick
+        self._no_next = np.zeros(n, dtype=bool)
         self.candidates = np.zeros(0, dtype=np.int64)
         self.candidate_list: list[int] = []  # the same, as Python ints
+        self._candidate_rows: list[tuple[int, list[float], list[float]]] = []
         self.candidates_ref: tuple[float, float] | None = None
+
+    # -- the current tick's state: views of the plan's current column --------------------------
+
+    @property
+    def v(self) -> np.ndarray:
+        """Speed of each car (m/s) at the current tick (writable view)."""
+        return self._pv[:, self._col]
+
+    @property
+    def _xy(self) -> np.ndarray:
+        """Positions (2, n) at the current tick (writable view); x and y are its rows."""
+        return self._pxy[:, :, self._col]
+
+    @property
+    def x(self) -> np.ndarray:
+        return self._pxy[0, :, self._col]
+
+    @property
+    def y(self) -> np.ndarray:
+        return self._pxy[1, :, self._col]
+
+    @property
+    def j_next(self) -> np.ndarray:
+        """Whether each car is on its next chord at the current tick (none once committed: the
+        commit makes the next chord the current one)."""
+        return self._pnext[:, self._col] if self.plan_len else self._no_next
 
     # -- geometry ---------------------------------------------------------------------------
 
@@ -321,12 +356,7 @@ class Traffic:
         if self.plan_j + 1 >= self.plan_len or tick != self.plan_start + self.plan_j + 1:
             self._plan(tick)
         j = self.plan_j + 1
-        self.plan_j = j
-        xy = self._pxy[:, :, j]
-        self._xy = xy
-        self.x, self.y = xy
-        self.v = self._pv[:, j]
-        self.j_next = self._pnext[:, j]
+        self.plan_j = self._col = j
         if j == self.plan_len - 1:
             self._commit(j)
 
@@ -377,13 +407,32 @@ class Traffic:
             near = np.min(dx * dx + dy * dy, axis=1) <= r * r
             self.candidates = np.flatnonzero(near & self.active)
             self.candidate_list = self.candidates.tolist()
+            # Each candidate's planned positions as plain floats, for cars_within.
+            self._candidate_rows = [
+                (i, self._px[i].tolist(), self._py[i].tolist()) for i in self.candidate_list
+            ]
             self.candidates_ref = (x, y)
         return self.candidates
+
+    def cars_within(self, x: float, y: float, radius_m: float) -> list[tuple[int, float, float]]:
+        """(id, x, y) at the current tick of the active cars within radius_m of (x, y), which
+        must stay within SLACK_M of the first point asked for during the current plan."""
+        self.near_candidates(x, y, radius_m)
+        rows = self._candidate_rows
+        if not rows:
+            return []
+        col = self._col
+        r2 = radius_m * radius_m
+        out = []
+        for i, xs, ys in rows:
+            cx, cy = xs[col], ys[col]
+            if not (cx - x) ** 2 + (cy - y) ** 2 > r2:
+                out.append((i, cx, cy))
+        return out
 
     def _commit(self, j: int) -> None:
         """Make the plan's column j the car state (f, k, lat, v) and drop the plan."""
         d = self._pd[:, j]
-        self.v = self._pv[:, j].copy()
         self.f = d / self.length
         crossed = np.flatnonzero(self._pnext[:, j])
         if crossed.size:
@@ -401,9 +450,8 @@ class Traffic:
                 self.f[moving] = np.minimum(dist / self.length[moving], 0.999999)
             if np.all(np.abs(self.lat_target - self.lat) < 1e-9):
                 self.changing = False
-        self._xy = self._pxy[:, :, j].copy()
-        self.x, self.y = self._xy
-        self.j_next = np.zeros(self.n, dtype=bool)
+        # v, x, y stay the views of column j (see the properties); j_next reads all False.
+        self._col = j
         self.plan_len = 0
         self.plan_j = -1
 

@@ -70,7 +70,14 @@ def parse_control_float(value: float) -> np.float32:
 def parse_control_floats(values: Sequence[float]) -> np.ndarray:
     """Vectorised parse_control_float: float32, rounded to 7 significant digits, float32 again.
     Exact for |v| < 1e7 (v * 10^k is exact in float64 for float32 v and k <= 12)."""
-    v = np.asarray(values, dtype=np.float64).astype(np.float32).astype(np.float64)
+    v = np.array(values, dtype=np.float32).astype(np.float64)
+    if v.size:
+        a = np.abs(v)
+        if a.min() > 0.0 and a.max() < 1e6:
+            # The usual case (map coordinates): every exponent is finite and <= 5, so the general
+            # formula below reduces to this, with the same float operations.
+            scale = 10.0 ** (6.0 - np.floor(np.log10(a)))
+            return (np.round(v * scale) / scale).astype(np.float32)
     with np.errstate(divide="ignore", invalid="ignore"):
         exponent = np.floor(np.log10(np.abs(v)))
     exponent = np.where(np.isfinite(exponent), exponent, 0.0)

@@ -77,10 +77,10 @@ class World:
             self.path_x, self.path_y, self.path_i = [], [], 0
             self.controls_applied += 1
             return
-        both = wire.parse_control_floats([*next_x, *next_y[:n]])
-        if not np.isfinite(both).all():
+        both64 = wire.parse_control_floats([*next_x, *next_y[:n]]).astype(np.float64)
+        # A float64 sum of float32 values cannot overflow, so it is finite iff every value is.
+        if not math.isfinite(both64.sum()):
             raise ValueError("control values must be finite numbers")
-        both64 = both.astype(np.float64)
         dist = np.hypot(both64[:n] - self.x, both64[n:] - self.y)
         best = int(dist.argmin())  # first index wins on ties
         # Drop 0..best-1 and the closest point itself; keep all when point 0 is ahead of the car
@@ -155,20 +155,13 @@ class World:
 
     def _ego_collides(self) -> bool:
         tr = self.traffic
-        x, y = self.x, self.y
-        tr.near_candidates(x, y, _BROAD_PHASE_M)
-        cands = tr.candidate_list
-        if not cands:
+        near = tr.cars_within(self.x, self.y, _BROAD_PHASE_M)
+        if not near:
             return False
-        ego_box = None
-        txs, tys = tr.x, tr.y
-        for i in cands:
-            cx, cy = float(txs[i]), float(tys[i])
-            if (cx - x) ** 2 + (cy - y) ** 2 > _BROAD_PHASE_M * _BROAD_PHASE_M:
-                continue
-            if ego_box is None:
-                ego_box = car_corners(x, y, self.yaw_rad)
-            if tr.j_next[i]:
+        ego_box = car_corners(self.x, self.y, self.yaw_rad)
+        j_next = tr.j_next
+        for i, cx, cy in near:
+            if j_next[i]:
                 heading = math.atan2(float(tr.uy2[i]), float(tr.ux2[i]))
             else:
                 heading = math.atan2(float(tr.uy[i]), float(tr.ux[i]))

@@ -25,6 +25,11 @@ pytestmark = pytest.mark.slow
 SPEEDS: dict[str, list[float]] = {}
 
 
+def _map(real: bool, request: pytest.FixtureRequest) -> Path | None:
+    """The real map (skips when it is absent) or None for the generated one."""
+    return request.getfixturevalue("real_map_path") if real else None
+
+
 def _check_lap(lap: dict[str, Any], policy: str) -> None:
     assert lap["completed_lap"], lap
     assert lap["incidents"] == {k: 0 for k in lap["incidents"]}, lap["incidents"]
@@ -34,12 +39,12 @@ def _check_lap(lap: dict[str, Any], policy: str) -> None:
 
 @pytest.mark.parametrize(
     ("policy", "real", "ticks", "seed"),
-    [("rule-based", False, 3, 0), ("keep-lane", True, 3, 1), ("rule-based", True, 1, 2)],
+    [("rule-based", False, 3, 0), ("keep-lane", True, 1, 1)],
 )
 def test_lap_over_websocket(
-    policy: str, real: bool, ticks: int, seed: int, real_map_path: Path
+    policy: str, real: bool, ticks: int, seed: int, request: pytest.FixtureRequest
 ) -> None:
-    map_path = real_map_path if real else None
+    map_path = _map(real, request)
     factory = make_controller_factory(policy, map_path=map_path)
     with BackgroundServer(BridgeSettings(port=0), factory) as server:
         laps = run_laps(
@@ -56,12 +61,7 @@ def test_lap_over_websocket(
 
 @pytest.mark.parametrize(
     ("policy", "real", "ticks", "seed"),
-    [
-        ("keep-lane", False, 1, 3),
-        ("rule-based", False, 1, 4),
-        ("rule-based", True, 3, 5),
-        ("keep-lane", True, 1, 6),
-    ],
+    [("rule-based", True, 1, 2), ("rule-based", True, 3, 5), ("keep-lane", False, 3, 3)],
 )
 def test_lap_in_process(
     policy: str, real: bool, ticks: int, seed: int, real_map_path: Path

@@ -59,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
     from agent.model_io import ModelError
     from agent.plots import plot_evaluation
     from lanechange.errors import CliError
+    from planner.errors import MapError
 
     names = [n.strip() for n in args.policies.split(",") if n.strip()]
     unknown = [n for n in names if n not in POLICY_CHOICES]
@@ -75,6 +76,11 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--ticks-per-cycle must be at least 1")
     if args.map is not None and not args.map.is_file():
         raise CliError(f"map file {args.map} not found; pass a highway_map.csv or omit --map")
+    from mock_sim.traffic import TRAFFIC_PROFILES
+
+    if args.traffic not in TRAFFIC_PROFILES:
+        names = ", ".join(sorted(TRAFFIC_PROFILES))
+        raise CliError(f"unknown traffic {args.traffic!r}; choose from {names}")
     configure_threads(1)
     if not getattr(args, "verbose", False):
         logging.getLogger("planner").setLevel(logging.WARNING)
@@ -92,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
         result = evaluate(names, args.episodes, args.seed, runner, on_lap=progress)
     except ModelError as error:
         raise CliError(f"{error}; pass --model PATH to a model from `lanechange train`") from error
+    except MapError as error:
+        raise CliError(str(error)) from error
     result["settings"] = {
         "episodes": args.episodes,
         "seed": args.seed,

@@ -61,9 +61,15 @@ def run(args: argparse.Namespace) -> int:
     from agent.env import EnvConfig
     from agent.train import TrainArgs, TrainError, train
     from lanechange.errors import CliError
+    from planner.errors import MapError
 
     if args.map is not None and not args.map.is_file():
         raise CliError(f"map file {args.map} not found; pass a highway_map.csv or omit --map")
+    from mock_sim.traffic import TRAFFIC_PROFILES
+
+    if args.traffic not in TRAFFIC_PROFILES:
+        names = ", ".join(sorted(TRAFFIC_PROFILES))
+        raise CliError(f"unknown traffic {args.traffic!r}; choose from {names}")
     configure_threads(1)  # the network is tiny: one thread is fastest and deterministic
     if not getattr(args, "verbose", False):
         # One info line per veto is right for serving, noise under a progress bar.
@@ -88,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     )
     try:
         result = train(train_args, progress=not args.no_progress)
-    except (TrainError, CheckpointError) as error:
+    except (TrainError, CheckpointError, MapError) as error:
         raise CliError(str(error)) from error
     except TrainingDiverged as error:
         raise CliError(f"{error}; the last good checkpoint in {args.out} is intact") from error
