@@ -28,12 +28,14 @@ class TrainingDiverged(RuntimeError):
 @dataclass(frozen=True)
 class DQNConfig:
     """Hyper-parameters. The epsilon schedule is the paper's (Eq. 8); the paper gives no others,
-    so these are ours, chosen for a decision period of about a second and ~300 decisions a lap."""
+    so these are ours, chosen for a decision period of about a second and ~230 decisions a lap.
+    Of three 100-lap runs (lr 5e-4 / C 500; the same with gamma 0.9; lr 2.5e-4 / C 1000) the
+    last gave the best greedy rule-based DQN on 5 evaluation laps, so it is the default."""
 
     gamma: float = 0.95
-    learning_rate: float = 5e-4
+    learning_rate: float = 2.5e-4
     batch_size: int = 64
-    target_sync_steps: int = 500  # C: env steps between copies of the online net to the target
+    target_sync_steps: int = 1000  # C: env steps between copies of the online net to the target
     learning_starts: int = 200  # transitions in the replay before the first update
     train_every: int = 1  # env steps per gradient update
     replay_capacity: int = 50_000  # per side of the split buffer
