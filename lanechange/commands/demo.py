@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 HELP = "run the bridge and the mock simulator together over loopback for one lap (the demo)"
@@ -62,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     from lanechange.errors import CliError
     from lanechange.policies import make_controller_factory
     from lanechange.report import lap_table
-    from mock_sim.client import run_laps
+    from mock_sim.api import MockSim
+    from mock_sim.client import ClientOptions, run_laps
 
     if args.laps < 1:
         raise CliError("--laps must be at least 1")
@@ -70,17 +72,27 @@ def run(args: argparse.Namespace) -> int:
     factory = make_controller_factory(policy=policy, map_path=args.map, model_path=args.model)
     settings = BridgeSettings(host="127.0.0.1", port=0)
     print(f"demo: policy {policy}, {args.laps} lap(s), traffic {args.traffic}, seed {args.seed}")
+    sim = MockSim(map_path=args.map, traffic=args.traffic, seed=args.seed)
+
+    def progress(s: MockSim) -> None:
+        done = s.lap_summary()["distance_m"]
+        print(f"demo: {s.sim_time_s:.0f} s simulated, {done:.0f} m into the lap", flush=True)
+
+    options = ClientOptions(progress=progress)
+    start = time.monotonic()
     with BackgroundServer(settings, factory) as server:
         print(f"demo: bridge listening on {server.url}; mock simulator connecting ...", flush=True)
         laps = run_laps(
             server.url,
             laps=args.laps,
-            seed=args.seed,
-            traffic=args.traffic,
-            map_path=args.map,
             ticks_per_cycle=args.ticks_per_cycle,
+            options=options,
+            sim=sim,
         )
+    wall_s = time.monotonic() - start
     print(lap_table(laps))
+    sim_s = sum(lap["sim_time_s"] for lap in laps)
+    print(f"demo: {sim_s:.0f} s of driving in {wall_s:.1f} s of wall time over the websocket")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     summary = {"policy": policy, "seed": args.seed, "traffic": args.traffic, "laps": laps}
     args.json.write_text(json.dumps(summary, indent=2) + "\n")

@@ -67,19 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _print_table(laps: list[dict[str, Any]], wall_s: float) -> None:
-    head = (
-        f"{'lap':>3} {'done':>4} {'mph':>6} {'dist m':>8} {'sim s':>7} {'lanes':>5} "
-        f"{'coll':>4} {'accel':>5} {'jerk':>4} {'speed':>5} {'lane':>4}"
-    )
-    print(head)
-    for i, lap in enumerate(laps, 1):
-        inc = lap["incidents"]
-        print(
-            f"{i:>3} {'yes' if lap['completed_lap'] else 'no':>4} {lap['avg_speed_mph']:6.2f} "
-            f"{lap['distance_m']:8.1f} {lap['sim_time_s']:7.1f} {lap['lane_changes']:>5} "
-            f"{lap['collisions']:>4} {inc['max_accel']:>5} {inc['max_jerk']:>4} "
-            f"{inc['speed_limit']:>5} {inc['out_of_lane']:>4}"
-        )
+    from lanechange.report import lap_table
+
+    print(lap_table(laps))
     sim_s = sum(lap["sim_time_s"] for lap in laps)
     factor = sim_s / wall_s if wall_s > 0 else 0.0
     print(f"wall {wall_s:.1f} s, {factor:.1f}x real time")
