@@ -49,6 +49,12 @@ class PlannerConfig:
     # Safety check (the paper's rule-based constraint)
     safety_distance_m: float = 10.0  # predicted ego-car distance below this vetoes a change
     safety_horizon_s: float = 5.0  # how far ahead the check predicts
+    # Re-checked every frame of a change until the ego crosses the lane line: a predicted
+    # distance below this (smaller than the start threshold: hysteresis) aborts the change.
+    abort_distance_m: float = 6.0
+    # A change that braking has slowed is shortened (in s) to end by its planned time plus this.
+    lane_change_slack_s: float = 0.5
+    lateral_speed_window_s: float = 0.2  # other cars' lateral speed: d difference over this
 
     # Scene
     scene_range_m: float = 200.0  # cars farther along the road than this are dropped

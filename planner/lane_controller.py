@@ -29,8 +29,14 @@ from planner.actions import Action, Policy
 from planner.config import PlannerConfig
 from planner.lateral import LateralPlan
 from planner.messages import Control, Telemetry
-from planner.safety import EgoPrediction, cars_to_check, check_lane_change, predict_ego
-from planner.scene import LANE_COUNT, Scene, build_scene, lane_centre_m, lane_of
+from planner.safety import (
+    EgoPrediction,
+    SafetyVerdict,
+    cars_to_check,
+    check_lane_change,
+    predict_ego,
+)
+from planner.scene import LANE_COUNT, LANE_WIDTH_M, Scene, build_scene, lane_centre_m, lane_of
 from planner.speed import curve_speed_envelope, speed_profile
 from planner.track import MAP_MISMATCH_M, Track
 
@@ -78,6 +84,7 @@ class ControllerStats:
     vetoes: int = 0
     illegal: int = 0
     resets: int = 0  # path restarted from telemetry (first frame, lost sync)
+    aborts: int = 0  # lane changes turned back to the origin lane (a car came into the way)
 
 
 @dataclass(slots=True)
@@ -143,6 +150,10 @@ class LaneChangeController:
         self._target_lane = 1
         self._lane_change_active = False
         self._last_decision_time_s: float | None = None
+        self._change_end_s = 0.0  # sim time by which the active change should be done
+        # Other cars' lateral speeds from their d over a short window: id -> (t, s, d) sampled.
+        self._lateral_ref: dict[int, tuple[float, float, float]] = {}
+        self._lateral_speed: dict[int, float] = {}
         self._mismatch_frames = 0
         self._observed = False
 
@@ -191,6 +202,9 @@ class LaneChangeController:
             lane_change_active=self._lane_change_active,
             range_m=self.config.scene_range_m,
         )
+        self._track_lateral_speeds(self.scene)
+        if self._lane_change_active:
+            self._watch_lane_change()
         self._observed = True
         return self.scene
 
@@ -299,6 +313,89 @@ class LaneChangeController:
         self._plan_peak_curvature = self._plan.peak_curvature_per_m
         self.stats.resets += 1
 
+    def _track_lateral_speeds(self, scene: Scene) -> None:
+        """d' of every car, as its d change over at least `lateral_speed_window_s` of sim time."""
+        now = self.sim_time_s
+        window = self.config.lateral_speed_window_s
+        refs = self._lateral_ref
+        seen = set()
+        for c in scene.cars:
+            seen.add(c.id)
+            ref = refs.get(c.id)
+            if ref is None:
+                refs[c.id] = (now, c.s_m, c.d_m)
+                self._lateral_speed[c.id] = 0.0
+                continue
+            dt = now - ref[0]
+            if dt < window - 1e-9:
+                continue
+            ds = abs(self.track.wrap_gap(np.array([c.s_m - ref[1]]))[0])
+            vd = (c.d_m - ref[2]) / dt
+            if ds > c.speed_mps * dt + 10.0 or abs(vd) > 5.0:  # respawned elsewhere
+                vd = 0.0
+            self._lateral_speed[c.id] = vd
+            refs[c.id] = (now, c.s_m, c.d_m)
+        for gone in [i for i in refs if i not in seen]:
+            del refs[gone]
+            self._lateral_speed.pop(gone, None)
+
+    def _verdict(self, plan: LateralPlan, target: int, threshold_m: float) -> SafetyVerdict:
+        """The safety check of `plan` toward `target` on the current scene."""
+        assert self.scene is not None
+        ego = self._predict_ego(plan, target)
+        speeds = self._lateral_speed
+        cars = cars_to_check(self.scene, target, self.config.follow_corridor_m, speeds)
+        return check_lane_change(ego, cars, threshold_m, speeds)
+
+    def _watch_lane_change(self) -> None:
+        """During a change: abort it while still in the origin lane if the target lane is no
+        longer safe; once committed, shorten it if braking has stretched it in time."""
+        cfg = self.config
+        origin = self._lane
+        target = self._target_lane
+        # Target == origin: already returning to the origin lane (aborted), nothing to check.
+        before_line = abs(self._car.d - lane_centre_m(origin)) < 0.5 * LANE_WIDTH_M - 0.4
+        if self.safety_check and target != origin and before_line:
+            verdict = self._verdict(self._plan, target, cfg.abort_distance_m)
+            if not verdict.safe:
+                self._plan = self._lane_change_plan(origin)
+                self._plan_peak_curvature = self._plan.peak_curvature_per_m
+                self._target_lane = origin
+                self._change_end_s = self.sim_time_s + cfg.lane_change_max_s
+                self.stats.aborts += 1
+                log.info(
+                    "lane change to lane %d aborted at t=%.2f s: %s",
+                    target,
+                    self.sim_time_s,
+                    verdict.reason,
+                )
+        self._bound_change_time()
+
+    def _bound_change_time(self) -> None:
+        """Keep an active change on time: braking stretches a plan in s, and a car that lingers
+        across the lane line at low speed trips the straddle monitor and is invisible to the
+        traffic behind it. The remaining change is re-planned over a shorter distance, never
+        shorter than the lateral acceleration budget allows."""
+        cfg = self.config
+        anchor, keep = self._anchor()
+        remaining_m = self._plan.s1_m - anchor.s
+        if remaining_m <= 0.0:
+            return
+        d0, slope, curv = self._plan.derivatives(anchor.s)
+        width = abs(self._plan.d_end_m - d0)
+        quickest = math.sqrt(LANE_CHANGE_PEAK_FACTOR * width / cfg.lane_change_lateral_budget_mps2)
+        time_left = max(self._change_end_s - (self.sim_time_s + keep * DT_S), quickest, 0.3)
+        v = max(anchor.v, 0.5)
+        if remaining_m <= 1.2 * v * time_left:
+            return
+        # Never shorter than the budget allows at the fastest the car may reach meanwhile.
+        v_peak = min(max(cfg.cruise_speed_mps, v), v + cfg.max_accel_mps2 * time_left)
+        length = min(remaining_m, max(v * time_left, v_peak * quickest, 1.0))
+        self._plan = LateralPlan.between(
+            anchor.s, d0, slope, curv, anchor.s + length, self._plan.d_end_m
+        )
+        self._plan_peak_curvature = self._plan.peak_curvature_per_m
+
     # ---- deciding -----------------------------------------------------------------------
     def _anchor(self) -> tuple[_PointState, int]:
         """The last point kept from the previous path (the car itself if none) and how many."""
@@ -341,9 +438,7 @@ class LaneChangeController:
                 vetoed = True
                 reason = f"speed {self._car.v:.1f} m/s below {cfg.lane_change_min_speed_mps} m/s"
             elif self.safety_check and self.scene is not None:
-                ego = self._predict_ego(candidate, target)
-                cars = cars_to_check(self.scene, target, cfg.follow_corridor_m)
-                verdict = check_lane_change(ego, cars, cfg.safety_distance_m)
+                verdict = self._verdict(candidate, target, cfg.safety_distance_m)
                 if not verdict.safe:
                     vetoed = True
                     reason = verdict.reason
@@ -358,6 +453,10 @@ class LaneChangeController:
                 self._plan_peak_curvature = candidate.peak_curvature_per_m
                 self._target_lane = target
                 self._lane_change_active = True
+                v_start = max(self._car.v, cfg.lane_change_min_speed_mps)
+                self._change_end_s = (
+                    self.sim_time_s + candidate.length_m / v_start + cfg.lane_change_slack_s
+                )
                 self.stats.lane_changes += 1
         self.last_decision = Decision(
             sim_time_s=self.sim_time_s,
@@ -390,7 +489,13 @@ class LaneChangeController:
         """Quintic from the anchor to the target centre, long enough for the lateral budget."""
         cfg = self.config
         anchor, _ = self._anchor()
-        v = max(anchor.v, cfg.lane_change_min_speed_mps)
+        # The plan is in s, so its lateral acceleration grows with v^2: size it for the fastest
+        # the car may go during the change (it may be accelerating), not only today's speed.
+        v = min(
+            max(cfg.cruise_speed_mps, anchor.v),
+            max(anchor.v, cfg.lane_change_min_speed_mps)
+            + cfg.max_accel_mps2 * cfg.lane_change_min_s,
+        )
         # Worst road curvature over the longest change, at this speed.
         s_probe = anchor.s + np.linspace(0.0, v * cfg.lane_change_max_s, 24)
         a_road = float(np.abs(self.track.curvature(s_probe)).max()) * v * v * 1.1

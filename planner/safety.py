@@ -2,7 +2,9 @@
 
 The ego's predicted trajectory is the planned one: the lateral plan the change would follow,
 driven with the speed the longitudinal controller would plan (following the cars ahead in both
-lanes); every car near the target lane is predicted at constant speed, keeping its d.
+lanes); every car near the target lane is predicted at constant speed, keeping its d, or,
+when its lateral speed is known and it is changing lanes, moving at that speed to the next
+lane centre in its direction (a car cutting into the target lane is seen before it gets there).
 If at any sampled moment over the horizon the distance between the two (in the road frame:
 along-track and lateral) is below the threshold, the change is unsafe. Pure functions: the
 controller decides what to do with the verdict (cancel and keep the lane, count, log).
@@ -16,7 +18,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.lateral import LateralPlan
-from planner.scene import Scene, SceneCar, lane_centre_m
+from planner.scene import LANE_COUNT, Scene, SceneCar, lane_centre_m, lane_of
+
+# A car whose |lateral speed| is above this is taken to be changing lanes (traffic moves
+# sideways at about 1.6 m/s; a car following a lane drifts far slower).
+CHANGING_LANES_MPS = 0.4
 
 FloatArray = NDArray[np.float64]
 
@@ -50,19 +56,54 @@ def predict_ego(
     )
 
 
-def cars_to_check(scene: Scene, target_lane: int, corridor_m: float) -> list[SceneCar]:
-    """Cars in the target lane, or straddling into it (|d - centre| < corridor)."""
+def lateral_destination_m(d_m: float, lateral_speed_mps: float) -> float:
+    """Where a car ends up laterally: the next lane centre in the direction it moves, if it is
+    changing lanes; its own d otherwise."""
+    if abs(lateral_speed_mps) < CHANGING_LANES_MPS:
+        return d_m
+    lane = lane_of(d_m)
+    centre = lane_centre_m(lane)
+    if lateral_speed_mps > 0.0 and d_m >= centre - 0.2:
+        lane += 1
+    elif lateral_speed_mps < 0.0 and d_m <= centre + 0.2:
+        lane -= 1
+    return lane_centre_m(min(LANE_COUNT - 1, max(0, lane)))
+
+
+def cars_to_check(
+    scene: Scene,
+    target_lane: int,
+    corridor_m: float,
+    lateral_speeds: dict[int, float] | None = None,
+) -> list[SceneCar]:
+    """Cars in the target lane, straddling into it (|d - centre| < corridor), or (lateral speeds
+    known) changing lanes into it."""
     centre = lane_centre_m(target_lane)
-    return [c for c in scene.cars if c.lane == target_lane or abs(c.d_m - centre) < corridor_m]
+    vd = lateral_speeds or {}
+    return [
+        c
+        for c in scene.cars
+        if c.lane == target_lane
+        or abs(c.d_m - centre) < corridor_m
+        or abs(lateral_destination_m(c.d_m, vd.get(c.id, 0.0)) - centre) < corridor_m
+    ]
 
 
-def predicted_distances(ego: EgoPrediction, cars: list[SceneCar]) -> FloatArray:
-    """Distance matrix (cars x times) under the constant-speed, keep-lane prediction."""
+def predicted_distances(
+    ego: EgoPrediction, cars: list[SceneCar], lateral_speeds: dict[int, float] | None = None
+) -> FloatArray:
+    """Distance matrix (cars x times): constant speed along the road; laterally, keeping d, or
+    moving at its lateral speed to its destination lane centre (see lateral_destination_m)."""
     if not cars:
         return np.zeros((0, len(ego.times_s)))
+    vd = lateral_speeds or {}
     gap0 = np.array([c.gap_m for c in cars])[:, None]
     v = np.array([c.speed_mps for c in cars])[:, None]
-    d = np.array([c.d_m for c in cars])[:, None]
+    d0 = np.array([c.d_m for c in cars])[:, None]
+    rate = np.array([vd.get(c.id, 0.0) for c in cars])[:, None]
+    dest = np.array([lateral_destination_m(c.d_m, vd.get(c.id, 0.0)) for c in cars])[:, None]
+    moved = d0 + rate * ego.times_s[None, :]
+    d = np.clip(moved, np.minimum(d0, dest), np.maximum(d0, dest))
     along = gap0 + v * ego.times_s[None, :] - ego.ds_m[None, :]
     across = d - ego.d_m[None, :]
     result: FloatArray = np.hypot(along, across)
@@ -70,10 +111,13 @@ def predicted_distances(ego: EgoPrediction, cars: list[SceneCar]) -> FloatArray:
 
 
 def check_lane_change(
-    ego: EgoPrediction, cars: list[SceneCar], threshold_m: float
+    ego: EgoPrediction,
+    cars: list[SceneCar],
+    threshold_m: float,
+    lateral_speeds: dict[int, float] | None = None,
 ) -> SafetyVerdict:
     """Safe only if every predicted distance stays at or above the threshold."""
-    dist = predicted_distances(ego, cars)
+    dist = predicted_distances(ego, cars, lateral_speeds)
     if dist.size == 0:
         return SafetyVerdict(True, float("inf"), None, None, "")
     k, j = np.unravel_index(int(np.argmin(dist)), dist.shape)

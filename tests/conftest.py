@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# CI runs the property tests on a fixed, derandomised set of examples so that a green build is
+# reproducible; locally they explore new examples on every run (and keep failures in .hypothesis).
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 REAL_MAP_PATH = REPO_ROOT.parent / "shared" / "udacity" / "highway_map.csv"
