@@ -20,6 +20,7 @@ from planner.config import PlannerConfig
 from planner.track import Track
 
 DT_S = 0.02
+STOP_SNAP_STEPS = 3  # braking that would stop within this many steps stops now
 FloatArray = NDArray[np.float64]
 
 
@@ -116,7 +117,9 @@ def speed_profile(
             # Reach the cap exactly, never pass it; ease the acceleration off.
             v_next = max(v, v_cap)
             a = 0.0 if v >= v_cap else (v_next - v) / DT_S
-        if v_next < 0.0:
+        if v_next < 0.0 or (a < 0.0 and v_next < -a * STOP_SNAP_STEPS * DT_S):
+            # Stop in one step rather than creep in: steps of a few mm are the size of the
+            # simulator's 7-digit rounding, and their direction noise reads as huge curvature.
             v_next = 0.0
             a = 0.0
         travelled += v_next * DT_S

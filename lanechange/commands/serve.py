@@ -47,7 +47,8 @@ reconnect at any time: the next connection continues the same learner. Examples:
   lanechange serve --train --out runs/online --resume     # continue after a restart
 """
 
-DEFAULT_POLICY = "rule-based"
+# The paper's method with the shipped model (agent/models/) unless --policy/--model say otherwise.
+DEFAULT_POLICY = "rule-based-dqn"
 TRAIN_POLICY = "rule-based-dqn"
 
 
@@ -90,7 +91,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--policy",
         default=None,
         metavar="NAME",
-        help=f"decision policy, e.g. keep-lane, rule-based, random (default {DEFAULT_POLICY})",
+        help=(
+            "decision policy: keep-lane, rule-based, random, dqn, rule-based-dqn "
+            f"(default {DEFAULT_POLICY}, with the shipped model)"
+        ),
     )
     parser.add_argument(
         "--model",

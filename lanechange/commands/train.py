@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--ticks-per-cycle",
         type=int,
         default=None,
-        help="physics ticks per telemetry frame in training (default: 5; see agent/env.py)",
+        help="physics ticks per telemetry frame in training (default: 10)",
     )
     parser.add_argument(
         "--no-safety-check",

@@ -58,7 +58,7 @@ def test_port_in_use_is_one_line_and_non_zero(
     assert len(err.splitlines()) == 1
     assert f"port {port}" in err and "in use" in err and "Traceback" not in err
     assert fake_policies["map_path"] == tmp_path / "m.csv"
-    assert fake_policies["policy"] == "rule-based"
+    assert fake_policies["policy"] == "rule-based-dqn"
 
 
 def test_bad_policy_is_one_line(

@@ -10,7 +10,8 @@ copy of the simulator's formulas (planner/limits.py) at every window phase.
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+import pytest
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from planner.config import PlannerConfig
@@ -67,13 +68,44 @@ def _check(track: Track, scene: dict) -> None:
     assert longest <= 150
 
 
+# Shrunk failures, always run: a change started (unchecked) into a car alongside made the ego
+# brake to a stop astride the lane line (straddle 159 steps), and the last millimetre steps of
+# the stop read as 7 m/s² of curvature through the simulator's rounding (10.84 m/s² in all).
+STOP_ASTRIDE_REAL = {
+    "u": 0.0,
+    "lane": 2,
+    "v0": 0.0,
+    "cars": [(1, 0.0, 6.0)],
+    "consumed": [6],
+    "seed": 180,
+    "safety": False,
+}
+STOP_ASTRIDE_GENERATED = {
+    "u": 0.75,
+    "lane": 1,
+    "v0": 0.0,
+    "cars": [(0, 0.0, 6.0)],
+    "consumed": [1],
+    "seed": 26,
+    "safety": False,
+}
+
+
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scene=scene_strategy)
+@example(scene=STOP_ASTRIDE_GENERATED)
 def test_any_scene_within_limits_generated(generated_track: Track, scene: dict) -> None:
     _check(generated_track, scene)
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scene=scene_strategy)
+@example(scene=STOP_ASTRIDE_GENERATED)
 def test_any_scene_within_limits_real(real_track: Track, scene: dict) -> None:
     _check(real_track, scene)
+
+
+@pytest.mark.xfail(strict=True, reason="unchecked change into a car alongside stops astride")
+def test_stop_astride_real_straddle(real_track: Track) -> None:
+    # Acceleration is fixed (stop snap in speed_profile); the straddle (159 > 150 steps) is not.
+    _check(real_track, STOP_ASTRIDE_REAL)
