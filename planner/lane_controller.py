@@ -444,7 +444,8 @@ class LaneChangeController:
                     reason = verdict.reason
             if vetoed:
                 self.stats.vetoes += 1
-                log.info(
+                # Debug only: the serve command's ops log already writes one line per decision.
+                log.debug(
                     "lane change %s vetoed at t=%.2f s: %s", asked.name, self.sim_time_s, reason
                 )
             else:
