@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from lanechange.commands.serve import DEFAULT_POLICY
+
 HELP = "run the bridge and the mock simulator together over loopback for one lap (the demo)"
 DESCRIPTION = """\
 Start the bridge on a free 127.0.0.1 port, connect the headless mock simulator to it over a real
@@ -26,7 +28,7 @@ Nothing needs to be installed beyond `make demo`; no simulator binary and no map
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--policy", default=None, help="decision policy (default: the best available)"
+        "--policy", default=None, help=f"decision policy (default: {DEFAULT_POLICY}, the best one)"
     )
     parser.add_argument(
         "--model", type=Path, default=None, help="DQN weights (default: the shipped model)"
@@ -51,12 +53,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def default_policy() -> str:
-    from lanechange.policies import POLICY_NAMES
-
-    return "rule-based-dqn" if "rule-based-dqn" in POLICY_NAMES else "rule-based"
-
-
 def run(args: argparse.Namespace) -> int:
     from bridge.server import BackgroundServer
     from bridge.settings import BridgeSettings
@@ -68,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.laps < 1:
         raise CliError("--laps must be at least 1")
-    policy = args.policy or default_policy()
+    policy = args.policy or DEFAULT_POLICY
     factory = make_controller_factory(policy=policy, map_path=args.map, model_path=args.model)
     settings = BridgeSettings(host="127.0.0.1", port=0)
     print(f"demo: policy {policy}, {args.laps} lap(s), traffic {args.traffic}, seed {args.seed}")
