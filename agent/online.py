@@ -51,6 +51,7 @@ from agent.reward import PAPER_REWARD, DecisionOutcome, DecisionPeriod, RewardCo
 from agent.reward import reward as paper_reward
 from agent.rollout import load_track
 from agent.state import encode
+from agent.train import METRIC_FIELDS as TRAIN_METRIC_FIELDS
 from planner.actions import Action
 from planner.config import PlannerConfig
 from planner.lane_controller import Decision, LaneChangeController
@@ -69,24 +70,10 @@ MAX_S_JUMP_M = 30.0  # a bigger s step between frames is a glitch or a teleport,
 # frame past it: the last one is up to 16 ticks (7 m) short. Within this of a loop, a lap is done.
 LAP_SLACK_M = 10.0
 MPS_TO_MPH = 2.23693629
-TRAIN_FIELDS = (  # the columns shared with `lanechange train` (its resume rewrites these)
-    "episode",
-    "steps",
-    "total_steps",
-    "epsilon",
-    "reward_sum",
-    "avg_speed_mph",
-    "lane_changes",
-    "asked_changes",
-    "illegal_changes",
-    "vetoes",
-    "collision_decisions",
-    "completed_lap",
-    "sim_time_s",
-    "loss_mean",
-    "nonfinite_skipped",
-    "wall_s",
-)
+# The columns shared with `lanechange train` (its resume rewrites these): all of train's but the
+# ones only a mock simulator can know.
+SIMULATOR_ONLY_FIELDS = ("sim_seed", "monitor_collisions", "monitor_incidents")
+TRAIN_FIELDS = tuple(f for f in TRAIN_METRIC_FIELDS if f not in SIMULATOR_ONLY_FIELDS)
 METRIC_FIELDS = (
     *TRAIN_FIELDS,
     "end_reason",
