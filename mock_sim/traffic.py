@@ -27,6 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from mock_sim import traffic_safety as safety
 from mock_sim.track import Track
 
 DT_S = 0.02
@@ -46,6 +47,7 @@ PARKED_LENGTH_M = 1e12
 SLACK_M = 8.0  # how far the ego may move before collision candidates are recomputed (about
 # one 10-tick plan at full speed: one broad phase per plan)
 LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
+EGO_HALF_WIDTH_M = HALF_WIDTH_M + 0.5  # the ego's lateral band (it may be yawed)
 
 # Parking area of the first frame (PROTOCOL.md §3.1): cars 0, 1 and 11 as observed; the others
 # on the line between car 1 and car 11.
@@ -170,6 +172,8 @@ class Traffic:
         self.changing = False
         self.next_check_tick = 0
         self._accel_gain = np.full(n, ACCEL_FULL_MPS2)
+        # The braking rule's cap on each car's block acceleration (traffic_safety); inf: free.
+        self.safe_accel = np.full(n, np.inf)
         self._cols = DT_S * np.arange(1, SENSE_TICKS + 1, dtype=np.float64)
         # The current plan: states after each tick from plan_start (see _plan). Before the
         # first plan, a one-column plan holding the start state (parked, at rest).
@@ -266,6 +270,24 @@ class Traffic:
         self._u2[:, idx] = d2 / length2
         self.length2[idx] = length2
 
+    def current_s_lat(self) -> tuple[np.ndarray, np.ndarray]:
+        """Centreline s (m) and lateral offset (m) of every car at the current tick, read from
+        the plan without committing it (parked cars: meaningless values; mask with active)."""
+        t = self.track
+        if self.plan_len:
+            col = self._col
+            d = self._pd[:, col]
+            nxt = self._pnext[:, col]
+            chord = np.where(nxt, self.k, self.k - 1) % t.n
+            frac = np.where(nxt, (d - self.length) / self.length2, d / self.length)
+            lat = self.lat
+            if self.changing and self._plat.shape[0] == self.n:
+                lat = lat + self._plat[:, col]
+        else:
+            chord = (self.k - 1) % t.n
+            frac, lat = self.f, self.lat
+        return t.s_cum[chord] + frac * t.seg_len[chord], lat
+
     def _place(self, i: int, waypoint: int, lat: float, vmax_mph: float) -> None:
         self._interrupt_plan()
         self.k[i] = (waypoint + 1) % self.track.n
@@ -280,6 +302,7 @@ class Traffic:
         self.active[i] = True
         self.flagged[i] = False
         self.clear_steps[i] = 0
+        self.safe_accel[i] = np.inf  # the spawn test made its first block safe at top speed
         self._refresh_chords(np.array([i]))
         self.x[i], self.y[i] = self.ax[i], self.ay[i]
 
@@ -296,8 +319,18 @@ class Traffic:
 
     # -- spawning ---------------------------------------------------------------------------
 
-    def spawn_check(self, tick: int, ego_x: float, ego_y: float, ego_wp: int) -> None:
-        """CarTraffic.Update at its random cadence: flag far cars, respawn 1-3 of the queue."""
+    def spawn_check(
+        self,
+        tick: int,
+        ego_x: float,
+        ego_y: float,
+        ego_wp: int,
+        ego_s: float = math.nan,
+        ego_d: float = math.nan,
+        ego_v: float = 0.0,
+    ) -> None:
+        """CarTraffic.Update at its random cadence: flag far cars, respawn 1-3 of the queue.
+        The ego's Frenet position and speed (if given) let a spawn keep clear of it."""
         cfg = self.config
         far = np.hypot(self.x - ego_x, self.y - ego_y) > cfg.max_distance_m
         new_flags = np.flatnonzero(far & ~self.flagged)
@@ -308,13 +341,15 @@ class Traffic:
             if not self.queue:
                 break
             i = self.queue[0]
-            if self._spawn(i, ego_wp):
+            if self._spawn(i, ego_wp, (ego_s, ego_d, ego_v)):
                 self.queue.pop(0)
             else:
                 break
         self.next_check_tick = tick + int(self.rng.integers(*cfg.check_frames))
 
-    def _spawn(self, i: int, ego_wp: int) -> bool:
+    def _spawn(
+        self, i: int, ego_wp: int, ego: tuple[float, float, float] = (math.nan, math.nan, 0.0)
+    ) -> bool:
         cfg, t, rng = self.config, self.track, self.rng
         others = self.active.copy()
         others[i] = False
@@ -332,6 +367,14 @@ class Traffic:
             clear = (np.min(gap, axis=2) > cfg.spawn_clearance_m).tolist()
         else:
             clear = [[True] * 3 for _ in offsets]
+        # Departure from PROTOCOL.md §8 ("rejected if any other car is within 6 m; the ego is
+        # not checked"): a spot is also refused when the new car (at its top speed) could not
+        # stop behind a body ahead of it, ego included, or a car behind could not stop for it.
+        safe = self._spawn_spots_safe(others, wps, lats, n_behind, ego)
+        clear = [
+            [c and ok for c, ok in zip(row_c, row_ok, strict=True)]
+            for row_c, row_ok in zip(clear, safe, strict=True)
+        ]
         integers, random = rng.integers, rng.random
         # rng.choice(seq) draws exactly integers(0, len(seq)); the cheaper call keeps the stream.
         for _ in range(cfg.spawn_tries):
@@ -347,6 +390,59 @@ class Traffic:
             self._place(i, int(wps[row]), 2.0 + 4.0 * lane, vmax_mph)
             return True
         return False
+
+    def _spawn_spots_safe(
+        self,
+        others: np.ndarray,
+        wps: np.ndarray,
+        lats: np.ndarray,
+        n_behind: int,
+        ego: tuple[float, float, float],
+    ) -> list[list[bool]]:
+        """Per spot (offset row x lane): whether a car spawned there keeps the braking rule
+        with every body around it (traffic_safety), for any max speed its row can draw."""
+        t = self.track
+        s_all, lat_all = self.current_s_lat()
+        s_b = s_all[others]
+        lo_b, hi_b = safety.corridor_lo_hi(lat_all[others], self.lat_target[others])
+        v_b = self.v[others]
+        n_traffic = s_b.size
+        ego_s, ego_d, ego_v = ego
+        if math.isfinite(ego_s) and math.isfinite(ego_d):
+            s_b = np.append(s_b, ego_s)
+            lo_b = np.append(lo_b, ego_d - EGO_HALF_WIDTH_M)
+            hi_b = np.append(hi_b, ego_d + EGO_HALF_WIDTH_M)
+            v_b = np.append(v_b, ego_v)
+        is_traffic = np.arange(s_b.size) < n_traffic
+        spot_s = t.s_cum[wps]
+        # Top speeds a row can draw (m/s): behind 50-60 MPH, ahead 40-50 MPH.
+        rows = np.arange(wps.size)
+        v_fast = np.where(rows < n_behind, 60.0, 50.0) / MPS_TO_MPH
+        v_slow = np.where(rows < n_behind, 50.0, 40.0) / MPS_TO_MPH
+        out = []
+        for r in range(wps.size):
+            ahead = (s_b - spot_s[r]) % t.max_s
+            behind = (spot_s[r] - s_b) % t.max_s
+            row_ok = []
+            for lat in lats:
+                band = (lo_b < lat + HALF_WIDTH_M + safety.LATERAL_MARGIN_M) & (
+                    lat - HALF_WIDTH_M < hi_b + safety.LATERAL_MARGIN_M
+                )
+                row_ok.append(
+                    safety.slot_safe(
+                        ahead[band],
+                        behind[band],
+                        v_b[band],
+                        is_traffic[band],
+                        float(v_fast[r]),
+                        float(v_slow[r]),
+                        0.0,  # spawned at top speed: it cannot speed up
+                        ACCEL_FULL_MPS2,
+                        SENSE_TICKS,
+                    )
+                )
+            out.append(row_ok)
+        return out
 
     # -- per tick ---------------------------------------------------------------------------
 
@@ -371,6 +467,7 @@ class Traffic:
         accel = np.where(err > 0.0, np.minimum(err * 0.04, 1.0) * self._accel_gain, 0.0)
         accel += np.maximum(np.minimum(err, 0.0), -1.0) * BRAKE_FULL_MPS2
         accel -= DRAG_PER_S * v0
+        np.minimum(accel, self.safe_accel, out=accel)  # the braking rule (traffic_safety)
         cols = self._cols[:m]
         pv = v0[:, None] + accel[:, None] * cols[None, :]
         np.minimum(pv, self.vmax[:, None], out=pv)  # parked cars: vmax 0, so they stay
@@ -511,14 +608,39 @@ class Traffic:
         else:
             self.desired_mph[act] = np.where(follow, lead_mph, vmax_mph)
             self._accel_gain[act] = gain
+        # The braking rule against the nearest body sharing each car's lane band (ego last).
+        s_all, lat_all = self.current_s_lat()
+        s_b = np.empty(na + 1)
+        s_b[:na] = s_all if every else s_all[act]
+        s_b[na] = ego_s
+        lo_b, hi_b = np.empty(na + 1), np.empty(na + 1)
+        lo_b[:na], hi_b[:na] = safety.corridor_lo_hi(
+            lat_all if every else lat_all[act], self.lat_target if every else self.lat_target[act]
+        )
+        lo_b[na], hi_b[na] = ego_d - EGO_HALF_WIDTH_M, ego_d + EGO_HALF_WIDTH_M
+        lead, gap = safety.nearest_ahead(s_b, lo_b, hi_b, na, self.track.max_s)
+        has_lead = lead >= 0
+        room = np.where(has_lead, safety.room_m(np.where(has_lead, gap, 0.0), bv[lead]), 0.0)
+        cap = np.where(has_lead, safety.max_safe_accel(bv[:na], room, SENSE_TICKS), np.inf)
+        if every:
+            self.safe_accel = cap
+        else:
+            self.safe_accel[act] = cap
         blocked = follow | (~has_hit if cfg.spontaneous_lane_changes else False)
         if blocked.any():
-            self._lane_decisions(tick, act, blocked, ego_s, ego_d)
+            self._lane_decisions(tick, act, blocked, (ego_s, ego_d, ego_v), s_all, lat_all)
 
     def _lane_decisions(
-        self, tick: int, act: np.ndarray, blocked: np.ndarray, ego_s: float, ego_d: float
+        self,
+        tick: int,
+        act: np.ndarray,
+        blocked: np.ndarray,
+        ego: tuple[float, float, float],
+        s_all: np.ndarray,
+        lat_all: np.ndarray,
     ) -> None:
         cfg, t = self.config, self.track
+        ego_s, ego_d, _ = ego
         to_wp = (1.0 - self.f[act]) * self.length[act]
         settled = np.abs(self.lat_target[act] - self.lat[act]) < 1e-9
         cand = (
@@ -545,6 +667,8 @@ class Traffic:
                 clear = bool(np.all(np.abs(car_s[near] - car_s[i]) > cfg.lane_clear_gap_m))
                 if abs(ego_d - centre) <= 3.0 and abs(ego_s - car_s[i]) <= cfg.lane_clear_gap_m:
                     clear = False
+                if clear and not self._target_lane_safe(int(i), centre, ego, s_all, lat_all):
+                    clear = False
                 if clear:
                     chosen = centre
                     break
@@ -557,6 +681,47 @@ class Traffic:
                 self.last_change_tick[i] = tick
                 self.clear_steps[i] = 0
                 self.changing = True
+
+    def _target_lane_safe(
+        self,
+        i: int,
+        centre: float,
+        ego: tuple[float, float, float],
+        s_all: np.ndarray,
+        lat_all: np.ndarray,
+    ) -> bool:
+        """Departure from PROTOCOL.md §8 (whose clear test is a fixed 20 m gap in s): the lane
+        is also refused when car i, moving in, could not stop behind a body ahead in it, or a
+        body behind in it, the ego included, could not stop for car i (traffic_safety): a car
+        never cuts in where the ego, braking fully, would hit it. Bands use lat_target, so a
+        car already changing lanes holds both of its lanes."""
+        others = self.active.copy()
+        others[i] = False
+        lo, hi = safety.corridor_lo_hi(lat_all[others], self.lat_target[others])
+        s_b, v_b = s_all[others], self.v[others]
+        ego_s, ego_d, ego_v = ego
+        lo = np.append(lo, ego_d - EGO_HALF_WIDTH_M)
+        hi = np.append(hi, ego_d + EGO_HALF_WIDTH_M)
+        s_b = np.append(s_b, ego_s)
+        v_b = np.append(v_b, ego_v)
+        # Traffic behind may speed up for the block; the ego is taken to hold its speed.
+        follower_accel = np.full(s_b.size, ACCEL_FULL_MPS2)
+        follower_accel[-1] = 0.0
+        m = safety.LATERAL_MARGIN_M
+        band = (lo < centre + HALF_WIDTH_M + m) & (centre - HALF_WIDTH_M < hi + m)
+        loop = self.track.max_s
+        v_i = float(self.v[i])
+        return safety.slot_safe(
+            (s_b[band] - s_all[i]) % loop,
+            (s_all[i] - s_b[band]) % loop,
+            v_b[band],
+            np.ones(int(band.sum()), dtype=bool),
+            v_i,
+            v_i,
+            ACCEL_FULL_MPS2,
+            follower_accel[band],
+            SENSE_TICKS,
+        )
 
     # -- reporting --------------------------------------------------------------------------
 

@@ -107,7 +107,7 @@ class World:
         ticks = self.ticks
         x, y = self.x, self.y
         if ticks >= traffic.next_check_tick:
-            traffic.spawn_check(ticks, x, y, self.wp)
+            traffic.spawn_check(ticks, x, y, self.wp, self.s, self.d, self.speed_mps)
         # Ego: perfect_controller.FixedUpdate.
         path_x = self.path_x
         i = self.path_i

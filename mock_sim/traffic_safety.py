@@ -1,0 +1,139 @@
+"""Non-penetration for traffic: the braking-distance rule that keeps car boxes apart.
+
+The simulator's cars are rigid bodies: they can bump but never interpenetrate, and a queue's
+head, having no leader, drives off. A kinematic mock has no contact solver, so it keeps the
+same guarantee by construction (a departure from PROTOCOL.md §8, which has no such rule; the
+documented follower law, unit bug included, still decides the speed whenever it is the
+stricter one).
+
+The rule (Gipps-style, per 0.2 s control block): a follower may use acceleration `a` over the
+block only if, braking at BRAKE_GUARANTEED_MPS2 from the block's end, it stops at least
+MIN_GAP_M behind the earliest point where its leader can be at rest when the leader brakes as
+hard as any car can (LEADER_BRAKE_MPS2, the full brake plus drag at top speed). Once this holds
+it keeps holding: full braking always satisfies it again at the next block (induction on
+blocks), so no two cars that respect it can ever touch.
+
+Everything here is pure: plain numpy in, numpy out. Positions are along-track s (m, the
+centreline's), lateral positions are the lane offset d (m).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+DT_S = 0.02
+CAR_LENGTH_M = 4.47
+CAR_WIDTH_M = 2.43
+BRAKE_GUARANTEED_MPS2 = 10.0  # full brake (drag only adds to it)
+LEADER_BRAKE_MPS2 = 13.0  # full brake 10 + drag 0.1 x 26.8 m/s (60 MPH), rounded up
+MIN_GAP_M = 1.0  # bumper-to-bumper distance kept at rest (covers chord/centreline differences)
+LATERAL_MARGIN_M = 0.3  # corridors closer than this count as shared
+SAFE_RANGE_M = 60.0  # farther bodies cannot matter: 26.8 m/s stops within 42 m of a block end
+
+
+def leader_stop_m(v_mps: np.ndarray | float) -> np.ndarray | float:
+    """A lower bound of how far a leader at v can still travel at the hardest braking (the
+    discrete right-Riemann stop distance is at least the integral minus one tick's travel)."""
+    return np.maximum(v_mps * v_mps / (2.0 * LEADER_BRAKE_MPS2) - v_mps * DT_S, 0.0)
+
+
+def max_safe_accel(v_mps: np.ndarray, room_m: np.ndarray, ticks: int) -> np.ndarray:
+    """The largest block acceleration (m/s^2) that keeps the braking rule, per follower.
+
+    `room_m` = bumper gap - MIN_GAP_M + leader_stop_m(leader v): how far the follower may still
+    travel in all. Over `ticks` ticks at acceleration a the follower covers
+    DT * (ticks v + a DT ticks (ticks+1)/2) and ends at v + a T; it then needs (v + aT)^2 / 2B.
+    The largest a with total <= room is a root of a quadratic; no root means even full braking
+    cannot keep the rule (the caller brakes fully then). Clamped below at -BRAKE_GUARANTEED.
+    """
+    b = BRAKE_GUARANTEED_MPS2
+    t = ticks * DT_S
+    qa = t * t / (2.0 * b)
+    qb = DT_S * DT_S * ticks * (ticks + 1) / 2.0 + v_mps * t / b
+    qc = v_mps * v_mps / (2.0 * b) + DT_S * ticks * v_mps - room_m
+    disc = qb * qb - 4.0 * qa * qc
+    root = (np.sqrt(np.maximum(disc, 0.0)) - qb) / (2.0 * qa)
+    return np.where(disc >= 0.0, np.maximum(root, -b), -b)
+
+
+def room_m(gap_s_m: np.ndarray | float, lead_v_mps: np.ndarray | float) -> np.ndarray | float:
+    """Travel allowed to a follower whose leader is gap_s_m ahead (centre to centre)."""
+    return gap_s_m - CAR_LENGTH_M - MIN_GAP_M + leader_stop_m(lead_v_mps)
+
+
+def keeps_rule(
+    v_mps: np.ndarray | float,
+    accel_mps2: np.ndarray | float,
+    room: np.ndarray | float,
+    ticks: int,
+) -> np.ndarray | bool:
+    """Whether a follower at v using accel_mps2 for `ticks` ticks keeps the braking rule."""
+    t = ticks * DT_S
+    v_end = np.maximum(v_mps + accel_mps2 * t, 0.0)
+    travel = DT_S * (ticks * v_mps + accel_mps2 * DT_S * ticks * (ticks + 1) / 2.0)
+    travel = np.maximum(travel, 0.0)
+    return travel + v_end * v_end / (2.0 * BRAKE_GUARANTEED_MPS2) <= room
+
+
+def corridor_lo_hi(
+    lat_m: np.ndarray, lat_target_m: np.ndarray, half_width_m: float = CAR_WIDTH_M / 2.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """The lateral band a car occupies: both lanes while it changes lanes."""
+    lo = np.minimum(lat_m, lat_target_m) - half_width_m
+    hi = np.maximum(lat_m, lat_target_m) + half_width_m
+    return lo, hi
+
+
+def nearest_ahead(
+    s_m: np.ndarray,
+    lo_m: np.ndarray,
+    hi_m: np.ndarray,
+    followers: int,
+    loop_m: float,
+    range_m: float = SAFE_RANGE_M,
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each of the first `followers` bodies, the nearest body ahead along the loop whose
+    lateral band overlaps its own: (index, centre gap in s), index -1 and gap inf if none is
+    within range_m. Bodies at the same s are ignored (only overlapping cars can be there)."""
+    ds = (s_m[None, :] - s_m[:followers, None]) % loop_m
+    shared = (lo_m[None, :] < hi_m[:followers, None] + LATERAL_MARGIN_M) & (
+        lo_m[:followers, None] < hi_m[None, :] + LATERAL_MARGIN_M
+    )
+    ahead = shared & (ds > 0.0) & (ds < range_m)
+    gap = np.where(ahead, ds, np.inf)
+    j = np.argmin(gap, axis=1)
+    best = gap[np.arange(followers), j]
+    return np.where(best < np.inf, j, -1), best
+
+
+def slot_safe(
+    ahead_m: np.ndarray,
+    behind_m: np.ndarray,
+    v_mps: np.ndarray,
+    can_follow: np.ndarray,
+    v_new_fast_mps: float,
+    v_new_slow_mps: float,
+    new_accel_mps2: float,
+    follower_accel_mps2: float | np.ndarray,
+    ticks: int,
+) -> bool:
+    """Whether a car may appear (spawn, or move into a lane) at a spot, given the bodies
+    sharing its lane band: their distances ahead of and behind the spot along the loop
+    (centre to centre), their speeds, and which of them are traffic that must then stop for
+    the new car (`can_follow`). The new car runs at up to v_new_fast and may accelerate at
+    new_accel for the block (as a follower) and at least v_new_slow (as a leader); the cars
+    behind may accelerate at follower_accel for the block (they learn of it at the next one)."""
+    near = np.minimum(ahead_m, behind_m)
+    if near.size and float(near.min()) <= CAR_LENGTH_M + MIN_GAP_M:
+        return False
+    front = ahead_m < SAFE_RANGE_M
+    if front.any() and not np.all(
+        keeps_rule(v_new_fast_mps, new_accel_mps2, room_m(ahead_m[front], v_mps[front]), ticks)
+    ):
+        return False
+    back = (behind_m < SAFE_RANGE_M) & can_follow
+    if not back.any():
+        return True
+    accel = np.broadcast_to(follower_accel_mps2, back.shape)[back]
+    room = room_m(behind_m[back], v_new_slow_mps)
+    return bool(np.all(keeps_rule(v_mps[back], accel, room, ticks)))
