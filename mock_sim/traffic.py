@@ -48,6 +48,7 @@ SLACK_M = 8.0  # how far the ego may move before collision candidates are recomp
 # one 10-tick plan at full speed: one broad phase per plan)
 LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
 EGO_HALF_WIDTH_M = HALF_WIDTH_M + 0.5  # the ego's lateral band (it may be yawed)
+SCALE_WINDOW = 4  # chords a stop can span: 26.8 m/s stops within 42 m, chords are >= 16 m
 
 # Parking area of the first frame (PROTOCOL.md §3.1): cars 0, 1 and 11 as observed; the others
 # on the line between car 1 and car 11.
@@ -129,6 +130,23 @@ def parking_positions(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(xs), np.array(ys)
 
 
+def _scale_tables(track: Track) -> tuple[np.ndarray, np.ndarray]:
+    """Per lane (rows 0..2) and waypoint: the largest and the smallest s per metre driven on
+    the lane chords from that waypoint's onwards (SCALE_WINDOW of them); the lane's chord
+    between lane centres bounds a car between them (it changes lanes linearly)."""
+    n = track.n
+    nxt = (np.arange(n) + 1) % n
+    rows_hi, rows_lo = [], []
+    for lat in (2.0, 6.0, 10.0):
+        dx = track.x[nxt] + track.nx[nxt] * lat - track.x - track.nx * lat
+        dy = track.y[nxt] + track.ny[nxt] * lat - track.y - track.ny * lat
+        per_m = track.seg_len / np.hypot(dx, dy)
+        window = np.stack([np.roll(per_m, -w) for w in range(SCALE_WINDOW)])
+        rows_hi.append(window.max(axis=0))
+        rows_lo.append(window.min(axis=0))
+    return np.stack(rows_hi), np.stack(rows_lo)
+
+
 class Traffic:
     """The traffic state; `step` advances one tick, `sense` refreshes decisions."""
 
@@ -169,6 +187,7 @@ class Traffic:
         self._track_xy = np.stack((track.x, track.y))
         self._track_nxy = np.stack((track.nx, track.ny))
         self._rows = np.arange(n)
+        self._scale_hi, self._scale_lo = _scale_tables(track)
         self.changing = False
         self.next_check_tick = 0
         self._accel_gain = np.full(n, ACCEL_FULL_MPS2)
@@ -288,10 +307,27 @@ class Traffic:
             frac, lat = self.f, self.lat
         return t.s_cum[chord] + frac * t.seg_len[chord], lat
 
-    def _place(self, i: int, waypoint: int, lat: float, vmax_mph: float) -> None:
+    def s_scales(self) -> tuple[np.ndarray, np.ndarray]:
+        """(as follower, as leader): bounds of s per metre driven over the chords each car may
+        cover while it stops (SCALE_WINDOW chords from its current one, in both of its lanes
+        while it changes lanes): the largest for its own travel, the smallest for a leader's.
+        s per metre is the centreline segment length over the lane chord's (traffic_safety)."""
+        t = self.track
+        chord = (self.k - 1) % t.n
+        if self.plan_len:
+            chord = np.where(self._pnext[:, self._col], self.k, chord) % t.n
+        lane_a = np.clip(np.rint((self.lat - 2.0) / 4.0), 0, 2).astype(np.int64)
+        lane_b = np.clip(np.rint((self.lat_target - 2.0) / 4.0), 0, 2).astype(np.int64)
+        hi, lo = self._scale_hi, self._scale_lo
+        follow = np.maximum(hi[lane_a, chord], hi[lane_b, chord])
+        lead = np.minimum(lo[lane_a, chord], lo[lane_b, chord])
+        return follow, lead
+
+    def _place(self, i: int, waypoint: int, lat: float, vmax_mph: float, frac: float = 0.0) -> None:
+        """Put car i on the chord waypoint -> waypoint + 1 (at fraction frac of it)."""
         self._interrupt_plan()
         self.k[i] = (waypoint + 1) % self.track.n
-        self.f[i] = 0.0
+        self.f[i] = frac
         self.lat[i] = self.lat_target[i] = lat
         self.vmax_mph[i] = vmax_mph
         self.vmax[i] = vmax_mph / MPS_TO_MPH
@@ -304,18 +340,40 @@ class Traffic:
         self.clear_steps[i] = 0
         self.safe_accel[i] = np.inf  # the spawn test made its first block safe at top speed
         self._refresh_chords(np.array([i]))
-        self.x[i], self.y[i] = self.ax[i], self.ay[i]
+        along = frac * self.length[i]
+        self.x[i] = self.ax[i] + self.ux[i] * along
+        self.y[i] = self.ay[i] + self.uy[i] * along
 
-    def scatter(self, ego_s_m: float) -> None:
-        """Put every car on the road, spread evenly round the loop (benchmarks, RL resets)."""
+    def scatter(self, ego_s_m: float, ego_d_m: float = 6.0) -> None:
+        """Put every car on the road, spread evenly round the loop (benchmarks, RL resets).
+
+        Each car sits at its own s (not snapped to a waypoint, so two cars never share a
+        spot), never in the ego's lane within two car lengths of it, and starts at 0.85 of
+        its top speed or slower, so that it can stop behind whatever is ahead of it (the
+        braking rule, with the body ahead taken as stopped)."""
         t = self.track
+        spacing = t.max_s / self.n
+        if spacing <= 2.0 * safety.CAR_LENGTH_M:
+            raise ValueError(f"{self.n} cars do not fit on a {t.max_s:.0f} m loop")
         order = self.rng.permutation(self.n)
         for rank, i in enumerate(order):
-            s = (ego_s_m + 60.0 + rank * t.max_s / self.n) % t.max_s
+            s = (ego_s_m + 60.0 + rank * spacing) % t.max_s
             wp = int(np.searchsorted(t.s_cum, s, side="right") - 1)
             lane = int(self.rng.integers(3))
-            self._place(int(i), wp, 2.0 + 4.0 * lane, 40.0 + 20.0 * float(self.rng.random()))
-            self.v[i] = self.vmax[i] * 0.85
+            ego_gap = abs((s - ego_s_m + t.max_s / 2.0) % t.max_s - t.max_s / 2.0)
+            if ego_gap < 2.0 * safety.CAR_LENGTH_M and abs(2.0 + 4.0 * lane - ego_d_m) < 4.0:
+                lane = (lane + 1) % 3
+            vmax_mph = 40.0 + 20.0 * float(self.rng.random())
+            frac = (s - t.s_cum[wp]) / t.seg_len[wp]
+            self._place(int(i), wp, 2.0 + 4.0 * lane, vmax_mph, frac)
+        s_all, lat = self.current_s_lat()
+        lo, hi = safety.corridor_lo_hi(np.append(lat, ego_d_m), np.append(lat, ego_d_m))
+        _, gap = safety.nearest_ahead(np.append(s_all, ego_s_m), lo, hi, self.n, t.max_s)
+        # Largest v with tau v + v^2 / 2B <= room (a stopped leader, no acceleration).
+        b, tau = safety.BRAKE_GUARANTEED_MPS2, SENSE_TICKS * DT_S
+        room = np.maximum(np.minimum(gap, 1e6) - safety.CAR_LENGTH_M - safety.MIN_GAP_M, 0.0)
+        v_stop = b * (np.sqrt(tau * tau + 2.0 * room / b) - tau)
+        self.v[:] = np.minimum(self.vmax * 0.85, v_stop)
 
     # -- spawning ---------------------------------------------------------------------------
 
@@ -406,6 +464,7 @@ class Traffic:
         s_b = s_all[others]
         lo_b, hi_b = safety.corridor_lo_hi(lat_all[others], self.lat_target[others])
         v_b = self.v[others]
+        sc_b = self.s_scales()[1][others]
         n_traffic = s_b.size
         ego_s, ego_d, ego_v = ego
         if math.isfinite(ego_s) and math.isfinite(ego_d):
@@ -413,6 +472,7 @@ class Traffic:
             lo_b = np.append(lo_b, ego_d - EGO_HALF_WIDTH_M)
             hi_b = np.append(hi_b, ego_d + EGO_HALF_WIDTH_M)
             v_b = np.append(v_b, ego_v)
+            sc_b = np.append(sc_b, 1.0)
         is_traffic = np.arange(s_b.size) < n_traffic
         spot_s = t.s_cum[wps]
         # Top speeds a row can draw (m/s): behind 50-60 MPH, ahead 40-50 MPH.
@@ -424,7 +484,8 @@ class Traffic:
             ahead = (s_b - spot_s[r]) % t.max_s
             behind = (spot_s[r] - s_b) % t.max_s
             row_ok = []
-            for lat in lats:
+            wp = int(wps[r])
+            for lane, lat in enumerate(lats):
                 band = (lo_b < lat + HALF_WIDTH_M + safety.LATERAL_MARGIN_M) & (
                     lat - HALF_WIDTH_M < hi_b + safety.LATERAL_MARGIN_M
                 )
@@ -439,6 +500,8 @@ class Traffic:
                         0.0,  # spawned at top speed: it cannot speed up
                         ACCEL_FULL_MPS2,
                         SENSE_TICKS,
+                        sc_b[band],
+                        (float(self._scale_hi[lane, wp]), float(self._scale_lo[lane, wp])),
                     )
                 )
             out.append(row_ok)
@@ -620,7 +683,12 @@ class Traffic:
         lo_b[na], hi_b[na] = ego_d - EGO_HALF_WIDTH_M, ego_d + EGO_HALF_WIDTH_M
         lead, gap = safety.nearest_ahead(s_b, lo_b, hi_b, na, self.track.max_s)
         has_lead = lead >= 0
-        room = np.where(has_lead, safety.room_m(np.where(has_lead, gap, 0.0), bv[lead]), 0.0)
+        follow_scale, lead_scale = self.s_scales()
+        scale = np.ones(na + 1)
+        scale[:na] = lead_scale if every else lead_scale[act]
+        own = follow_scale if every else follow_scale[act]
+        room = safety.room_m(np.where(has_lead, gap, 0.0), bv[lead], scale[lead], own)
+        room = np.where(has_lead, room, 0.0)
         cap = np.where(has_lead, safety.max_safe_accel(bv[:na], room, SENSE_TICKS), np.inf)
         if every:
             self.safe_accel = cap
@@ -699,6 +767,8 @@ class Traffic:
         others[i] = False
         lo, hi = safety.corridor_lo_hi(lat_all[others], self.lat_target[others])
         s_b, v_b = s_all[others], self.v[others]
+        follow_scale, lead_scale = self.s_scales()
+        sc_b = np.append(lead_scale[others], 1.0)
         ego_s, ego_d, ego_v = ego
         lo = np.append(lo, ego_d - EGO_HALF_WIDTH_M)
         hi = np.append(hi, ego_d + EGO_HALF_WIDTH_M)
@@ -721,6 +791,8 @@ class Traffic:
             ACCEL_FULL_MPS2,
             follower_accel[band],
             SENSE_TICKS,
+            sc_b[band],
+            (float(follow_scale[i]), float(lead_scale[i])),
         )
 
     # -- reporting --------------------------------------------------------------------------

@@ -56,9 +56,17 @@ def max_safe_accel(v_mps: np.ndarray, room_m: np.ndarray, ticks: int) -> np.ndar
     return np.where(disc >= 0.0, np.maximum(root, -b), -b)
 
 
-def room_m(gap_s_m: np.ndarray | float, lead_v_mps: np.ndarray | float) -> np.ndarray | float:
-    """Travel allowed to a follower whose leader is gap_s_m ahead (centre to centre)."""
-    return gap_s_m - CAR_LENGTH_M - MIN_GAP_M + leader_stop_m(lead_v_mps)
+def room_m(
+    gap_s_m: np.ndarray | float,
+    lead_v_mps: np.ndarray | float,
+    lead_scale: np.ndarray | float = 1.0,
+    follower_scale: np.ndarray | float = 1.0,
+) -> np.ndarray | float:
+    """Travel (m, along its own path) allowed to a follower whose leader is gap_s_m ahead in
+    s, centre to centre. A scale is s per metre driven (centreline over lane length: above 1
+    on the inside of a bend), so the rule holds in s, where the gap is measured."""
+    lead_travel = lead_scale * leader_stop_m(lead_v_mps)
+    return (gap_s_m - CAR_LENGTH_M - MIN_GAP_M + lead_travel) / follower_scale
 
 
 def keeps_rule(
@@ -116,24 +124,32 @@ def slot_safe(
     new_accel_mps2: float,
     follower_accel_mps2: float | np.ndarray,
     ticks: int,
+    scale: np.ndarray | float = 1.0,
+    new_scales: tuple[float, float] = (1.0, 1.0),
 ) -> bool:
     """Whether a car may appear (spawn, or move into a lane) at a spot, given the bodies
     sharing its lane band: their distances ahead of and behind the spot along the loop
     (centre to centre), their speeds, and which of them are traffic that must then stop for
     the new car (`can_follow`). The new car runs at up to v_new_fast and may accelerate at
     new_accel for the block (as a follower) and at least v_new_slow (as a leader); the cars
-    behind may accelerate at follower_accel for the block (they learn of it at the next one)."""
+    behind may accelerate at follower_accel for the block (they learn of it at the next one).
+    `scale` (per body, as leaders) and `new_scales` (the new car as follower, as leader) are
+    s per metre driven (see room_m)."""
     near = np.minimum(ahead_m, behind_m)
     if near.size and float(near.min()) <= CAR_LENGTH_M + MIN_GAP_M:
         return False
+    scale = np.broadcast_to(scale, ahead_m.shape)
     front = ahead_m < SAFE_RANGE_M
-    if front.any() and not np.all(
-        keeps_rule(v_new_fast_mps, new_accel_mps2, room_m(ahead_m[front], v_mps[front]), ticks)
-    ):
-        return False
+    if front.any():
+        room = room_m(ahead_m[front], v_mps[front], scale[front], new_scales[0])
+        if not np.all(keeps_rule(v_new_fast_mps, new_accel_mps2, room, ticks)):
+            return False
     back = (behind_m < SAFE_RANGE_M) & can_follow
     if not back.any():
         return True
     accel = np.broadcast_to(follower_accel_mps2, back.shape)[back]
-    room = room_m(behind_m[back], v_new_slow_mps)
+    # A follower's own scale is not known here; the body's leader-side bound is the smallest,
+    # so dividing by the new car's follower-side bound (the largest) would be wrong: use the
+    # follower bound of the spot, which its followers are about to drive through.
+    room = room_m(behind_m[back], v_new_slow_mps, new_scales[1], new_scales[0])
     return bool(np.all(keeps_rule(v_mps[back], accel, room, ticks)))

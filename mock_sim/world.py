@@ -55,7 +55,7 @@ class World:
         self.s, self.d = frenet.frenet_from_waypoint(t, self.x, self.y, self.wp)
         self.traffic = Traffic(t, self.traffic_config, self.rng)
         if self.traffic_config.start == "scattered":
-            self.traffic.scatter(self.s)
+            self.traffic.scatter(self.s, self.d)
         self.monitor = EgoMonitor()
         self.progress_s = 0.0  # unwrapped s driven since the lap began
         self.distance_m = 0.0
