@@ -156,6 +156,7 @@ class Traffic:
         self.rng = rng
         n = config.n_cars
         self.n = n
+        self.n_wp = track.n  # waypoint count (Track.n is a property; this is read per sense)
         self.active = np.zeros(n, dtype=bool)
         self.k = np.ones(n, dtype=np.int64)  # target waypoint (chord from k-1 to k)
         self.f = np.zeros(n)  # fraction along the chord
@@ -252,7 +253,7 @@ class Traffic:
     def _refresh_chords(self, idx: np.ndarray) -> None:
         # The same arithmetic as _chord, on stacked (2, len(idx)) arrays; the end of the current
         # chord is the start of the next one.
-        n_wp = self.track.n
+        n_wp = self.n_wp
         k = self.k[idx] % n_wp
         lat = self.lat[idx]
         txy, tnxy = self._track_xy, self._track_nxy
@@ -274,7 +275,7 @@ class Traffic:
     def _next_chords(self, idx: np.ndarray) -> None:
         """_refresh_chords after k += 1 for idx: the old next chord (computed from the same
         waypoints and lat) becomes the current one, so only the new next chord is computed."""
-        n_wp = self.track.n
+        n_wp = self.n_wp
         self._a[:, idx] = self._a2[:, idx]
         self._u[:, idx] = self._u2[:, idx]
         self.length[idx] = self.length2[idx]
@@ -297,13 +298,13 @@ class Traffic:
             col = self._col
             d = self._pd[:, col]
             nxt = self._pnext[:, col]
-            chord = np.where(nxt, self.k, self.k - 1) % t.n
+            chord = np.where(nxt, self.k, self.k - 1) % self.n_wp
             frac = np.where(nxt, (d - self.length) / self.length2, d / self.length)
             lat = self.lat
             if self.changing and self._plat.shape[0] == self.n:
                 lat = lat + self._plat[:, col]
         else:
-            chord = (self.k - 1) % t.n
+            chord = (self.k - 1) % self.n_wp
             frac, lat = self.f, self.lat
         return t.s_cum[chord] + frac * t.seg_len[chord], lat
 
@@ -312,10 +313,9 @@ class Traffic:
         cover while it stops (SCALE_WINDOW chords from its current one, in both of its lanes
         while it changes lanes): the largest for its own travel, the smallest for a leader's.
         s per metre is the centreline segment length over the lane chord's (traffic_safety)."""
-        t = self.track
-        chord = (self.k - 1) % t.n
+        chord = (self.k - 1) % self.n_wp
         if self.plan_len:
-            chord = np.where(self._pnext[:, self._col], self.k, chord) % t.n
+            chord = np.where(self._pnext[:, self._col], self.k, chord) % self.n_wp
         lane_a = np.clip(np.rint((self.lat - 2.0) / 4.0), 0, 2).astype(np.int64)
         lane_b = np.clip(np.rint((self.lat_target - 2.0) / 4.0), 0, 2).astype(np.int64)
         hi, lo = self._scale_hi, self._scale_lo
@@ -326,7 +326,7 @@ class Traffic:
     def _place(self, i: int, waypoint: int, lat: float, vmax_mph: float, frac: float = 0.0) -> None:
         """Put car i on the chord waypoint -> waypoint + 1 (at fraction frac of it)."""
         self._interrupt_plan()
-        self.k[i] = (waypoint + 1) % self.track.n
+        self.k[i] = (waypoint + 1) % self.n_wp
         self.f[i] = frac
         self.lat[i] = self.lat_target[i] = lat
         self.vmax_mph[i] = vmax_mph
@@ -416,7 +416,7 @@ class Traffic:
         n_behind, n_ahead = len(behind), len(ahead)
         # Every spot a try can pick (offset x lane) is judged once, with the same arithmetic.
         offsets = (*behind, *ahead)
-        wps = np.array([(ego_wp + o) % t.n for o in offsets])
+        wps = np.array([(ego_wp + o) % self.n_wp for o in offsets])
         lats = np.array([2.0, 6.0, 10.0])
         sx = t.x[wps][:, None] + t.nx[wps][:, None] * lats[None, :]
         sy = t.y[wps][:, None] + t.ny[wps][:, None] * lats[None, :]
@@ -474,38 +474,37 @@ class Traffic:
             v_b = np.append(v_b, ego_v)
             sc_b = np.append(sc_b, 1.0)
         is_traffic = np.arange(s_b.size) < n_traffic
-        spot_s = t.s_cum[wps]
+        # Spots as rows r * 3 + lane: every row's waypoint in each lane.
+        n_rows = wps.size
+        spot_wp = np.repeat(wps, 3)
+        spot_lane = np.tile(np.arange(3), n_rows)
+        spot_lat = lats[spot_lane]
+        spot_s = t.s_cum[spot_wp]
         # Top speeds a row can draw (m/s): behind 50-60 MPH, ahead 40-50 MPH.
-        rows = np.arange(wps.size)
-        v_fast = np.where(rows < n_behind, 60.0, 50.0) / MPS_TO_MPH
-        v_slow = np.where(rows < n_behind, 50.0, 40.0) / MPS_TO_MPH
-        out = []
-        for r in range(wps.size):
-            ahead = (s_b - spot_s[r]) % t.max_s
-            behind = (spot_s[r] - s_b) % t.max_s
-            row_ok = []
-            wp = int(wps[r])
-            for lane, lat in enumerate(lats):
-                band = (lo_b < lat + HALF_WIDTH_M + safety.LATERAL_MARGIN_M) & (
-                    lat - HALF_WIDTH_M < hi_b + safety.LATERAL_MARGIN_M
-                )
-                row_ok.append(
-                    safety.slot_safe(
-                        ahead[band],
-                        behind[band],
-                        v_b[band],
-                        is_traffic[band],
-                        float(v_fast[r]),
-                        float(v_slow[r]),
-                        0.0,  # spawned at top speed: it cannot speed up
-                        ACCEL_FULL_MPS2,
-                        SENSE_TICKS,
-                        sc_b[band],
-                        (float(self._scale_hi[lane, wp]), float(self._scale_lo[lane, wp])),
-                    )
-                )
-            out.append(row_ok)
-        return out
+        behind_row = np.repeat(np.arange(n_rows) < n_behind, 3)
+        v_fast = np.where(behind_row, 60.0, 50.0) / MPS_TO_MPH
+        v_slow = np.where(behind_row, 50.0, 40.0) / MPS_TO_MPH
+        m = safety.LATERAL_MARGIN_M
+        band = (lo_b[None, :] < spot_lat[:, None] + HALF_WIDTH_M + m) & (
+            spot_lat[:, None] - HALF_WIDTH_M < hi_b[None, :] + m
+        )
+        ok = safety.slots_safe(
+            safety.wrap_m(s_b[None, :] - spot_s[:, None], t.max_s),
+            safety.wrap_m(spot_s[:, None] - s_b[None, :], t.max_s),
+            band,
+            v_b,
+            is_traffic,
+            v_fast,
+            v_slow,
+            0.0,  # spawned at top speed: it cannot speed up
+            ACCEL_FULL_MPS2,
+            SENSE_TICKS,
+            sc_b,
+            self._scale_hi[spot_lane, spot_wp],
+            self._scale_lo[spot_lane, spot_wp],
+        )
+        rows: list[list[bool]] = ok.reshape(n_rows, 3).tolist()
+        return rows
 
     # -- per tick ---------------------------------------------------------------------------
 
@@ -597,7 +596,7 @@ class Traffic:
         crossed = np.flatnonzero(self._pnext[:, j])
         if crossed.size:
             over = d[crossed] - self.length[crossed]
-            self.k[crossed] = (self.k[crossed] + 1) % self.track.n
+            self.k[crossed] = (self.k[crossed] + 1) % self.n_wp
             self._next_chords(crossed)
             self.f[crossed] = over / self.length[crossed]
         if self.changing:
@@ -671,32 +670,41 @@ class Traffic:
         else:
             self.desired_mph[act] = np.where(follow, lead_mph, vmax_mph)
             self._accel_gain[act] = gain
-        # The braking rule against the nearest body sharing each car's lane band (ego last).
-        s_all, lat_all = self.current_s_lat()
-        s_b = np.empty(na + 1)
-        s_b[:na] = s_all if every else s_all[act]
-        s_b[na] = ego_s
-        lo_b, hi_b = np.empty(na + 1), np.empty(na + 1)
-        lo_b[:na], hi_b[:na] = safety.corridor_lo_hi(
-            lat_all if every else lat_all[act], self.lat_target if every else self.lat_target[act]
-        )
-        lo_b[na], hi_b[na] = ego_d - EGO_HALF_WIDTH_M, ego_d + EGO_HALF_WIDTH_M
-        lead, gap = safety.nearest_ahead(s_b, lo_b, hi_b, na, self.track.max_s)
-        has_lead = lead >= 0
-        follow_scale, lead_scale = self.s_scales()
-        scale = np.ones(na + 1)
-        scale[:na] = lead_scale if every else lead_scale[act]
-        own = follow_scale if every else follow_scale[act]
-        room = safety.room_m(np.where(has_lead, gap, 0.0), bv[lead], scale[lead], own)
-        room = np.where(has_lead, room, 0.0)
-        cap = np.where(has_lead, safety.max_safe_accel(bv[:na], room, SENSE_TICKS), np.inf)
-        if every:
-            self.safe_accel = cap
-        else:
-            self.safe_accel[act] = cap
+        # The braking rule against the nearest body sharing each car's lane band (ego last),
+        # searched only for cars with some body near them in the plane (a superset: see
+        # traffic_safety.NEAR_PLANE_M); the others have nothing to keep the rule for.
+        near_plane = rx * rx + ry * ry < safety.NEAR_PLANE_M**2
+        near_plane[rows, rows] = False
+        searched = np.flatnonzero(near_plane.any(axis=1))
+        self.safe_accel = np.full(self.n, np.inf)
         blocked = follow | (~has_hit if cfg.spontaneous_lane_changes else False)
-        if blocked.any():
-            self._lane_decisions(tick, act, blocked, (ego_s, ego_d, ego_v), s_all, lat_all)
+        any_blocked = bool(blocked.any())
+        if not (searched.size or any_blocked):
+            return
+        s_all, lat_all = self.current_s_lat()
+        scales = self.s_scales()
+        if searched.size:
+            s_b = np.empty(na + 1)
+            s_b[:na] = s_all if every else s_all[act]
+            s_b[na] = ego_s
+            lo_b, hi_b = np.empty(na + 1), np.empty(na + 1)
+            lat_target = self.lat_target if every else self.lat_target[act]
+            lo_b[:na], hi_b[:na] = safety.corridor_lo_hi(
+                lat_all if every else lat_all[act], lat_target
+            )
+            lo_b[na], hi_b[na] = ego_d - EGO_HALF_WIDTH_M, ego_d + EGO_HALF_WIDTH_M
+            lead, gap = safety.nearest_ahead(s_b, lo_b, hi_b, searched, self.track.max_s)
+            has = lead >= 0
+            if has.any():
+                led, j_led, gap = searched[has], lead[has], gap[has]
+                follow_scale, lead_scale = scales
+                scale = np.ones(na + 1)
+                scale[:na] = lead_scale if every else lead_scale[act]
+                room = safety.room_m(gap, bv[j_led], scale[j_led], follow_scale[act[led]])
+                self.safe_accel[act[led]] = safety.max_safe_accel(bv[led], room, SENSE_TICKS)
+        if any_blocked:
+            ego = (ego_s, ego_d, ego_v)
+            self._lane_decisions(tick, act, blocked, ego, s_all, lat_all, scales)
 
     def _lane_decisions(
         self,
@@ -706,6 +714,7 @@ class Traffic:
         ego: tuple[float, float, float],
         s_all: np.ndarray,
         lat_all: np.ndarray,
+        scales: tuple[np.ndarray, np.ndarray],
     ) -> None:
         cfg, t = self.config, self.track
         ego_s, ego_d, _ = ego
@@ -721,7 +730,7 @@ class Traffic:
         if not cand.any():
             return
         # Frenet of every active car, approximated on its chord (the lane test needs s and d).
-        j = (self.k - 1) % t.n
+        j = (self.k - 1) % self.n_wp
         car_s = t.s_cum[j] + self.f * t.seg_len[j]
         car_d = self.lat
         for i in act[cand]:
@@ -735,7 +744,9 @@ class Traffic:
                 clear = bool(np.all(np.abs(car_s[near] - car_s[i]) > cfg.lane_clear_gap_m))
                 if abs(ego_d - centre) <= 3.0 and abs(ego_s - car_s[i]) <= cfg.lane_clear_gap_m:
                     clear = False
-                if clear and not self._target_lane_safe(int(i), centre, ego, s_all, lat_all):
+                if clear and not self._target_lane_safe(
+                    int(i), centre, ego, s_all, lat_all, scales
+                ):
                     clear = False
                 if clear:
                     chosen = centre
@@ -757,6 +768,7 @@ class Traffic:
         ego: tuple[float, float, float],
         s_all: np.ndarray,
         lat_all: np.ndarray,
+        scales: tuple[np.ndarray, np.ndarray],
     ) -> bool:
         """Departure from PROTOCOL.md §8 (whose clear test is a fixed 20 m gap in s): the lane
         is also refused when car i, moving in, could not stop behind a body ahead in it, or a
@@ -767,7 +779,7 @@ class Traffic:
         others[i] = False
         lo, hi = safety.corridor_lo_hi(lat_all[others], self.lat_target[others])
         s_b, v_b = s_all[others], self.v[others]
-        follow_scale, lead_scale = self.s_scales()
+        follow_scale, lead_scale = scales
         sc_b = np.append(lead_scale[others], 1.0)
         ego_s, ego_d, ego_v = ego
         lo = np.append(lo, ego_d - EGO_HALF_WIDTH_M)
@@ -782,8 +794,8 @@ class Traffic:
         loop = self.track.max_s
         v_i = float(self.v[i])
         return safety.slot_safe(
-            (s_b[band] - s_all[i]) % loop,
-            (s_all[i] - s_b[band]) % loop,
+            safety.wrap_m(s_b[band] - s_all[i], loop),
+            safety.wrap_m(s_all[i] - s_b[band], loop),
             v_b[band],
             np.ones(int(band.sum()), dtype=bool),
             v_i,

@@ -29,6 +29,15 @@ LEADER_BRAKE_MPS2 = 13.0  # full brake 10 + drag 0.1 x 26.8 m/s (60 MPH), rounde
 MIN_GAP_M = 1.0  # bumper-to-bumper distance kept at rest (covers chord/centreline differences)
 LATERAL_MARGIN_M = 0.3  # corridors closer than this count as shared
 SAFE_RANGE_M = 60.0  # farther bodies cannot matter: 26.8 m/s stops within 42 m of a block end
+# Two bodies within SAFE_RANGE_M in s that share a band are closer than this in the plane (the
+# s gap bounds the centreline chord; lateral offsets and chord cutting add well under 25 m).
+NEAR_PLANE_M = SAFE_RANGE_M + 25.0
+
+
+def wrap_m(ds_m: np.ndarray, loop_m: float) -> np.ndarray:
+    """ds_m % loop_m for -loop_m < ds_m < loop_m, bit for bit, without numpy's slow float
+    modulo (which is fmod, exact here, plus loop_m where the result was negative)."""
+    return np.where(ds_m < 0.0, ds_m + loop_m, ds_m)
 
 
 def leader_stop_m(v_mps: np.ndarray | float) -> np.ndarray | float:
@@ -96,21 +105,23 @@ def nearest_ahead(
     s_m: np.ndarray,
     lo_m: np.ndarray,
     hi_m: np.ndarray,
-    followers: int,
+    followers: int | np.ndarray,
     loop_m: float,
     range_m: float = SAFE_RANGE_M,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """For each of the first `followers` bodies, the nearest body ahead along the loop whose
-    lateral band overlaps its own: (index, centre gap in s), index -1 and gap inf if none is
-    within range_m. Bodies at the same s are ignored (only overlapping cars can be there)."""
-    ds = (s_m[None, :] - s_m[:followers, None]) % loop_m
-    shared = (lo_m[None, :] < hi_m[:followers, None] + LATERAL_MARGIN_M) & (
-        lo_m[:followers, None] < hi_m[None, :] + LATERAL_MARGIN_M
+    """For each follower (the first `followers` bodies, or those indexed by it), the nearest
+    body ahead along the loop whose lateral band overlaps its own: (index, centre gap in s),
+    index -1 and gap inf if none is within range_m. Bodies at the same s are ignored (only
+    overlapping cars can be there)."""
+    rows = np.arange(followers) if isinstance(followers, int) else followers
+    ds = wrap_m(s_m[None, :] - s_m[rows, None], loop_m)
+    shared = (lo_m[None, :] < hi_m[rows, None] + LATERAL_MARGIN_M) & (
+        lo_m[rows, None] < hi_m[None, :] + LATERAL_MARGIN_M
     )
     ahead = shared & (ds > 0.0) & (ds < range_m)
     gap = np.where(ahead, ds, np.inf)
     j = np.argmin(gap, axis=1)
-    best = gap[np.arange(followers), j]
+    best = gap[np.arange(rows.size), j]
     return np.where(best < np.inf, j, -1), best
 
 
@@ -153,3 +164,40 @@ def slot_safe(
     # follower bound of the spot, which its followers are about to drive through.
     room = room_m(behind_m[back], v_new_slow_mps, new_scales[1], new_scales[0])
     return bool(np.all(keeps_rule(v_mps[back], accel, room, ticks)))
+
+
+def slots_safe(
+    ahead_m: np.ndarray,
+    behind_m: np.ndarray,
+    band: np.ndarray,
+    v_mps: np.ndarray,
+    can_follow: np.ndarray,
+    v_new_fast_mps: np.ndarray,
+    v_new_slow_mps: np.ndarray,
+    new_accel_mps2: float,
+    follower_accel_mps2: float,
+    ticks: int,
+    scale: np.ndarray,
+    new_scale_follow: np.ndarray,
+    new_scale_lead: np.ndarray,
+) -> np.ndarray:
+    """slot_safe for many spots at once, with the same arithmetic element by element.
+
+    ahead_m, behind_m: (spots, bodies); band: (spots, bodies), which bodies share each spot's
+    lane band; v_new_*, new_scale_*: per spot; v_mps, can_follow, scale: per body. Returns a
+    (spots,) bool array."""
+    near = band & (np.minimum(ahead_m, behind_m) <= CAR_LENGTH_M + MIN_GAP_M)
+    ok = ~near.any(axis=1)
+    front = band & (ahead_m < SAFE_RANGE_M)
+    if front.any():
+        room = room_m(ahead_m, v_mps[None, :], scale[None, :], new_scale_follow[:, None])
+        fine = keeps_rule(v_new_fast_mps[:, None], new_accel_mps2, room, ticks)
+        ok &= ~(front & ~fine).any(axis=1)
+    back = band & (behind_m < SAFE_RANGE_M) & can_follow[None, :]
+    if back.any():
+        room = room_m(
+            behind_m, v_new_slow_mps[:, None], new_scale_lead[:, None], new_scale_follow[:, None]
+        )
+        fine = keeps_rule(v_mps[None, :], follower_accel_mps2, room, ticks)
+        ok &= ~(back & ~fine).any(axis=1)
+    return ok

@@ -5,6 +5,7 @@ traffic scattered on the road so every car is active from the first tick. Figure
 - sim_realtime_factor: 12 cars, 10 ticks per cycle (control + advance, no telemetry);
 - sim_realtime_factor_200: the same with 200 cars;
 - sim_cost_ratio_200_vs_12: wall cost per tick at 200 cars over that at 12 (target <= 10);
+- sim_realtime_factor_dense: the dense profile (24 cars, closer spawns, more lane changes);
 - sim_realtime_factor_telemetry_k1: 12 cars, telemetry + control every tick (the websocket
   lock-step workload, without the socket).
 """
@@ -15,13 +16,20 @@ import time
 from typing import Any
 
 
-def _factor(n_cars: int, ticks: int, ticks_per_cycle: int, telemetry: bool, repeats: int) -> float:
+def _factor(
+    n_cars: int | None,
+    ticks: int,
+    ticks_per_cycle: int,
+    telemetry: bool,
+    repeats: int,
+    traffic: str = "udacity",
+) -> float:
     from mock_sim.api import MockSim
     from mock_sim.driver import LaneKeeper
 
     best = 0.0
     for rep in range(repeats):
-        sim = MockSim(n_cars=n_cars, start="scattered", seed=rep)
+        sim = MockSim(traffic=traffic, n_cars=n_cars, start="scattered", seed=rep)
         driver = LaneKeeper(sim.track)
         consumed = 0
         start = time.perf_counter()
@@ -42,11 +50,13 @@ def run(quick: bool) -> dict[str, Any]:
     repeats = 1 if quick else 3
     f12 = _factor(12, ticks, 10, False, repeats)
     f200 = _factor(200, ticks // 3, 10, False, repeats)
+    fdense = _factor(None, ticks, 10, False, repeats, traffic="dense")
     ftel = _factor(12, ticks // 5, 1, True, repeats)
     return {
         "sim_realtime_factor": round(f12, 1),
         "sim_realtime_factor_200": round(f200, 1),
         "sim_cost_ratio_200_vs_12": round(f12 / f200, 2),
+        "sim_realtime_factor_dense": round(fdense, 1),
         "sim_realtime_factor_telemetry_k1": round(ftel, 1),
     }
 
