@@ -8,6 +8,16 @@ ahead (traffic or ego) with the unit bug (leader's m/s taken as the desired MPH)
 blocked-car lane-change rule. Spawn/respawn cadence and placement as §8, seeded by an explicit
 numpy Generator.
 
+Physical under any load (issue 9; mock_sim.traffic_safety, checked by traffic_invariants):
+every car also keeps a braking rule against the nearest body sharing its lane band (it can
+always stop behind it), so boxes never overlap and a queue's head, having no leader, drives
+off. Departures from PROTOCOL.md §8, each only where the invariants need it: the block
+acceleration is capped by the rule (the follower law, unit bug included, still decides
+whenever it is stricter); a spawn spot is refused when the new car could not stop behind a
+body ahead, the ego included (§8 checks only 6 m to other cars), or a car behind could not
+stop for it; a lane change is refused on the same grounds, on top of §8's 20 m clear test;
+and a car changing lanes holds both lanes until it has settled.
+
 Invariant: arrays have one entry per reported car (ids 0..n-1); the hot path (`step`) has no
 per-car Python loop; parked cars (never spawned) keep fixed off-road positions.
 
@@ -700,7 +710,9 @@ class Traffic:
                 follow_scale, lead_scale = scales
                 scale = np.ones(na + 1)
                 scale[:na] = lead_scale if every else lead_scale[act]
-                room = safety.room_m(gap, bv[j_led], scale[j_led], follow_scale[act[led]])
+                room = np.asarray(
+                    safety.room_m(gap, bv[j_led], scale[j_led], follow_scale[act[led]])
+                )
                 self.safe_accel[act[led]] = safety.max_safe_accel(bv[led], room, SENSE_TICKS)
         if any_blocked:
             ego = (ego_s, ego_d, ego_v)

@@ -212,7 +212,7 @@ class StopWatch:
         return out
 
     def unexplained_stops(self, snap: Snapshot, index: dict[int, int]) -> list[str]:
-        out = []
+        out: list[str] = []
         stopped = {int(snap.ids[a]) for a in range(snap.ids.size) if snap.v[a] < STOPPED_MPS}
         self.stopped_ticks = {i: self.stopped_ticks.get(i, 0) + 1 for i in stopped}
         moving_leader: dict[int, int] = {}

@@ -1,0 +1,79 @@
+"""The braking rule's pure maths (mock_sim.traffic_safety), and its fast forms against the
+straightforward ones they replace."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mock_sim import traffic_safety as sf
+
+speeds = st.floats(0.0, 27.0)
+rooms = st.floats(0.0, 80.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(v=speeds, room=rooms)
+def test_max_safe_accel_is_the_largest_that_keeps_the_rule(v: float, room: float) -> None:
+    a = float(sf.max_safe_accel(np.array([v]), np.array([room]), 10)[0])
+    assert a >= -sf.BRAKE_GUARANTEED_MPS2
+    if a > -sf.BRAKE_GUARANTEED_MPS2 and v + a * 0.2 >= 0.0:
+        # Feasible: the cap keeps the rule, and a little more acceleration would break it.
+        assert sf.keeps_rule(v, a - 1e-6, room, 10)
+        assert not sf.keeps_rule(v, a + 1e-3, room, 10)
+
+
+@settings(max_examples=100, deadline=None)
+@given(values=st.lists(st.floats(-6900.0, 6900.0), min_size=1, max_size=20))
+def test_wrap_is_the_float_modulo_bit_for_bit(values: list[float]) -> None:
+    ds = np.array(values)
+    assert np.array_equal(sf.wrap_m(ds, 6945.5), ds % 6945.5)
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 10**6), n=st.integers(0, 30), spots=st.integers(1, 12))
+def test_slots_safe_equals_slot_safe_spot_by_spot(seed: int, n: int, spots: int) -> None:
+    rng = np.random.default_rng(seed)
+    ahead = rng.uniform(0.0, 120.0, (spots, n))
+    behind = rng.uniform(0.0, 120.0, (spots, n))
+    band = rng.random((spots, n)) < 0.5
+    v = rng.uniform(0.0, 27.0, n)
+    can_follow = rng.random(n) < 0.9
+    scale = rng.uniform(0.95, 1.05, n)
+    v_fast = rng.uniform(17.0, 27.0, spots)
+    v_slow = v_fast - 4.0
+    s_follow = rng.uniform(1.0, 1.06, spots)
+    s_lead = rng.uniform(0.94, 1.0, spots)
+    fast = sf.slots_safe(
+        ahead, behind, band, v, can_follow, v_fast, v_slow, 0.0, 8.0, 10, scale, s_follow, s_lead
+    )
+    for r in range(spots):
+        m = band[r]
+        ref = sf.slot_safe(
+            ahead[r, m],
+            behind[r, m],
+            v[m],
+            can_follow[m],
+            float(v_fast[r]),
+            float(v_slow[r]),
+            0.0,
+            8.0,
+            10,
+            scale[m],
+            (float(s_follow[r]), float(s_lead[r])),
+        )
+        assert bool(fast[r]) == ref
+
+
+def test_nearest_ahead_respects_bands_and_the_loop() -> None:
+    # Car 0 at s 6940 (lane 1) sees car 2 across the loop's seam, not car 1 in lane 0.
+    s = np.array([6940.0, 6950.0 - 6945.5 + 2.0, 10.0])
+    lat = np.array([6.0, 2.0, 6.0])
+    lo, hi = sf.corridor_lo_hi(lat, lat)
+    lead, gap = sf.nearest_ahead(s, lo, hi, 1, 6945.5)
+    assert lead[0] == 2 and abs(gap[0] - 15.5) < 1e-9
+    # A car changing from lane 0 to lane 1 holds both: now car 1 shares car 0's band.
+    lo, hi = sf.corridor_lo_hi(lat, np.array([6.0, 6.0, 6.0]))
+    lead, _ = sf.nearest_ahead(s, lo, hi, 1, 6945.5)
+    assert lead[0] == 1
