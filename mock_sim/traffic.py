@@ -692,7 +692,7 @@ class Traffic:
         if not (searched.size or any_blocked):
             return
         s_all, lat_all = self.current_s_lat()
-        scales = self.s_scales()
+        scales: tuple[np.ndarray, np.ndarray] | None = None
         if searched.size:
             s_b = np.empty(na + 1)
             s_b[:na] = s_all if every else s_all[act]
@@ -707,6 +707,7 @@ class Traffic:
             has = lead >= 0
             if has.any():
                 led, j_led, gap = searched[has], lead[has], gap[has]
+                scales = self.s_scales()
                 follow_scale, lead_scale = scales
                 scale = np.ones(na + 1)
                 scale[:na] = lead_scale if every else lead_scale[act]
@@ -726,7 +727,7 @@ class Traffic:
         ego: tuple[float, float, float],
         s_all: np.ndarray,
         lat_all: np.ndarray,
-        scales: tuple[np.ndarray, np.ndarray],
+        scales: tuple[np.ndarray, np.ndarray] | None,
     ) -> None:
         cfg, t = self.config, self.track
         ego_s, ego_d, _ = ego
@@ -741,6 +742,8 @@ class Traffic:
         )
         if not cand.any():
             return
+        if scales is None:
+            scales = self.s_scales()
         # Frenet of every active car, approximated on its chord (the lane test needs s and d).
         j = (self.k - 1) % self.n_wp
         car_s = t.s_cum[j] + self.f * t.seg_len[j]
