@@ -680,41 +680,29 @@ class Traffic:
         else:
             self.desired_mph[act] = np.where(follow, lead_mph, vmax_mph)
             self._accel_gain[act] = gain
-        # The braking rule against the nearest body sharing each car's lane band (ego last),
-        # searched only for cars with some body near them in the plane (a superset: see
-        # traffic_safety.NEAR_PLANE_M); the others have nothing to keep the rule for.
-        near_plane = rx * rx + ry * ry < safety.NEAR_PLANE_M**2
-        near_plane[rows, rows] = False
-        searched = np.flatnonzero(near_plane.any(axis=1))
+        # The braking rule against the nearest body sharing each car's lane band (ego last).
         self.safe_accel = np.full(self.n, np.inf)
+        s_all, lat_all = self.current_s_lat()
+        s_b = np.empty(na + 1)
+        s_b[:na] = s_all if every else s_all[act]
+        s_b[na] = ego_s
+        lo_b, hi_b = np.empty(na + 1), np.empty(na + 1)
+        lat_target = self.lat_target if every else self.lat_target[act]
+        lo_b[:na], hi_b[:na] = safety.corridor_lo_hi(lat_all if every else lat_all[act], lat_target)
+        lo_b[na], hi_b[na] = ego_d - EGO_HALF_WIDTH_M, ego_d + EGO_HALF_WIDTH_M
+        lead, gap = safety.nearest_ahead(s_b, lo_b, hi_b, na, self.track.max_s)
+        has = lead >= 0
+        scales: tuple[np.ndarray, np.ndarray] | None = None
+        if has.any():
+            led, j_led, gap = rows[has], lead[has], gap[has]
+            scales = self.s_scales()
+            follow_scale, lead_scale = scales
+            scale = np.ones(na + 1)
+            scale[:na] = lead_scale if every else lead_scale[act]
+            room = np.asarray(safety.room_m(gap, bv[j_led], scale[j_led], follow_scale[act[led]]))
+            self.safe_accel[act[led]] = safety.max_safe_accel(bv[led], room, SENSE_TICKS)
         blocked = follow | (~has_hit if cfg.spontaneous_lane_changes else False)
         any_blocked = bool(blocked.any())
-        if not (searched.size or any_blocked):
-            return
-        s_all, lat_all = self.current_s_lat()
-        scales: tuple[np.ndarray, np.ndarray] | None = None
-        if searched.size:
-            s_b = np.empty(na + 1)
-            s_b[:na] = s_all if every else s_all[act]
-            s_b[na] = ego_s
-            lo_b, hi_b = np.empty(na + 1), np.empty(na + 1)
-            lat_target = self.lat_target if every else self.lat_target[act]
-            lo_b[:na], hi_b[:na] = safety.corridor_lo_hi(
-                lat_all if every else lat_all[act], lat_target
-            )
-            lo_b[na], hi_b[na] = ego_d - EGO_HALF_WIDTH_M, ego_d + EGO_HALF_WIDTH_M
-            lead, gap = safety.nearest_ahead(s_b, lo_b, hi_b, searched, self.track.max_s)
-            has = lead >= 0
-            if has.any():
-                led, j_led, gap = searched[has], lead[has], gap[has]
-                scales = self.s_scales()
-                follow_scale, lead_scale = scales
-                scale = np.ones(na + 1)
-                scale[:na] = lead_scale if every else lead_scale[act]
-                room = np.asarray(
-                    safety.room_m(gap, bv[j_led], scale[j_led], follow_scale[act[led]])
-                )
-                self.safe_accel[act[led]] = safety.max_safe_accel(bv[led], room, SENSE_TICKS)
         if any_blocked:
             ego = (ego_s, ego_d, ego_v)
             self._lane_decisions(tick, act, blocked, ego, s_all, lat_all, scales)

@@ -29,9 +29,6 @@ LEADER_BRAKE_MPS2 = 13.0  # full brake 10 + drag 0.1 x 26.8 m/s (60 MPH), rounde
 MIN_GAP_M = 1.0  # bumper-to-bumper distance kept at rest (covers chord/centreline differences)
 LATERAL_MARGIN_M = 0.3  # corridors closer than this count as shared
 SAFE_RANGE_M = 60.0  # farther bodies cannot matter: 26.8 m/s stops within 42 m of a block end
-# Two bodies within SAFE_RANGE_M in s that share a band are closer than this in the plane (the
-# s gap bounds the centreline chord; lateral offsets and chord cutting add well under 25 m).
-NEAR_PLANE_M = SAFE_RANGE_M + 25.0
 
 
 def wrap_m(ds_m: np.ndarray, loop_m: float) -> np.ndarray:
