@@ -736,6 +736,7 @@ class Traffic:
         j = (self.k - 1) % self.n_wp
         car_s = t.s_cum[j] + self.f * t.seg_len[j]
         car_d = self.lat
+        bodies = self._bodies(ego, s_all, lat_all, scales[1])
         for i in act[cand]:
             lane = round(float(self.lat[i] - 2.0) / 4.0)
             options = (1,) if lane in (0, 2) else (0, 2)
@@ -747,9 +748,7 @@ class Traffic:
                 clear = bool(np.all(np.abs(car_s[near] - car_s[i]) > cfg.lane_clear_gap_m))
                 if abs(ego_d - centre) <= 3.0 and abs(ego_s - car_s[i]) <= cfg.lane_clear_gap_m:
                     clear = False
-                if clear and not self._target_lane_safe(
-                    int(i), centre, ego, s_all, lat_all, scales
-                ):
+                if clear and not self._target_lane_safe(int(i), centre, bodies, scales):
                     clear = False
                 if clear:
                     chosen = centre
@@ -763,14 +762,39 @@ class Traffic:
                 self.last_change_tick[i] = tick
                 self.clear_steps[i] = 0
                 self.changing = True
+                lo, hi = bodies[1], bodies[2]
+                lo[i] = min(lat_all[i], chosen) - HALF_WIDTH_M  # it now holds both lanes
+                hi[i] = max(lat_all[i], chosen) + HALF_WIDTH_M
+
+    def _bodies(
+        self,
+        ego: tuple[float, float, float],
+        s_all: np.ndarray,
+        lat_all: np.ndarray,
+        lead_scale: np.ndarray,
+    ) -> tuple[np.ndarray, ...]:
+        """Every car then the ego as bodies for _target_lane_safe: (present, band lo, band hi,
+        s, v, s per metre as leader, acceleration as follower)."""
+        ego_s, ego_d, ego_v = ego
+        lo, hi = safety.corridor_lo_hi(lat_all, self.lat_target)
+        # Traffic behind may speed up for the block; the ego is taken to hold its speed.
+        follower_accel = np.full(self.n + 1, ACCEL_FULL_MPS2)
+        follower_accel[-1] = 0.0
+        return (
+            np.append(self.active, True),
+            np.append(lo, ego_d - EGO_HALF_WIDTH_M),
+            np.append(hi, ego_d + EGO_HALF_WIDTH_M),
+            np.append(s_all, ego_s),
+            np.append(self.v, ego_v),
+            np.append(lead_scale, 1.0),
+            follower_accel,
+        )
 
     def _target_lane_safe(
         self,
         i: int,
         centre: float,
-        ego: tuple[float, float, float],
-        s_all: np.ndarray,
-        lat_all: np.ndarray,
+        bodies: tuple[np.ndarray, ...],
         scales: tuple[np.ndarray, np.ndarray],
     ) -> bool:
         """Departure from PROTOCOL.md §8 (whose clear test is a fixed 20 m gap in s): the lane
@@ -778,27 +802,17 @@ class Traffic:
         body behind in it, the ego included, could not stop for car i (traffic_safety): a car
         never cuts in where the ego, braking fully, would hit it. Bands use lat_target, so a
         car already changing lanes holds both of its lanes."""
-        others = self.active.copy()
-        others[i] = False
-        lo, hi = safety.corridor_lo_hi(lat_all[others], self.lat_target[others])
-        s_b, v_b = s_all[others], self.v[others]
-        follow_scale, lead_scale = scales
-        sc_b = np.append(lead_scale[others], 1.0)
-        ego_s, ego_d, ego_v = ego
-        lo = np.append(lo, ego_d - EGO_HALF_WIDTH_M)
-        hi = np.append(hi, ego_d + EGO_HALF_WIDTH_M)
-        s_b = np.append(s_b, ego_s)
-        v_b = np.append(v_b, ego_v)
-        # Traffic behind may speed up for the block; the ego is taken to hold its speed.
-        follower_accel = np.full(s_b.size, ACCEL_FULL_MPS2)
-        follower_accel[-1] = 0.0
+        present, lo, hi, s_b, v_b, sc_b, follower_accel = bodies
         m = safety.LATERAL_MARGIN_M
-        band = (lo < centre + HALF_WIDTH_M + m) & (centre - HALF_WIDTH_M < hi + m)
+        band = present & (lo < centre + HALF_WIDTH_M + m) & (centre - HALF_WIDTH_M < hi + m)
+        band[i] = False
         loop = self.track.max_s
+        s_i = float(s_b[i])
         v_i = float(self.v[i])
+        follow_scale, lead_scale = scales
         return safety.slot_safe(
-            safety.wrap_m(s_b[band] - s_all[i], loop),
-            safety.wrap_m(s_all[i] - s_b[band], loop),
+            safety.wrap_m(s_b[band] - s_i, loop),
+            safety.wrap_m(s_i - s_b[band], loop),
             v_b[band],
             np.ones(int(band.sum()), dtype=bool),
             v_i,
