@@ -58,6 +58,7 @@ SLACK_M = 8.0  # how far the ego may move before collision candidates are recomp
 # one 10-tick plan at full speed: one broad phase per plan)
 LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
 EGO_HALF_WIDTH_M = HALF_WIDTH_M + 0.5  # the ego's lateral band (it may be yawed)
+SORTED_SEARCH_CARS = 80  # from this many active cars the sorted band search is the cheaper one
 SCALE_WINDOW = 4  # chords a stop can span: 26.8 m/s stops within 42 m, chords are >= 16 m
 
 # Parking area of the first frame (PROTOCOL.md §3.1): cars 0, 1 and 11 as observed; the others
@@ -690,7 +691,9 @@ class Traffic:
         lat_target = self.lat_target if every else self.lat_target[act]
         lo_b[:na], hi_b[:na] = safety.corridor_lo_hi(lat_all if every else lat_all[act], lat_target)
         lo_b[na], hi_b[na] = ego_d - EGO_HALF_WIDTH_M, ego_d + EGO_HALF_WIDTH_M
-        lead, gap = safety.nearest_ahead(s_b, lo_b, hi_b, na, self.track.max_s)
+        # Many cars: compare only the pairs within range in s (the same result, bit for bit).
+        search = safety.nearest_ahead_sorted if na >= SORTED_SEARCH_CARS else safety.nearest_ahead
+        lead, gap = search(s_b, lo_b, hi_b, na, self.track.max_s)
         has = lead >= 0
         scales: tuple[np.ndarray, np.ndarray] | None = None
         if has.any():

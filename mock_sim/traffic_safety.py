@@ -198,3 +198,51 @@ def slots_safe(
         fine = keeps_rule(v_mps[None, :], follower_accel_mps2, room, ticks)
         ok &= ~(back & ~fine).any(axis=1)
     return ok
+
+
+def nearest_ahead_sorted(
+    s_m: np.ndarray,
+    lo_m: np.ndarray,
+    hi_m: np.ndarray,
+    followers: int,
+    loop_m: float,
+    range_m: float = SAFE_RANGE_M,
+) -> tuple[np.ndarray, np.ndarray]:
+    """nearest_ahead, bit for bit, for many bodies: only the pairs within range_m in s (found
+    by sorting) are compared, instead of every pair. Same gaps (the same wrap_m of the same
+    difference), same ties (the lowest body index wins)."""
+    n = s_m.size
+    order = np.argsort(s_m, kind="stable")
+    s_sorted = s_m[order]
+    doubled = np.concatenate((s_sorted, s_sorted + loop_m))
+    order2 = np.concatenate((order, order))
+    s_f = s_m[:followers]
+    # A superset of each follower's window (s, s + range) in the doubled sorted list.
+    start = np.searchsorted(doubled, s_f - 1.0, side="left")
+    stop = np.searchsorted(doubled, s_f + range_m + 1.0, side="right")
+    stop = np.minimum(stop, start + n)
+    counts = stop - start
+    total = int(counts.sum())
+    lead = np.full(followers, -1)
+    best = np.full(followers, np.inf)
+    if total == 0:
+        return lead, best
+    rows = np.repeat(np.arange(followers), counts)
+    offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+    cols = order2[np.repeat(start, counts) + offsets]
+    ds = wrap_m(s_m[cols] - s_m[rows], loop_m)
+    shared = (lo_m[cols] < hi_m[rows] + LATERAL_MARGIN_M) & (
+        lo_m[rows] < hi_m[cols] + LATERAL_MARGIN_M
+    )
+    keep = shared & (ds > 0.0) & (ds < range_m)
+    rows, cols, ds = rows[keep], cols[keep], ds[keep]
+    if rows.size == 0:
+        return lead, best
+    # Per follower the smallest gap, then the lowest body index (argmin's first occurrence).
+    pick = np.lexsort((cols, ds, rows))
+    rows, cols, ds = rows[pick], cols[pick], ds[pick]
+    first = np.ones(rows.size, dtype=bool)
+    first[1:] = rows[1:] != rows[:-1]
+    lead[rows[first]] = cols[first]
+    best[rows[first]] = ds[first]
+    return lead, best
