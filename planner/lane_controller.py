@@ -28,15 +28,16 @@ from numpy.typing import NDArray
 from planner.actions import Action, Policy
 from planner.config import PlannerConfig
 from planner.lateral import LateralPlan
-from planner.messages import Control, Telemetry
-from planner.safety import (
-    EgoPrediction,
-    SafetyVerdict,
-    cars_to_check,
-    check_lane_change,
-    predict_ego,
+from planner.manoeuvre import (
+    SPEED_CHANGE_MPS2,
+    TRAFFIC_MIN_CRUISE_MPS,
+    Assessment,
+    assess,
+    in_straddle_band,
 )
-from planner.scene import LANE_COUNT, LANE_WIDTH_M, Scene, build_scene, lane_centre_m, lane_of
+from planner.messages import Control, Telemetry
+from planner.safety import EgoPrediction, cars_to_check, predict_ego
+from planner.scene import LANE_COUNT, Scene, build_scene, lane_centre_m, lane_of
 from planner.speed import curve_speed_envelope, speed_profile
 from planner.track import MAP_MISMATCH_M, Track
 
@@ -48,6 +49,12 @@ LANE_CHANGE_PEAK_FACTOR = 10.0 / math.sqrt(3.0)  # quintic: peak d'' = 5.77 * wi
 MATCH_TOLERANCE_M = 0.05  # previous_path[0] vs our copy (float32 + 7 digits is ~1 mm)
 MAP_CHECK_EVERY = 10
 MISMATCH_FRAMES = 3  # consecutive checks off the map before MapMismatchError (glitch proof)
+LEADER_BRAKE_FACTOR = 0.8  # the "leaders brake" scenario: cars ahead at this share of speed
+SWITCH_GAIN_M = 1.0  # both ways out unsafe: switch only for this much more predicted margin
+SWITCH_GAIN_STEPS = 10  # (or, both collision-safe, this many fewer steps astride)
+ABORT_MIN_S = 1.5  # shortest plan back across a line (a full change takes lane_change_min_s)
+ARRIVED_M = 0.8  # this close to the destination centre, a move is no longer watched
+CLOSE_FOLLOWER_M = 25.0  # a car this close behind, in our way, limits our braking
 FloatArray = NDArray[np.float64]
 
 _ENVELOPES: weakref.WeakKeyDictionary[Track, dict[PlannerConfig, FloatArray]] = (
@@ -71,7 +78,7 @@ class Decision:
     action_asked: Action
     action_taken: Action
     illegal: bool  # LEFT from lane 0 or RIGHT from the last lane: the car stays
-    vetoed: bool  # cancelled by the safety check (or too slow to change lanes)
+    vetoed: bool  # cancelled by the safety check, the straddle rule, or too slow to change
     veto_reason: str = ""
     target_lane: int = -1
 
@@ -154,6 +161,11 @@ class LaneChangeController:
         # Other cars' lateral speeds from their d over a short window: id -> (t, s, d) sampled.
         self._lateral_ref: dict[int, tuple[float, float, float]] = {}
         self._lateral_speed: dict[int, float] = {}
+        # Other cars' speeds at the last window, and the ids whose speed is uncertain.
+        self._speed_ref: dict[int, float] = {}
+        self._uncertain: set[int] = set()
+        self._straddle_steps = 0  # consecutive consumed points astride a lane line
+        self._change_lanes = (1, 1)  # (origin, target) of the active change, as first asked
         self._mismatch_frames = 0
         self._observed = False
 
@@ -253,6 +265,8 @@ class LaneChangeController:
             self._reset(t)
             return
         self.sim_time_s += consumed * DT_S
+        for d in sent.d[: max(consumed, 0)].tolist():
+            self._straddle_steps = self._straddle_steps + 1 if in_straddle_band(d) else 0
         if n_prev == 0:
             # Everything used: the car stops short of the last point (it is never driven to).
             car = n - 2 if n >= 2 else n - 1
@@ -303,6 +317,7 @@ class LaneChangeController:
         self._lane = lane_of(d)
         self._target_lane = self._lane
         self._lane_change_active = False
+        self._straddle_steps = 1 if in_straddle_band(d) else 0
         centre = lane_centre_m(self._lane)
         if abs(d - centre) < 1e-3:
             self._plan = LateralPlan.hold(centre, s)
@@ -325,10 +340,18 @@ class LaneChangeController:
             if ref is None:
                 refs[c.id] = (now, c.s_m, c.d_m)
                 self._lateral_speed[c.id] = 0.0
+                self._speed_ref[c.id] = c.speed_mps
+                self._uncertain.add(c.id)  # new: its speed has no history yet
                 continue
             dt = now - ref[0]
             if dt < window - 1e-9:
                 continue
+            dv = abs(c.speed_mps - self._speed_ref.get(c.id, c.speed_mps)) / dt
+            if dv > SPEED_CHANGE_MPS2 or c.speed_mps < TRAFFIC_MIN_CRUISE_MPS:
+                self._uncertain.add(c.id)
+            else:
+                self._uncertain.discard(c.id)
+            self._speed_ref[c.id] = c.speed_mps
             ds = abs(self.track.wrap_gap(np.array([c.s_m - ref[1]]))[0])
             vd = (c.d_m - ref[2]) / dt
             if ds > c.speed_mps * dt + 10.0 or abs(vd) > 5.0:  # respawned elsewhere
@@ -338,36 +361,76 @@ class LaneChangeController:
         for gone in [i for i in refs if i not in seen]:
             del refs[gone]
             self._lateral_speed.pop(gone, None)
+            self._speed_ref.pop(gone, None)
+            self._uncertain.discard(gone)
 
-    def _verdict(self, plan: LateralPlan, target: int, threshold_m: float) -> SafetyVerdict:
-        """The safety check of `plan` toward `target` on the current scene."""
+    def _assess(
+        self, plan: LateralPlan, target: int, threshold_m: float, leaving: int | None = None
+    ) -> Assessment:
+        """The whole-manoeuvre check (planner/manoeuvre.py) of `plan` toward `target`: the cars
+        in or cutting into `target` lane, and (mid-change) those of the lane being left where
+        they could touch us. Without the safety check only the straddle rule is judged."""
         assert self.scene is not None
-        ego = self._predict_ego(plan, target)
-        speeds = self._lateral_speed
-        cars = cars_to_check(self.scene, target, self.config.follow_corridor_m, speeds)
-        return check_lane_change(ego, cars, threshold_m, speeds)
+        scenarios = self._predict_scenarios(plan, target)
+        cars = []
+        side: set[int] = set()
+        if self.safety_check:
+            speeds = self._lateral_speed
+            corridor = self.config.follow_corridor_m
+            cars = cars_to_check(self.scene, target, corridor, speeds)
+            if leaving is not None and leaving != target:
+                ids = {c.id for c in cars}
+                cars += [
+                    c
+                    for c in cars_to_check(self.scene, leaving, corridor, speeds)
+                    if c.id not in ids
+                ]
+                side = {c.id for c in cars} - ids
+        return assess(
+            scenarios,
+            cars,
+            threshold_m,
+            self._lateral_speed,
+            self._uncertain,
+            self._straddle_steps,
+            side,
+            plan.d_end_m,
+        )
 
     def _watch_lane_change(self) -> None:
-        """During a change: abort it while still in the origin lane if the target lane is no
-        longer safe; once committed, shorten it if braking has stretched it in time."""
+        """Every frame of a change (or of its abort): keep going while the move is safe;
+        otherwise judge the other way out (back, or on again after an abort) by the same
+        prediction and take it when it is safe, or clearly less dangerous."""
         cfg = self.config
-        origin = self._lane
-        target = self._target_lane
-        # Target == origin: already returning to the origin lane (aborted), nothing to check.
-        before_line = abs(self._car.d - lane_centre_m(origin)) < 0.5 * LANE_WIDTH_M - 0.4
-        if self.safety_check and target != origin and before_line:
-            verdict = self._verdict(self._plan, target, cfg.abort_distance_m)
-            if not verdict.safe:
-                self._plan = self._lane_change_plan(origin)
-                self._plan_peak_curvature = self._plan.peak_curvature_per_m
-                self._target_lane = origin
+        heading = self._target_lane
+        first, second = self._change_lanes
+        other = first if heading == second else second
+        if abs(self._car.d - lane_centre_m(heading)) < ARRIVED_M:
+            # In the lane now, seen by its traffic: what is left is lane keeping.
+            self._bound_change_time()
+            return
+        current = self._assess(self._plan, heading, cfg.abort_distance_m, leaving=other)
+        if not current.safe:
+            alt_plan = self._lane_change_plan(other, min_duration_s=ABORT_MIN_S)
+            # Going on again after an abort is a fresh change: the start threshold applies.
+            resume = other == second
+            threshold = cfg.safety_distance_m if resume else cfg.abort_distance_m
+            alt = self._assess(alt_plan, other, threshold, leaving=heading)
+            if _less_dangerous(alt, current):
+                self._plan = alt_plan
+                self._plan_peak_curvature = alt_plan.peak_curvature_per_m
+                self._target_lane = other
                 self._change_end_s = self.sim_time_s + cfg.lane_change_max_s
                 self.stats.aborts += 1
                 log.info(
-                    "lane change to lane %d aborted at t=%.2f s: %s",
-                    target,
+                    "lane change to lane %d aborted at t=%.2f s (d %.2f m), heading for lane "
+                    "%d: %s; the way back: %s",
+                    heading,
                     self.sim_time_s,
-                    verdict.reason,
+                    self._car.d,
+                    other,
+                    current.reason(),
+                    alt.reason() or "safe",
                 )
         self._bound_change_time()
 
@@ -437,11 +500,11 @@ class LaneChangeController:
             if self._car.v < cfg.lane_change_min_speed_mps:
                 vetoed = True
                 reason = f"speed {self._car.v:.1f} m/s below {cfg.lane_change_min_speed_mps} m/s"
-            elif self.safety_check and self.scene is not None:
-                verdict = self._verdict(candidate, target, cfg.safety_distance_m)
+            elif self.scene is not None:
+                verdict = self._assess(candidate, target, cfg.safety_distance_m)
                 if not verdict.safe:
                     vetoed = True
-                    reason = verdict.reason
+                    reason = verdict.reason()
             if vetoed:
                 self.stats.vetoes += 1
                 # Debug only: the serve command's ops log already writes one line per decision.
@@ -453,6 +516,7 @@ class LaneChangeController:
                 self._plan = candidate
                 self._plan_peak_curvature = candidate.peak_curvature_per_m
                 self._target_lane = target
+                self._change_lanes = (lane, target)
                 self._lane_change_active = True
                 v_start = max(self._car.v, cfg.lane_change_min_speed_mps)
                 self._change_end_s = (
@@ -470,8 +534,11 @@ class LaneChangeController:
             target_lane=target if taken != Action.KEEP else lane,
         )
 
-    def _predict_ego(self, candidate: LateralPlan, target: int) -> EgoPrediction:
-        """The ego's planned trajectory for a change: lateral plan + planned speed profile."""
+    def _predict_scenarios(
+        self, plan: LateralPlan, target: int
+    ) -> list[tuple[str, EgoPrediction, FloatArray]]:
+        """The ego's predicted trajectories along `plan`: driven with the speed the controller
+        would plan behind the cars ahead in both lanes, as they go now and as they brake."""
         cfg = self.config
         n = max(1, round(cfg.safety_horizon_s / DT_S))
         car = self._car
@@ -481,29 +548,52 @@ class LaneChangeController:
         self._target_lane = saved
         env_idx = int(math.fmod(car.s, self.track.max_s)) % len(self._env)
         v_cap = min(cfg.cruise_speed_mps, float(self._env[env_idx]))
-        _, _, dist = speed_profile(car.v, car.a, n, leaders, v_cap, cfg)
         times = np.arange(n + 1, dtype=np.float64) * DT_S
-        ds = np.concatenate([[0.0], dist])
-        return predict_ego(candidate, car.s, times, ds)
+        close = self._close_follower()
+        out = []
+        braking = [(gap, v * LEADER_BRAKE_FACTOR) for gap, v in leaders]
+        for name, ahead in (("nominal", leaders), ("leaders brake", braking)):
+            v, _, dist = speed_profile(car.v, car.a, n, ahead, v_cap, cfg, close_follower=close)
+            ds = np.concatenate([[0.0], dist])
+            speeds = np.concatenate([[car.v], v])
+            out.append((name, predict_ego(plan, car.s, times, ds), speeds))
+            if not leaders:
+                break  # nobody ahead to brake
+        return out
 
-    def _lane_change_plan(self, target: int) -> LateralPlan:
+    def _close_follower(self) -> bool:
+        """A car close behind, laterally in our way (it would hit us if we braked hard)."""
+        if self.scene is None:
+            return False
+        limit = self.config.follow_corridor_m
+        return any(
+            -CLOSE_FOLLOWER_M < c.gap_m < 0.0 and abs(c.d_m - self._car.d) < limit
+            for c in self.scene.cars
+        )
+
+    def _lane_change_plan(self, target: int, min_duration_s: float | None = None) -> LateralPlan:
         """Quintic from the anchor to the target centre, long enough for the lateral budget."""
         cfg = self.config
         anchor, _ = self._anchor()
         # The plan is in s, so its lateral acceleration grows with v^2: size it for the fastest
         # the car may go during the change (it may be accelerating), not only today's speed.
+        # A way back (min_duration_s given) is sized for today's speed: a long plan at low
+        # speed would carry the car further across the line before it turns.
+        floor_v = cfg.lane_change_min_speed_mps if min_duration_s is None else 3.0
         v = min(
             max(cfg.cruise_speed_mps, anchor.v),
-            max(anchor.v, cfg.lane_change_min_speed_mps)
-            + cfg.max_accel_mps2 * cfg.lane_change_min_s,
+            max(anchor.v, floor_v) + cfg.max_accel_mps2 * cfg.lane_change_min_s,
         )
+        if min_duration_s is not None:
+            v = min(v, max(anchor.v, floor_v) + 0.5 * cfg.max_accel_mps2 * min_duration_s)
         # Worst road curvature over the longest change, at this speed.
         s_probe = anchor.s + np.linspace(0.0, v * cfg.lane_change_max_s, 24)
         a_road = float(np.abs(self.track.curvature(s_probe)).max()) * v * v * 1.1
         budget = max(cfg.lane_change_lateral_budget_mps2 - a_road, 0.8)
         width = abs(lane_centre_m(target) - anchor.d)
         duration = math.sqrt(LANE_CHANGE_PEAK_FACTOR * width / budget)
-        duration = min(cfg.lane_change_max_s, max(cfg.lane_change_min_s, duration))
+        shortest = cfg.lane_change_min_s if min_duration_s is None else min_duration_s
+        duration = min(cfg.lane_change_max_s, max(shortest, duration))
         d0, slope, curv = self._plan.derivatives(anchor.s)
         return LateralPlan.between(
             anchor.s, d0, slope, curv, anchor.s + v * duration, lane_centre_m(target)
@@ -549,7 +639,8 @@ class LaneChangeController:
         kappa = self._road_curvature_ahead(anchor.s, anchor.v)
         if not self._plan.done_at(anchor.s):
             kappa += self._plan_peak_curvature
-        v, a, dist = speed_profile(anchor.v, anchor.a, n_new, leaders, v_cap, cfg, kappa)
+        close = self._close_follower()
+        v, a, dist = speed_profile(anchor.v, anchor.a, n_new, leaders, v_cap, cfg, kappa, close)
         # Geometry: a fine grid along the lateral plan, then points at the planned distances.
         span = float(dist[-1]) * 1.15 + 1.0
         s_grid = anchor.s + np.linspace(0.0, span, max(8, int(span / 0.5) + 2))
@@ -569,3 +660,13 @@ class LaneChangeController:
             np.concatenate([kept.a, a]),
         )
         return Control(tuple(self._sent.x.tolist()), tuple(self._sent.y.tolist()))
+
+
+def _less_dangerous(alt: Assessment, current: Assessment) -> bool:
+    """Take the other way out when it is safe, or clearly less dangerous: first by the
+    predicted collision margin, then (both collision-safe) by the time astride."""
+    if alt.safe:
+        return True
+    if not current.collision_safe or not alt.collision_safe:
+        return alt.margin_m > current.margin_m + SWITCH_GAIN_M
+    return alt.straddle_steps < current.straddle_steps - SWITCH_GAIN_STEPS

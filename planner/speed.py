@@ -21,6 +21,8 @@ from planner.track import Track
 
 DT_S = 0.02
 STOP_SNAP_STEPS = 3  # braking that would stop within this many steps stops now
+NEEDED_GAP_M = 1.0  # with a close follower: brake to stop this short of a leader, not IDM's s0
+NEEDED_MARGIN = 1.3  # and this much harder than that kinematic need
 FloatArray = NDArray[np.float64]
 
 
@@ -71,12 +73,16 @@ def speed_profile(
     v_cap: float,
     config: PlannerConfig,
     path_curvature_per_m: float = 0.0,
+    close_follower: bool = False,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Speeds, accelerations and cumulative distances for n steps of 0.02 s from (v0, a0).
 
     `leaders` are (centre-to-centre gap at the start in m, speed in m/s) of cars in our way.
     `path_curvature_per_m` (road plus lane change, the worst ahead) lowers the deceleration
     allowed, so that sqrt(a_T^2 + a_N^2) stays within the budget.
+    `close_follower`: a car is close behind us, so never brake harder than the leaders need
+    (the constant deceleration that matches a leader's speed before the standstill gap, with
+    a margin, and at least the comfortable one): being rear-ended is a collision too.
     """
     vs = np.empty(n)
     accs = np.empty(n)
@@ -96,6 +102,7 @@ def speed_profile(
     length = config.car_length_m
     jerk_normal = config.max_jerk_mps3 * DT_S
     jerk_emergency = config.emergency_jerk_mps3 * DT_S
+    a_needed = 0.0
     for i in range(n):
         t = i * DT_S
         a_cmd = min(a_max, max(-comfort, k * (v_cap - v)))
@@ -107,6 +114,16 @@ def speed_profile(
             a_follow = a_max * (1.0 - ratio * ratio)
             if a_follow < a_cmd:
                 a_cmd = a_follow
+            if close_follower and v > v_l:
+                room = gap_net - NEEDED_GAP_M
+                need = (v - v_l) * (v - v_l) / (2.0 * room) if room > 0.1 else math.inf
+                if need > a_needed:
+                    a_needed = need
+        if close_follower:
+            floor = -max(comfort, NEEDED_MARGIN * a_needed)
+            if a_cmd < floor:
+                a_cmd = floor
+            a_needed = 0.0
         if a_cmd < a_min:
             a_cmd = a_min
         jerk = jerk_emergency if (a_cmd < -comfort or a < -comfort) else jerk_normal

@@ -105,7 +105,7 @@ def test_any_scene_within_limits_real(real_track: Track, scene: dict) -> None:
     _check(real_track, scene)
 
 
-@pytest.mark.xfail(strict=True, reason="unchecked change into a car alongside stops astride")
 def test_stop_astride_real_straddle(real_track: Track) -> None:
-    # Acceleration is fixed (stop snap in speed_profile); the straddle (159 > 150 steps) is not.
+    # Acceleration: the stop snap in speed_profile. Straddle: the straddle rule (planner/
+    # manoeuvre.py) refuses or turns back a change predicted to stop astride, unchecked or not.
     _check(real_track, STOP_ASTRIDE_REAL)
