@@ -1,6 +1,6 @@
 """Table II of the paper, with intervals: run each policy for N laps on evaluation seeds and
 summarise average speed, lane changes per lap and safety rate (share of laps without a
-collision), plus the monitor incidents and the safety check's vetoes.
+collision), plus the monitor incidents and the safety check's vetoes and aborts.
 
 The laps themselves come from `agent.rollout.run_lap` (in-process, the same controller the
 bridge uses); this module only chooses seeds (agent/seeds.py: never a training seed) and does
@@ -40,6 +40,7 @@ def summarise(laps: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     speed, speed_ci = _ci([float(lap["avg_speed_mph"]) for lap in laps])
     changes, changes_ci = _ci([float(lap["lane_changes"]) for lap in laps])
     vetoes, vetoes_ci = _ci([float(lap.get("vetoes", 0)) for lap in laps])
+    aborts, aborts_ci = _ci([float(lap.get("aborts", 0)) for lap in laps])
     safe = sum(1 for lap in laps if int(lap["collisions"]) == 0)
     safety, safety_ci = wilson_ci95(safe, n)
     incidents = {
@@ -59,6 +60,8 @@ def summarise(laps: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "incidents_total": sum(incidents.values()),
         "avg_vetoes": round(vetoes, 3),
         "avg_vetoes_ci95": [round(v, 3) for v in vetoes_ci],
+        "avg_aborts": round(aborts, 3),
+        "avg_aborts_ci95": [round(v, 3) for v in aborts_ci],
         "laps": [dict(lap) for lap in laps],
     }
 
@@ -89,10 +92,25 @@ def _pm(value: float, ci: Sequence[float]) -> str:
     return f"{value:.2f} ± {(ci[1] - ci[0]) / 2:.2f}"
 
 
+# A checked policy and the same network without the check: the speed the check costs.
+UNCHECKED_TWIN = {"rule-based-dqn": "dqn"}
+
+
+def check_cost_mph(policies: Mapping[str, Mapping[str, Any]], name: str) -> float | None:
+    """Average speed of the unchecked twin minus this policy's (None: no twin evaluated)."""
+    twin = UNCHECKED_TWIN.get(name)
+    if twin is None or twin not in policies:
+        return None
+    return float(policies[twin]["avg_speed_mph"]) - float(policies[name]["avg_speed_mph"])
+
+
 def markdown_table(policies: Mapping[str, Mapping[str, Any]], paper: bool = True) -> str:
-    """Table II as Markdown: mean ± half-width of the 95% interval; the paper's figures beside."""
+    """Table II as Markdown: mean ± half-width of the 95% interval; the paper's figures beside.
+    The check's cost: vetoes and aborts per lap, and the speed lost against the unchecked
+    network (`check cost`, when both rule-based-dqn and dqn were run)."""
     header = (
         "| policy | avg speed (MPH) | lane changes / lap | safety rate | incidents | vetoes / lap |"
+        " aborts / lap | check cost (MPH) |"
     )
     if paper:
         header += " paper (MPH / changes / safety) |"
@@ -106,6 +124,8 @@ def markdown_table(policies: Mapping[str, Mapping[str, Any]], paper: bool = True
             f"{row['safety_rate']:.2f} [{low:.2f}, {high:.2f}]",
             str(row["incidents_total"]),
             _pm(row["avg_vetoes"], row["avg_vetoes_ci95"]),
+            _pm(row.get("avg_aborts", 0.0), row.get("avg_aborts_ci95", [0.0, 0.0])),
+            "" if (cost := check_cost_mph(policies, name)) is None else f"{cost:.2f}",
         ]
         if paper:
             ref = PAPER_TABLE_II.get(name)

@@ -19,7 +19,7 @@ from mock_sim.track import default_map_path
 from planner.config import PlannerConfig
 from planner.lane_controller import LaneChangeController
 from planner.messages import Telemetry
-from planner.policies import KeepLanePolicy, RandomPolicy, RuleBasedPolicy
+from planner.policies import AdversarialPolicy, KeepLanePolicy, RandomPolicy, RuleBasedPolicy
 from planner.track import Track
 
 DEFAULT_MAX_SIM_S = 900.0  # a lap takes ~330 s at 47 MPH; 900 s means the car is stuck
@@ -29,6 +29,7 @@ _POLICIES: dict[str, tuple[Callable[[int], Any], bool]] = {
     "keep-lane": (lambda seed: KeepLanePolicy(), True),
     "rule-based": (lambda seed: RuleBasedPolicy(), True),
     "random": (lambda seed: RandomPolicy(seed), True),
+    "adversarial": (lambda seed: AdversarialPolicy(), True),
 }
 
 _TRACKS: dict[Path, Track] = {}
@@ -85,6 +86,7 @@ def run_lap(
             "decisions": stats.decisions,
             "lane_changes_started": stats.lane_changes,
             "vetoes": stats.vetoes,
+            "aborts": stats.aborts,
             "illegal": stats.illegal,
             "resets": stats.resets,
             "wall_s": time.perf_counter() - started,

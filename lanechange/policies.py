@@ -18,7 +18,7 @@ from planner.config import PlannerConfig
 from planner.controller import ControllerFactory
 from planner.errors import MapError
 from planner.lane_controller import LaneChangeController
-from planner.policies import KeepLanePolicy, RandomPolicy, RuleBasedPolicy
+from planner.policies import AdversarialPolicy, KeepLanePolicy, RandomPolicy, RuleBasedPolicy
 from planner.track import Track
 
 # builder(model_path, seed) -> Policy
@@ -41,6 +41,11 @@ POLICIES: dict[str, PolicySpec] = {
     ),
     "random": PolicySpec(
         lambda model, seed: RandomPolicy(seed), True, "uniform random actions, safety-checked"
+    ),
+    "adversarial": PolicySpec(
+        lambda model, seed: AdversarialPolicy(),
+        True,
+        "a test opponent: always asks for the change that brings the ego closest to a car",
     ),
     # Learned policies (added by the agent issue): the same greedy DQN, with and without the
     # rule-based constraint; the builder imports agent (torch) lazily.

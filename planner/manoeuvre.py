@@ -106,7 +106,7 @@ def straddle_run(d_m: Sequence[float] | FloatArray, spent_steps: int = 0) -> int
     """Longest run of consecutive samples astride a lane line, the first run starting from
     `spent_steps` (steps already spent astride before the prediction starts)."""
     run = spent_steps
-    longest = run
+    longest = 0  # a run already over when the prediction starts is history, not a risk
     for d in np.asarray(d_m, dtype=np.float64).tolist():
         if (3.15 < d < 4.85) or (7.15 < d < 8.85):
             run += 1

@@ -55,3 +55,22 @@ class RandomPolicy:
 
     def act(self, scene: Scene) -> Action:
         return Action(int(self.rng.integers(0, 3)))
+
+
+@dataclass
+class AdversarialPolicy:
+    """A test opponent for the safety check: at every decision it asks for the lane change that
+    brings the ego closest to another car (the neighbour lane holding the car nearest to the
+    ego along the road, alongside counting as nearest); with no car in a neighbour lane, any
+    legal change. It never asks to keep the lane."""
+
+    def act(self, scene: Scene) -> Action:
+        best: tuple[float, Action] | None = None
+        for action, lane in ((Action.LEFT, scene.ego_lane - 1), (Action.RIGHT, scene.ego_lane + 1)):
+            if not scene.has_lane(lane):
+                continue
+            nearest = min((abs(c.gap_m) for c in scene.cars if c.lane == lane), default=1e9)
+            if best is None or nearest < best[0]:
+                best = (nearest, action)
+        assert best is not None  # every lane has at least one neighbour
+        return best[1]

@@ -11,14 +11,17 @@ DESCRIPTION = """\
 Drive N in-process laps of the mock simulator per policy, every policy on the same traffic
 seeds, and report the paper's Table II: average speed (MPH), lane changes per lap and safety
 rate (share of laps without a collision), plus the simulator's monitor incidents and the safety
-check's vetoes, each mean with a 95% interval (Student t; Wilson for the safety rate).
+check's vetoes and aborts, each mean with a 95% interval (Student t; Wilson for the safety
+rate), and the check's cost: rule-based-dqn's speed lost against dqn (the same network
+unchecked), when both run. `adversarial` (a test opponent: always asks for the change that
+brings the ego closest to a car) can be run beside `random`.
 
 Seeds: lap j of --seed E uses simulator seed 1000000 + 1000*E + j; training uses seeds below
 1000000, so no evaluation lap repeats a training lap's traffic.
 Writes --json (all figures and every lap), a Markdown table beside it (.md) and a chart (.png).
 """
 
-POLICY_CHOICES = ("keep-lane", "random", "rule-based", "dqn", "rule-based-dqn")
+POLICY_CHOICES = ("keep-lane", "random", "adversarial", "rule-based", "dqn", "rule-based-dqn")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -89,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     def progress(name: str, sim_seed: int, lap: dict) -> None:
         print(
             f"evaluate: {name:<15} seed {sim_seed}: {lap['avg_speed_mph']:.2f} MPH, "
-            f"{lap['lane_changes']} changes, {lap['collisions']} collisions",
+            f"{lap['lane_changes']} changes, {lap.get('vetoes', 0)} vetoes, "
+            f"{lap.get('aborts', 0)} aborts, {lap['collisions']} collisions",
             file=sys.stderr,
             flush=True,
         )
