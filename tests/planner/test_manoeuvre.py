@@ -94,7 +94,7 @@ def test_a_car_closing_from_behind_in_the_target_lane(
     else:
         assert verdict.car_id == 3 and "car 3 predicted" in verdict.reason()
     # A fast car right behind is always refused.
-    if -15.0 < gap and v_car > v_ego + 3.0:
+    if gap > -15.0 and v_car > v_ego + 3.0:
         assert not verdict.safe
 
 

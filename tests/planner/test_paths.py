@@ -10,7 +10,6 @@ copy of the simulator's formulas (planner/limits.py) at every window phase.
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
