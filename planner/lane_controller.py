@@ -49,6 +49,8 @@ LANE_CHANGE_PEAK_FACTOR = 10.0 / math.sqrt(3.0)  # quintic: peak d'' = 5.77 * wi
 MATCH_TOLERANCE_M = 0.05  # previous_path[0] vs our copy (float32 + 7 digits is ~1 mm)
 MAP_CHECK_EVERY = 10
 MISMATCH_FRAMES = 3  # consecutive checks off the map before MapMismatchError (glitch proof)
+PREDICTION_STEP_S = 0.1  # the check's time step (the path's is 0.02 s)
+RECHECK_S = 0.1  # a move under way is re-checked this often (traffic senses every 0.2 s)
 LEADER_BRAKE_FACTOR = 0.8  # the "leaders brake" scenario: cars ahead at this share of speed
 SWITCH_GAIN_M = 1.0  # both ways out unsafe: switch only for this much more predicted margin
 SWITCH_GAIN_STEPS = 10  # (or, both collision-safe, this many fewer steps astride)
@@ -166,6 +168,7 @@ class LaneChangeController:
         self._uncertain: set[int] = set()
         self._straddle_steps = 0  # consecutive consumed points astride a lane line
         self._change_lanes = (1, 1)  # (origin, target) of the active change, as first asked
+        self._last_check_s = -math.inf  # sim time of the last check of the move under way
         self._mismatch_frames = 0
         self._observed = False
 
@@ -405,10 +408,13 @@ class LaneChangeController:
         heading = self._target_lane
         first, second = self._change_lanes
         other = first if heading == second else second
-        if abs(self._car.d - lane_centre_m(heading)) < ARRIVED_M:
-            # In the lane now, seen by its traffic: what is left is lane keeping.
+        arrived = abs(self._car.d - lane_centre_m(heading)) < ARRIVED_M
+        # In the lane now, seen by its traffic, what is left is lane keeping; otherwise the
+        # move is re-checked every RECHECK_S of sim time.
+        if arrived or self.sim_time_s - self._last_check_s < RECHECK_S - 1e-9:
             self._bound_change_time()
             return
+        self._last_check_s = self.sim_time_s
         current = self._assess(self._plan, heading, cfg.abort_distance_m, leaving=other)
         if not current.safe:
             alt_plan = self._lane_change_plan(other, min_duration_s=ABORT_MIN_S)
@@ -517,6 +523,7 @@ class LaneChangeController:
                 self._plan_peak_curvature = candidate.peak_curvature_per_m
                 self._target_lane = target
                 self._change_lanes = (lane, target)
+                self._last_check_s = self.sim_time_s
                 self._lane_change_active = True
                 v_start = max(self._car.v, cfg.lane_change_min_speed_mps)
                 self._change_end_s = (
@@ -540,7 +547,7 @@ class LaneChangeController:
         """The ego's predicted trajectories along `plan`: driven with the speed the controller
         would plan behind the cars ahead in both lanes, as they go now and as they brake."""
         cfg = self.config
-        n = max(1, round(cfg.safety_horizon_s / DT_S))
+        n = max(1, round(cfg.safety_horizon_s / PREDICTION_STEP_S))
         car = self._car
         saved = self._target_lane
         self._target_lane = target  # leaders in both lanes, as during the change
@@ -548,12 +555,14 @@ class LaneChangeController:
         self._target_lane = saved
         env_idx = int(math.fmod(car.s, self.track.max_s)) % len(self._env)
         v_cap = min(cfg.cruise_speed_mps, float(self._env[env_idx]))
-        times = np.arange(n + 1, dtype=np.float64) * DT_S
+        times = np.arange(n + 1, dtype=np.float64) * PREDICTION_STEP_S
         close = self._close_follower()
         out = []
         braking = [(gap, v * LEADER_BRAKE_FACTOR) for gap, v in leaders]
         for name, ahead in (("nominal", leaders), ("leaders brake", braking)):
-            v, _, dist = speed_profile(car.v, car.a, n, ahead, v_cap, cfg, close_follower=close)
+            v, _, dist = speed_profile(
+                car.v, car.a, n, ahead, v_cap, cfg, close_follower=close, step_s=PREDICTION_STEP_S
+            )
             ds = np.concatenate([[0.0], dist])
             speeds = np.concatenate([[car.v], v])
             out.append((name, predict_ego(plan, car.s, times, ds), speeds))

@@ -102,14 +102,16 @@ def in_straddle_band(d_m: float) -> bool:
     return any(lo < d_m < hi for lo, hi in STRADDLE_BANDS_M)
 
 
-def straddle_run(d_m: Sequence[float] | FloatArray, spent_steps: int = 0) -> int:
-    """Longest run of consecutive samples astride a lane line, the first run starting from
-    `spent_steps` (steps already spent astride before the prediction starts)."""
+def straddle_run(
+    d_m: Sequence[float] | FloatArray, spent_steps: int = 0, steps_per_sample: int = 1
+) -> int:
+    """Longest run of simulator steps astride a lane line over samples `steps_per_sample`
+    steps apart, the first run starting from `spent_steps` (steps already spent astride)."""
     run = spent_steps
     longest = 0  # a run already over when the prediction starts is history, not a risk
     for d in np.asarray(d_m, dtype=np.float64).tolist():
         if (3.15 < d < 4.85) or (7.15 < d < 8.85):
-            run += 1
+            run += steps_per_sample
             if run > longest:
                 longest = run
         else:
@@ -172,7 +174,7 @@ def _margins(
     # A follower that has seen us (nearly in its lane) for its reaction time brakes for us:
     # nothing after that moment is its prediction's to judge.
     sees = behind & (across < FOLLOWER_SEES_M)
-    react = round(FOLLOWER_REACTION_S / DT_S)
+    react = round(FOLLOWER_REACTION_S / max(float(t[1] - t[0]), 1e-3)) if len(t) > 1 else 0
     run = 0
     for k, flag in enumerate(sees.tolist()):
         run = run + 1 if flag else 0
@@ -238,7 +240,8 @@ def assess(
                     name,
                 )
     _, nominal, nominal_v = scenarios[0]
-    straddle = straddle_run(nominal.d_m, spent_straddle_steps)
+    sample = max(1, round(float(nominal.times_s[1] - nominal.times_s[0]) / DT_S))
+    straddle = straddle_run(nominal.d_m, spent_straddle_steps, sample)
     stops_at = None
     if destination_m is not None:
         stuck = (nominal_v < STOPPED_MPS) & (np.abs(nominal.d_m - destination_m) > 0.3)

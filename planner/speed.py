@@ -74,8 +74,10 @@ def speed_profile(
     config: PlannerConfig,
     path_curvature_per_m: float = 0.0,
     close_follower: bool = False,
+    step_s: float = DT_S,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Speeds, accelerations and cumulative distances for n steps of 0.02 s from (v0, a0).
+    """Speeds, accelerations and cumulative distances for n steps of `step_s` from (v0, a0).
+    Paths use the simulator's 0.02 s; predictions may take coarser steps (same rules).
 
     `leaders` are (centre-to-centre gap at the start in m, speed in m/s) of cars in our way.
     `path_curvature_per_m` (road plus lane change, the worst ahead) lowers the deceleration
@@ -100,11 +102,12 @@ def speed_profile(
     t_gap = config.time_gap_s
     inv_2sqrt_ab = 1.0 / (2.0 * math.sqrt(a_max * config.comfort_decel_mps2))
     length = config.car_length_m
-    jerk_normal = config.max_jerk_mps3 * DT_S
-    jerk_emergency = config.emergency_jerk_mps3 * DT_S
+    dt = step_s
+    jerk_normal = config.max_jerk_mps3 * dt
+    jerk_emergency = config.emergency_jerk_mps3 * dt
     a_needed = 0.0
     for i in range(n):
-        t = i * DT_S
+        t = i * dt
         a_cmd = min(a_max, max(-comfort, k * (v_cap - v)))
         for gap0, v_l in leaders:
             # IDM interaction term (see follow_accel), inlined: this loop is the hot path.
@@ -129,17 +132,17 @@ def speed_profile(
         jerk = jerk_emergency if (a_cmd < -comfort or a < -comfort) else jerk_normal
         da = a_cmd - a
         a += jerk if da > jerk else (-jerk if da < -jerk else da)
-        v_next = v + a * DT_S
+        v_next = v + a * dt
         if v_next > v_cap and a > 0.0:
             # Reach the cap exactly, never pass it; ease the acceleration off.
             v_next = max(v, v_cap)
-            a = 0.0 if v >= v_cap else (v_next - v) / DT_S
+            a = 0.0 if v >= v_cap else (v_next - v) / dt
         if v_next < 0.0 or (a < 0.0 and v_next < -a * STOP_SNAP_STEPS * DT_S):
             # Stop in one step rather than creep in: steps of a few mm are the size of the
             # simulator's 7-digit rounding, and their direction noise reads as huge curvature.
             v_next = 0.0
             a = 0.0
-        travelled += v_next * DT_S
+        travelled += v_next * dt
         v = v_next
         vs[i] = v
         accs[i] = a
