@@ -14,7 +14,7 @@ from planner.actions import Action
 from tests.agent.helpers import car, scene
 
 
-def lap(speed: float, changes: int, collisions: int = 0, vetoes: int = 0) -> dict:
+def lap(speed: float, changes: int, collisions: int = 0, vetoes: int = 0, aborts: int = 0) -> dict:
     incidents = {"max_accel": 0, "max_jerk": 0, "speed_limit": 0, "out_of_lane": 0}
     return {
         "avg_speed_mph": speed,
@@ -22,6 +22,7 @@ def lap(speed: float, changes: int, collisions: int = 0, vetoes: int = 0) -> dic
         "collisions": collisions,
         "completed_lap": True,
         "vetoes": vetoes,
+        "aborts": aborts,
         "incidents": {**incidents, "collision": collisions},
     }
 
@@ -62,3 +63,16 @@ def test_dqn_policies_are_registered(tmp_path: Path) -> None:
     assert policy.act(scene(cars=(car(1, 1, 12.0, 25.0),))) in tuple(Action)
     with pytest.raises(CliError, match="not found"):
         make_policy("dqn", tmp_path / "missing.safetensors")
+
+
+def test_table_shows_aborts_and_the_check_cost() -> None:
+    policies = {
+        "dqn": summarise([lap(47.0, 9), lap(48.0, 9)]),
+        "rule-based-dqn": summarise([lap(46.0, 8, aborts=1), lap(46.5, 8, vetoes=2, aborts=3)]),
+    }
+    assert policies["rule-based-dqn"]["avg_aborts"] == pytest.approx(2.0)
+    table = markdown_table(policies)
+    assert "aborts / lap" in table and "check cost (MPH)" in table
+    row = next(line for line in table.splitlines() if line.startswith("| rule-based-dqn |"))
+    assert "| 2.00 ± " in row  # aborts per lap
+    assert "| 1.25 |" in row  # 47.5 - 46.25 MPH: the speed the check costs

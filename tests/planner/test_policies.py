@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections import Counter
 
 from planner.actions import Action
-from planner.policies import KeepLanePolicy, RandomPolicy, RuleBasedPolicy
+from planner.policies import AdversarialPolicy, KeepLanePolicy, RandomPolicy, RuleBasedPolicy
 from planner.scene import Scene, SceneCar
 
 
@@ -68,3 +68,12 @@ def test_random_is_seeded_and_covers_all_actions() -> None:
     counts = Counter(seq1)
     assert set(counts) == {Action.KEEP, Action.LEFT, Action.RIGHT}
     assert min(counts.values()) > 60
+
+
+def test_adversarial_asks_for_the_lane_with_the_nearest_car() -> None:
+    p = AdversarialPolicy()
+    assert p.act(scene(1, [(0, 30.0), (2, -4.0)])) == Action.RIGHT  # 4 m behind beats 30 ahead
+    assert p.act(scene(1, [(0, 1.0), (2, -4.0)])) == Action.LEFT
+    assert p.act(scene(0, [(1, 50.0)])) == Action.RIGHT  # the only neighbour lane
+    assert p.act(scene(2, [])) == Action.LEFT  # no car anywhere: still asks for a change
+    assert p.act(scene(1, [])) in (Action.LEFT, Action.RIGHT)
