@@ -1,0 +1,203 @@
+"""Non-penetration for traffic: the braking-distance rule that keeps car boxes apart.
+
+The simulator's cars are rigid bodies: they can bump but never interpenetrate, and a queue's
+head, having no leader, drives off. A kinematic mock has no contact solver, so it keeps the
+same guarantee by construction (a departure from PROTOCOL.md §8, which has no such rule; the
+documented follower law, unit bug included, still decides the speed whenever it is the
+stricter one).
+
+The rule (Gipps-style, per 0.2 s control block): a follower may use acceleration `a` over the
+block only if, braking at BRAKE_GUARANTEED_MPS2 from the block's end, it stops at least
+MIN_GAP_M behind the earliest point where its leader can be at rest when the leader brakes as
+hard as any car can (LEADER_BRAKE_MPS2, the full brake plus drag at top speed). Once this holds
+it keeps holding: full braking always satisfies it again at the next block (induction on
+blocks), so no two cars that respect it can ever touch.
+
+Everything here is pure: plain numpy in, numpy out. Positions are along-track s (m, the
+centreline's), lateral positions are the lane offset d (m).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+DT_S = 0.02
+CAR_LENGTH_M = 4.47
+CAR_WIDTH_M = 2.43
+BRAKE_GUARANTEED_MPS2 = 10.0  # full brake (drag only adds to it)
+LEADER_BRAKE_MPS2 = 13.0  # full brake 10 + drag 0.1 x 26.8 m/s (60 MPH), rounded up
+MIN_GAP_M = 1.0  # bumper-to-bumper distance kept at rest (covers chord/centreline differences)
+LATERAL_MARGIN_M = 0.3  # corridors closer than this count as shared
+SAFE_RANGE_M = 60.0  # farther bodies cannot matter: 26.8 m/s stops within 42 m of a block end
+# Two bodies within SAFE_RANGE_M in s that share a band are closer than this in the plane (the
+# s gap bounds the centreline chord; lateral offsets and chord cutting add well under 25 m).
+NEAR_PLANE_M = SAFE_RANGE_M + 25.0
+
+
+def wrap_m(ds_m: np.ndarray, loop_m: float) -> np.ndarray:
+    """ds_m % loop_m for -loop_m < ds_m < loop_m, bit for bit, without numpy's slow float
+    modulo (which is fmod, exact here, plus loop_m where the result was negative)."""
+    return np.where(ds_m < 0.0, ds_m + loop_m, ds_m)
+
+
+def leader_stop_m(v_mps: np.ndarray | float) -> np.ndarray | float:
+    """A lower bound of how far a leader at v can still travel at the hardest braking (the
+    discrete right-Riemann stop distance is at least the integral minus one tick's travel)."""
+    return np.maximum(v_mps * v_mps / (2.0 * LEADER_BRAKE_MPS2) - v_mps * DT_S, 0.0)
+
+
+def max_safe_accel(v_mps: np.ndarray, room_m: np.ndarray, ticks: int) -> np.ndarray:
+    """The largest block acceleration (m/s^2) that keeps the braking rule, per follower.
+
+    `room_m` = bumper gap - MIN_GAP_M + leader_stop_m(leader v): how far the follower may still
+    travel in all. Over `ticks` ticks at acceleration a the follower covers
+    DT * (ticks v + a DT ticks (ticks+1)/2) and ends at v + a T; it then needs (v + aT)^2 / 2B.
+    The largest a with total <= room is a root of a quadratic; no root means even full braking
+    cannot keep the rule (the caller brakes fully then). Clamped below at -BRAKE_GUARANTEED.
+    """
+    b = BRAKE_GUARANTEED_MPS2
+    t = ticks * DT_S
+    qa = t * t / (2.0 * b)
+    qb = DT_S * DT_S * ticks * (ticks + 1) / 2.0 + v_mps * t / b
+    qc = v_mps * v_mps / (2.0 * b) + DT_S * ticks * v_mps - room_m
+    disc = qb * qb - 4.0 * qa * qc
+    root = (np.sqrt(np.maximum(disc, 0.0)) - qb) / (2.0 * qa)
+    return np.where(disc >= 0.0, np.maximum(root, -b), -b)
+
+
+def room_m(
+    gap_s_m: np.ndarray | float,
+    lead_v_mps: np.ndarray | float,
+    lead_scale: np.ndarray | float = 1.0,
+    follower_scale: np.ndarray | float = 1.0,
+) -> np.ndarray | float:
+    """Travel (m, along its own path) allowed to a follower whose leader is gap_s_m ahead in
+    s, centre to centre. A scale is s per metre driven (centreline over lane length: above 1
+    on the inside of a bend), so the rule holds in s, where the gap is measured."""
+    lead_travel = lead_scale * leader_stop_m(lead_v_mps)
+    return (gap_s_m - CAR_LENGTH_M - MIN_GAP_M + lead_travel) / follower_scale
+
+
+def keeps_rule(
+    v_mps: np.ndarray | float,
+    accel_mps2: np.ndarray | float,
+    room: np.ndarray | float,
+    ticks: int,
+) -> np.ndarray | bool:
+    """Whether a follower at v using accel_mps2 for `ticks` ticks keeps the braking rule."""
+    t = ticks * DT_S
+    v_end = np.maximum(v_mps + accel_mps2 * t, 0.0)
+    travel = DT_S * (ticks * v_mps + accel_mps2 * DT_S * ticks * (ticks + 1) / 2.0)
+    travel = np.maximum(travel, 0.0)
+    return travel + v_end * v_end / (2.0 * BRAKE_GUARANTEED_MPS2) <= room
+
+
+def corridor_lo_hi(
+    lat_m: np.ndarray, lat_target_m: np.ndarray, half_width_m: float = CAR_WIDTH_M / 2.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """The lateral band a car occupies: both lanes while it changes lanes."""
+    lo = np.minimum(lat_m, lat_target_m) - half_width_m
+    hi = np.maximum(lat_m, lat_target_m) + half_width_m
+    return lo, hi
+
+
+def nearest_ahead(
+    s_m: np.ndarray,
+    lo_m: np.ndarray,
+    hi_m: np.ndarray,
+    followers: int | np.ndarray,
+    loop_m: float,
+    range_m: float = SAFE_RANGE_M,
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each follower (the first `followers` bodies, or those indexed by it), the nearest
+    body ahead along the loop whose lateral band overlaps its own: (index, centre gap in s),
+    index -1 and gap inf if none is within range_m. Bodies at the same s are ignored (only
+    overlapping cars can be there)."""
+    rows = np.arange(followers) if isinstance(followers, int) else followers
+    ds = wrap_m(s_m[None, :] - s_m[rows, None], loop_m)
+    shared = (lo_m[None, :] < hi_m[rows, None] + LATERAL_MARGIN_M) & (
+        lo_m[rows, None] < hi_m[None, :] + LATERAL_MARGIN_M
+    )
+    ahead = shared & (ds > 0.0) & (ds < range_m)
+    gap = np.where(ahead, ds, np.inf)
+    j = np.argmin(gap, axis=1)
+    best = gap[np.arange(rows.size), j]
+    return np.where(best < np.inf, j, -1), best
+
+
+def slot_safe(
+    ahead_m: np.ndarray,
+    behind_m: np.ndarray,
+    v_mps: np.ndarray,
+    can_follow: np.ndarray,
+    v_new_fast_mps: float,
+    v_new_slow_mps: float,
+    new_accel_mps2: float,
+    follower_accel_mps2: float | np.ndarray,
+    ticks: int,
+    scale: np.ndarray | float = 1.0,
+    new_scales: tuple[float, float] = (1.0, 1.0),
+) -> bool:
+    """Whether a car may appear (spawn, or move into a lane) at a spot, given the bodies
+    sharing its lane band: their distances ahead of and behind the spot along the loop
+    (centre to centre), their speeds, and which of them are traffic that must then stop for
+    the new car (`can_follow`). The new car runs at up to v_new_fast and may accelerate at
+    new_accel for the block (as a follower) and at least v_new_slow (as a leader); the cars
+    behind may accelerate at follower_accel for the block (they learn of it at the next one).
+    `scale` (per body, as leaders) and `new_scales` (the new car as follower, as leader) are
+    s per metre driven (see room_m)."""
+    near = np.minimum(ahead_m, behind_m)
+    if near.size and float(near.min()) <= CAR_LENGTH_M + MIN_GAP_M:
+        return False
+    scale = np.broadcast_to(scale, ahead_m.shape)
+    front = ahead_m < SAFE_RANGE_M
+    if front.any():
+        room = room_m(ahead_m[front], v_mps[front], scale[front], new_scales[0])
+        if not np.all(keeps_rule(v_new_fast_mps, new_accel_mps2, room, ticks)):
+            return False
+    back = (behind_m < SAFE_RANGE_M) & can_follow
+    if not back.any():
+        return True
+    accel = np.broadcast_to(follower_accel_mps2, back.shape)[back]
+    # A follower's own scale is not known here; the body's leader-side bound is the smallest,
+    # so dividing by the new car's follower-side bound (the largest) would be wrong: use the
+    # follower bound of the spot, which its followers are about to drive through.
+    room = room_m(behind_m[back], v_new_slow_mps, new_scales[1], new_scales[0])
+    return bool(np.all(keeps_rule(v_mps[back], accel, room, ticks)))
+
+
+def slots_safe(
+    ahead_m: np.ndarray,
+    behind_m: np.ndarray,
+    band: np.ndarray,
+    v_mps: np.ndarray,
+    can_follow: np.ndarray,
+    v_new_fast_mps: np.ndarray,
+    v_new_slow_mps: np.ndarray,
+    new_accel_mps2: float,
+    follower_accel_mps2: float,
+    ticks: int,
+    scale: np.ndarray,
+    new_scale_follow: np.ndarray,
+    new_scale_lead: np.ndarray,
+) -> np.ndarray:
+    """slot_safe for many spots at once, with the same arithmetic element by element.
+
+    ahead_m, behind_m: (spots, bodies); band: (spots, bodies), which bodies share each spot's
+    lane band; v_new_*, new_scale_*: per spot; v_mps, can_follow, scale: per body. Returns a
+    (spots,) bool array."""
+    near = band & (np.minimum(ahead_m, behind_m) <= CAR_LENGTH_M + MIN_GAP_M)
+    ok = ~near.any(axis=1)
+    front = band & (ahead_m < SAFE_RANGE_M)
+    if front.any():
+        room = room_m(ahead_m, v_mps[None, :], scale[None, :], new_scale_follow[:, None])
+        fine = keeps_rule(v_new_fast_mps[:, None], new_accel_mps2, room, ticks)
+        ok &= ~(front & ~fine).any(axis=1)
+    back = band & (behind_m < SAFE_RANGE_M) & can_follow[None, :]
+    if back.any():
+        room = room_m(
+            behind_m, v_new_slow_mps[:, None], new_scale_lead[:, None], new_scale_follow[:, None]
+        )
+        fine = keeps_rule(v_mps[None, :], follower_accel_mps2, room, ticks)
+        ok &= ~(back & ~fine).any(axis=1)
+    return ok
