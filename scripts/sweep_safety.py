@@ -178,10 +178,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if real is None:
         print(f"sweep: real map {args.real_map} not found: generated track only", file=sys.stderr)
     policies = [p.strip() for p in args.policies.split(",") if p.strip()]
+    counts = {p: args.laps if args.laps is not None else DEFAULT_LAPS.get(p, 24) for p in policies}
+    # Interleaved (lap 0 of every policy, then lap 1, ...): a sweep cut short stays balanced.
     specs = [
         lap_spec(p, i, real)
+        for i in range(max(counts.values(), default=0))
         for p in policies
-        for i in range(args.laps if args.laps is not None else DEFAULT_LAPS.get(p, 24))
+        if i < counts[p]
     ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     laps: list[dict[str, Any]] = []
