@@ -12,7 +12,7 @@ what made laps crash:
   nearly centred in its lane (its raycast); once it has seen us for a reaction time it brakes
   for us, so the follower check ends there.
 - The ego's own deceleration: the ego is also predicted behind leaders that brake, against
-  the cars behind it.
+  the cars behind it (at their own speed).
 - The time astride: the straddle monitor allows 150 consecutive steps across a lane line;
   a move whose predicted time astride (counted on from the steps already spent) is above the
   budget is refused whatever the policy (the `dqn` row keeps this rule).
@@ -39,7 +39,9 @@ MPH_TO_MPS = 0.44704
 DT_S = 0.02
 
 TRAFFIC_MAX_SPEED_MPS = 60.0 * MPH_TO_MPS  # PROTOCOL.md §8: max speeds 40-60 MPH
-TRAFFIC_MIN_CRUISE_MPS = 40.0 * MPH_TO_MPS  # slower than this, a traffic car is held up
+# Unobstructed traffic settles near 0.88 of its 40-60 MPH max speed (35+ MPH, PROTOCOL.md §8):
+# a car slower than this is held up, and may speed up as soon as its way clears.
+TRAFFIC_MIN_CRUISE_MPS = 30.0 * MPH_TO_MPS
 FOLLOWER_ACCEL_MPS2 = 6.0  # an uncertain follower speeding up (traffic seen at 6.3 m/s²)
 FOLLOWER_BRAKE_MPS2 = 6.0  # a follower that sees us brakes at least this hard (traffic ~10)
 FOLLOWER_REACTION_S = 0.5  # traffic senses every 0.2 s; then it needs to react
@@ -202,7 +204,8 @@ def assess(
 
     `scenarios`: (name, ego prediction, ego speeds) with the nominal one first; every further
     one (leaders braking) is judged against the cars behind only (the ego follows the cars
-    ahead in every scenario, by construction of its speed profile). Cars in
+    ahead in every scenario, by construction of its speed profile), at their own speed: worst
+    cases are combined in pairs (our braking, their speeding up), not all at once. Cars in
     `contact_only_ids` (those of the lane being left) count only where they could touch us.
     `destination_m`: the d the move ends at; a nominal prediction that stops (under 0.5 m/s)
     further than 0.3 m from it is refused by the straddle rule (stopped mid-move, the car
@@ -224,7 +227,7 @@ def assess(
                 ego_v,
                 car,
                 vd.get(car.id, 0.0),
-                car.id in uncertain_ids,
+                index == 0 and car.id in uncertain_ids,
                 threshold_m,
                 followers_only=index > 0,
                 contact_only=car.id in contact_only_ids,
