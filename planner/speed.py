@@ -21,6 +21,8 @@ from planner.track import Track
 
 DT_S = 0.02
 STOP_SNAP_STEPS = 3  # braking that would stop within this many steps stops now
+NEEDED_GAP_M = 1.0  # with a close follower: brake to stop this short of a leader, not IDM's s0
+NEEDED_MARGIN = 1.3  # and this much harder than that kinematic need
 FloatArray = NDArray[np.float64]
 
 
@@ -71,12 +73,18 @@ def speed_profile(
     v_cap: float,
     config: PlannerConfig,
     path_curvature_per_m: float = 0.0,
+    close_follower: bool = False,
+    step_s: float = DT_S,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Speeds, accelerations and cumulative distances for n steps of 0.02 s from (v0, a0).
+    """Speeds, accelerations and cumulative distances for n steps of `step_s` from (v0, a0).
+    Paths use the simulator's 0.02 s; predictions may take coarser steps (same rules).
 
     `leaders` are (centre-to-centre gap at the start in m, speed in m/s) of cars in our way.
     `path_curvature_per_m` (road plus lane change, the worst ahead) lowers the deceleration
     allowed, so that sqrt(a_T^2 + a_N^2) stays within the budget.
+    `close_follower`: a car is close behind us, so never brake harder than the leaders need
+    (the constant deceleration that matches a leader's speed before the standstill gap, with
+    a margin, and at least the comfortable one): being rear-ended is a collision too.
     """
     vs = np.empty(n)
     accs = np.empty(n)
@@ -94,10 +102,12 @@ def speed_profile(
     t_gap = config.time_gap_s
     inv_2sqrt_ab = 1.0 / (2.0 * math.sqrt(a_max * config.comfort_decel_mps2))
     length = config.car_length_m
-    jerk_normal = config.max_jerk_mps3 * DT_S
-    jerk_emergency = config.emergency_jerk_mps3 * DT_S
+    dt = step_s
+    jerk_normal = config.max_jerk_mps3 * dt
+    jerk_emergency = config.emergency_jerk_mps3 * dt
+    a_needed = 0.0
     for i in range(n):
-        t = i * DT_S
+        t = i * dt
         a_cmd = min(a_max, max(-comfort, k * (v_cap - v)))
         for gap0, v_l in leaders:
             # IDM interaction term (see follow_accel), inlined: this loop is the hot path.
@@ -107,22 +117,32 @@ def speed_profile(
             a_follow = a_max * (1.0 - ratio * ratio)
             if a_follow < a_cmd:
                 a_cmd = a_follow
+            if close_follower and v > v_l:
+                room = gap_net - NEEDED_GAP_M
+                need = (v - v_l) * (v - v_l) / (2.0 * room) if room > 0.1 else math.inf
+                if need > a_needed:
+                    a_needed = need
+        if close_follower:
+            floor = -max(comfort, NEEDED_MARGIN * a_needed)
+            if a_cmd < floor:
+                a_cmd = floor
+            a_needed = 0.0
         if a_cmd < a_min:
             a_cmd = a_min
         jerk = jerk_emergency if (a_cmd < -comfort or a < -comfort) else jerk_normal
         da = a_cmd - a
         a += jerk if da > jerk else (-jerk if da < -jerk else da)
-        v_next = v + a * DT_S
+        v_next = v + a * dt
         if v_next > v_cap and a > 0.0:
             # Reach the cap exactly, never pass it; ease the acceleration off.
             v_next = max(v, v_cap)
-            a = 0.0 if v >= v_cap else (v_next - v) / DT_S
+            a = 0.0 if v >= v_cap else (v_next - v) / dt
         if v_next < 0.0 or (a < 0.0 and v_next < -a * STOP_SNAP_STEPS * DT_S):
             # Stop in one step rather than creep in: steps of a few mm are the size of the
             # simulator's 7-digit rounding, and their direction noise reads as huge curvature.
             v_next = 0.0
             a = 0.0
-        travelled += v_next * DT_S
+        travelled += v_next * dt
         v = v_next
         vs[i] = v
         accs[i] = a
