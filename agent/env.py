@@ -7,8 +7,9 @@ long, a time cap (truncated). Observations are the paper's state (agent/state.py
 "grid" (1x45x3) and "vector" (3); actions are Discrete(3) (keep, left, right); rewards are the
 paper's (agent/reward.py), computed from telemetry only.
 
-Same code path as the bridge: each frame is the JSON object the wire would carry, validated by
-`planner.messages.Telemetry`, fed to the same `LaneChangeController`. Only the socket is gone.
+Same code path as the bridge: each frame is the telemetry the wire would carry (built without
+the text round trip: agent/sim_telemetry.py), fed to the same `LaneChangeController`. Only the
+socket is gone.
 
 Ticks per cycle: 10 by default (one telemetry frame every 0.2 s of simulated time, five per
 one-second decision period). The planner keeps exact copies of its points and handles 1 to 15
@@ -31,12 +32,12 @@ from gymnasium import spaces
 from agent.reward import PAPER_REWARD, DecisionOutcome, DecisionPeriod, RewardConfig, car_ahead
 from agent.reward import reward as paper_reward
 from agent.rollout import load_track
+from agent.sim_telemetry import sim_telemetry
 from agent.state import GRID_SHAPE, VECTOR_SIZE, encode
 from mock_sim.api import MockSim
 from planner.actions import Action
 from planner.config import PlannerConfig
 from planner.lane_controller import LaneChangeController
-from planner.messages import Telemetry
 from planner.scene import Scene
 
 DEFAULT_TICKS_PER_CYCLE = 10
@@ -161,7 +162,7 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
     # ---- internals ------------------------------------------------------------------------
     def _observe(self) -> Scene:
         assert self.controller is not None
-        telemetry = Telemetry.model_validate(self.sim.telemetry())
+        telemetry = sim_telemetry(self.sim)
         self._period.add(telemetry)
         return self.controller.observe(telemetry)
 

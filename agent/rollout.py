@@ -1,7 +1,8 @@
 """In-process laps: the mock simulator's API driving a planner controller, no socket, no torch.
 
-Same code path as the bridge minus the websocket: each frame is the JSON object the wire would
-carry, validated by `planner.messages.Telemetry`, answered by the same controller. Used by the
+Same code path as the bridge minus the websocket: each frame is the telemetry the wire would
+carry (built without the text round trip: agent/sim_telemetry.py), answered by the same
+controller. Used by the
 evaluation, the planner benchmark and the lap-matrix check (`python -m agent.rollout --matrix`).
 """
 
@@ -14,11 +15,11 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from agent.sim_telemetry import sim_telemetry
 from mock_sim.api import MockSim
 from mock_sim.track import default_map_path
 from planner.config import PlannerConfig
 from planner.lane_controller import LaneChangeController
-from planner.messages import Telemetry
 from planner.policies import KeepLanePolicy, RandomPolicy, RuleBasedPolicy
 from planner.track import Track
 
@@ -72,7 +73,7 @@ def run_lap(
     started = time.perf_counter()
     frames = 0
     while not sim.lap_completed and sim.ticks < max_ticks:
-        telemetry = Telemetry.model_validate(sim.telemetry())
+        telemetry = sim_telemetry(sim)
         control = controller.on_telemetry(telemetry)
         sim.apply_control(control.next_x, control.next_y)
         sim.advance(ticks_per_cycle)

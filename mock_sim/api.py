@@ -63,6 +63,12 @@ class MockSim:
         """The data-telemetry object exactly as the wire would carry it, JSON-decoded."""
         return self.world.telemetry()
 
+    def telemetry_direct(self) -> dict[str, Any]:
+        """`telemetry()` with the same values built without the text round trip (floats; NaN
+        and infinities as the wire's strings). What in-process drivers use; the wire path stays
+        the reference (tests/mock_sim/test_telemetry_direct.py holds them equal)."""
+        return self.world.telemetry_direct()
+
     def telemetry_frame(self) -> str:
         """The data-telemetry frame text, `42["telemetry",{...}]`."""
         return self.world.telemetry_frame()

@@ -62,6 +62,45 @@ def round_like_wire(value: float) -> float | int:
     return int(text) if text.lstrip("-").isdigit() else float(text)
 
 
+# 10^k for k = 0..12, exact in float64 (built from ints, so no pow() rounding is involved).
+_POW10 = np.array([float(10**k) for k in range(13)])
+
+
+def wire_numbers(values: Sequence[float] | np.ndarray) -> list[float | str]:
+    """What a JSON decoder gets for each number after the simulator printed it, as floats.
+
+    Equal, bit for bit, to `float(json.loads(format_float(v)))` (integral numbers as floats,
+    -0 as 0.0); NaN and infinities stay the wire's strings ("NaN", "INFINITY"). Vectorised for
+    1e-6 <= |v| < 1e7, where every step is exact: a float32 times 10^k (k <= 12) fits float64's
+    53 bits, np.round ties to even like the printer, and one correctly rounded division gives
+    the float the decoder would parse. Other magnitudes go through the printer itself.
+    """
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        v = np.asarray(values, dtype=np.float32).astype(np.float64)
+        a = np.abs(v)
+        exponent = np.floor(np.log10(a))
+    out = np.zeros_like(v)
+    ok = np.isfinite(exponent) & (exponent >= -6.0) & (exponent <= 6.0)
+    k = np.where(ok, 6.0 - exponent, 0.0).astype(np.int64)
+    m = a * _POW10[k]
+    # log10 can be off by one next to a power of ten: the 7 digits must be in [1e6, 1e7).
+    k = np.where(m < 1e6, k + 1, np.where(m >= 1e7, k - 1, k))
+    ok &= (k >= 0) & (k <= 12)
+    k = np.clip(k, 0, 12)
+    m = a * _POW10[k]
+    out[ok] = np.copysign(np.round(m[ok]) / _POW10[k[ok]], v[ok])
+    result: list[float | str] = out.tolist()
+    for i in np.flatnonzero(~ok & (a != 0.0)).tolist():  # NaN != 0 too
+        decoded = round_like_wire(float(v[i]))
+        if math.isnan(decoded):
+            result[i] = "NaN"
+        elif math.isinf(decoded):
+            result[i] = "INFINITY"
+        else:
+            result[i] = float(decoded)
+    return result
+
+
 def parse_control_float(value: float) -> np.float32:
     """float.Parse(x.ToString()) of a JSON number as the simulator stores it (float32, 7 digits)."""
     return np.float32(float(format_float(value)))

@@ -189,46 +189,64 @@ class World:
 
     # -- telemetry --------------------------------------------------------------------------
 
-    def telemetry_frame(self) -> str:
-        """The data telemetry frame exactly as the simulator prints it."""
+    def _telemetry_numbers(self) -> tuple[list[float], np.ndarray, np.ndarray, np.ndarray]:
+        """The numbers of one frame before printing: the 8 scalars (x, y, yaw, speed, s, d,
+        end_path_s, end_path_d), the path left (float32) and the sensor rows x y vx vy s d."""
         t = self.track
         tr = self.traffic
         px = np.array(self.path_x[self.path_i :], dtype=np.float32)
         py = np.array(self.path_y[self.path_i :], dtype=np.float32)
+        wp = frenet.closest_waypoint(t, self.x, self.y)  # the ego's, for both projections
         if px.size:
-            end_s, end_d = frenet.frenet_from_waypoint(
-                t, float(px[-1]), float(py[-1]), frenet.closest_waypoint(t, self.x, self.y)
-            )
+            end_s, end_d = frenet.frenet_from_waypoint(t, float(px[-1]), float(py[-1]), wp)
         else:
             end_s, end_d = 0.0, 0.0
-        s, d = frenet.frenet_from_waypoint(
-            t, self.x, self.y, frenet.closest_waypoint(t, self.x, self.y)
-        )
+        s, d = frenet.frenet_from_waypoint(t, self.x, self.y, wp)
         car_s, car_d = frenet.frenet_many(t, tr.x, tr.y, tr.x, tr.y)
         car_s = np.nan_to_num(car_s, nan=0.0)
         car_d = np.nan_to_num(car_d, nan=0.0)
         vx, vy = tr.velocities()
         fusion = np.stack([tr.x, tr.y, vx, vy, car_s, car_d], axis=1)
         yaw_deg = math.degrees(self.yaw_rad) % 360.0
-        return wire.encode_telemetry(
-            self.x,
-            self.y,
-            yaw_deg,
-            self.speed_mps * MPS_TO_MPH,
-            s,
-            d,
-            px,
-            py,
-            end_s,
-            end_d,
-            fusion,
-        )
+        scalars = [self.x, self.y, yaw_deg, self.speed_mps * MPS_TO_MPH, s, d, end_s, end_d]
+        return scalars, px, py, fusion
+
+    def telemetry_frame(self) -> str:
+        """The data telemetry frame exactly as the simulator prints it."""
+        (x, y, yaw_deg, speed_mph, s, d, end_s, end_d), px, py, fusion = self._telemetry_numbers()
+        return wire.encode_telemetry(x, y, yaw_deg, speed_mph, s, d, px, py, end_s, end_d, fusion)
 
     def telemetry(self) -> dict[str, Any]:
-        """The telemetry object as a server gets it after JSON decoding."""
+        """The telemetry object as a server gets it after JSON decoding (the reference)."""
         frame = self.telemetry_frame()
         decoded: dict[str, Any] = json.loads(frame[2:])[1]
         return decoded
+
+    def telemetry_direct(self) -> dict[str, Any]:
+        """`telemetry()` without printing and parsing: the same values, built directly.
+
+        Every number is what the JSON decoder gets from the printed frame (float32, then 7
+        significant digits: `wire.wire_numbers`), as a float (integral ones too; -0 as 0.0);
+        sensor ids are ints; NaN and infinities are the wire's strings.
+        """
+        scalars, px, py, fusion = self._telemetry_numbers()
+        n, rows = px.size, fusion.shape[0]
+        values = wire.wire_numbers(np.concatenate([scalars, px, py, fusion.ravel()]))
+        x, y, yaw, speed, s, d, end_s, end_d = values[:8]
+        flat = values[8 + 2 * n :]
+        return {
+            "x": x,
+            "y": y,
+            "yaw": yaw,
+            "speed": speed,
+            "s": s,
+            "d": d,
+            "previous_path_x": values[8 : 8 + n],
+            "previous_path_y": values[8 + n : 8 + 2 * n],
+            "end_path_s": end_s,
+            "end_path_d": end_d,
+            "sensor_fusion": [[i, *flat[6 * i : 6 * i + 6]] for i in range(rows)],
+        }
 
     # -- ground truth -----------------------------------------------------------------------
 
