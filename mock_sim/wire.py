@@ -62,8 +62,10 @@ def round_like_wire(value: float) -> float | int:
     return int(text) if text.lstrip("-").isdigit() else float(text)
 
 
-# 10^k for k = 0..12, exact in float64 (built from ints, so no pow() rounding is involved).
-_POW10 = np.array([float(10**k) for k in range(13)])
+# 10^k for k = 0..13, exact in float64 (built from ints, so no pow() rounding is involved), and
+# the thresholds 10^-6 .. 10^6 that pick k for a magnitude.
+_POW10 = np.array([float(10**k) for k in range(14)])
+_DECADES = np.array([10.0**e for e in range(-6, 7)])
 
 
 def wire_numbers(values: Sequence[float] | np.ndarray) -> list[float | str]:
@@ -75,29 +77,26 @@ def wire_numbers(values: Sequence[float] | np.ndarray) -> list[float | str]:
     53 bits, np.round ties to even like the printer, and one correctly rounded division gives
     the float the decoder would parse. Other magnitudes go through the printer itself.
     """
-    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+    with np.errstate(over="ignore", invalid="ignore"):
         v = np.asarray(values, dtype=np.float32).astype(np.float64)
         a = np.abs(v)
-        exponent = np.floor(np.log10(a))
-    out = np.zeros_like(v)
-    ok = np.isfinite(exponent) & (exponent >= -6.0) & (exponent <= 6.0)
-    k = np.where(ok, 6.0 - exponent, 0.0).astype(np.int64)
-    m = a * _POW10[k]
-    # log10 can be off by one next to a power of ten: the 7 digits must be in [1e6, 1e7).
-    k = np.where(m < 1e6, k + 1, np.where(m >= 1e7, k - 1, k))
-    ok &= (k >= 0) & (k <= 12)
-    k = np.clip(k, 0, 12)
-    m = a * _POW10[k]
-    out[ok] = np.copysign(np.round(m[ok]) / _POW10[k[ok]], v[ok])
+        # k = 6 - (decimal exponent); a guess that is one off next to a power of ten (or any
+        # magnitude outside the range) leaves the 7 digits m outside [1e6, 1e7): not `ok`.
+        k = 13 - np.searchsorted(_DECADES, a, side="right")
+        m = a * _POW10[k]
+        ok = ((m >= 1e6) & (m < 1e7) & (k < 13)) | (a == 0.0)
+        # + 0.0 turns -0.0 into 0.0, as the printer does.
+        out = np.copysign(np.round(m) / _POW10[k], v) + 0.0
     result: list[float | str] = out.tolist()
-    for i in np.flatnonzero(~ok & (a != 0.0)).tolist():  # NaN != 0 too
-        decoded = round_like_wire(float(v[i]))
-        if math.isnan(decoded):
-            result[i] = "NaN"
-        elif math.isinf(decoded):
-            result[i] = "INFINITY"
-        else:
-            result[i] = float(decoded)
+    if not ok.all():
+        for i in np.flatnonzero(~ok).tolist():
+            decoded = round_like_wire(float(v[i]))
+            if math.isnan(decoded):
+                result[i] = "NaN"
+            elif math.isinf(decoded):
+                result[i] = "INFINITY"
+            else:
+                result[i] = float(decoded)
     return result
 
 

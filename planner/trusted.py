@@ -1,11 +1,11 @@
 """Telemetry from a trusted in-process source, built without pydantic on every frame.
 
 For frames that the project's own simulator built (agent/sim_telemetry.py): a decoded JSON
-object whose numbers are plain floats (ids may be ints) in the wire's shape. The frozen value
-object is filled directly: no plausibility bounds, no per-field validators. The one check kept
-is that every number is finite (one C-level sum per list), so a NaN or infinity, which the wire
-carries as a string, still ends in `Telemetry.model_validate` and its ValidationError, as it
-would through a socket. Everything that comes off a socket keeps the full validation
+object in the wire's shape. The frozen value object is filled directly: no plausibility bounds,
+no shape or type checks beyond `float()` of every number and equal path lengths. The one check kept is that every
+number is finite (one C-level sum per list), so a NaN or infinity, which the wire carries as a
+string, still ends in `Telemetry.model_validate` and its ValidationError, as it would through a
+socket. Everything that comes off a socket keeps the full validation
 (bridge/frames.py never calls this).
 
 Invariant (tests/planner/test_trusted.py): for any object that validation accepts,
@@ -40,9 +40,9 @@ def _build(values: dict[str, Any]) -> Telemetry:
 def trusted_telemetry(obj: Mapping[str, Any]) -> Telemetry:
     """The planner's Telemetry for a trusted decoded frame (see the module docstring)."""
     try:
-        path_x = tuple(obj["previous_path_x"])
-        path_y = tuple(obj["previous_path_y"])
-        rows = tuple([(float(row[0]), *row[1:]) for row in obj["sensor_fusion"]])
+        path_x = tuple(map(float, obj["previous_path_x"]))  # float(a float) is that float
+        path_y = tuple(map(float, obj["previous_path_y"]))
+        rows = tuple([tuple(map(float, row)) for row in obj["sensor_fusion"]])
         scalars = (
             obj["x"],
             obj["y"],
@@ -56,8 +56,8 @@ def trusted_telemetry(obj: Mapping[str, Any]) -> Telemetry:
         # A string (the wire's NaN/INFINITY) raises TypeError; a non-finite float makes the
         # sum non-finite.
         total = math.fsum(scalars) + sum(path_x) + sum(path_y) + sum(map(sum, rows))
-        if not math.isfinite(total):
-            raise ValueError("non-finite")
+        if not math.isfinite(total) or len(path_x) != len(path_y):
+            raise ValueError("non-finite or unequal paths")
     except (KeyError, TypeError, ValueError, OverflowError):
         return Telemetry.model_validate(obj)  # raises the error the wire path would
     x, y, yaw, speed, s, d, end_s, end_d = map(float, scalars)
