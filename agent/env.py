@@ -29,8 +29,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agent.reward import PAPER_REWARD, DecisionOutcome, DecisionPeriod, RewardConfig, car_ahead
-from agent.reward import reward as paper_reward
+from agent.decision_step import OpenDecision, close_decision
+from agent.reward import PAPER_REWARD, DecisionPeriod, RewardConfig
 from agent.rollout import load_track
 from agent.sim_telemetry import sim_telemetry
 from agent.state import GRID_SHAPE, VECTOR_SIZE, encode
@@ -89,6 +89,7 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
         self.sim = MockSim(self.config.map_path, self.config.traffic, 0)
         self.controller: LaneChangeController | None = None
         self._scene: Scene | None = None
+        self._obs: dict[str, np.ndarray] | None = None  # the observation of the open decision
         self._period = DecisionPeriod()
         self._steps = 0
         self._counts: dict[str, int] = {}
@@ -112,33 +113,29 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
         }
         self._scene = self._observe()
         self._drive_to_decision()
-        return encode(self._scene), {"sim_seed": sim_seed, "sim_time_s": self.sim.sim_time_s}
+        self._obs = encode(self._scene)
+        return self._obs, {"sim_seed": sim_seed, "sim_time_s": self.sim.sim_time_s}
 
     def step(self, action: int) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
-        controller, scene = self.controller, self._scene
-        if controller is None or scene is None:
+        controller, scene, obs = self.controller, self._scene, self._obs
+        if controller is None or scene is None or obs is None:
             raise RuntimeError("call reset() before step()")
         asked = Action(int(action))
-        ahead = car_ahead(scene)
+        opened = OpenDecision.on(obs, int(asked), scene)
         self._apply(controller.plan(asked))
         decision = controller.last_decision
         assert decision is not None and decision.action_asked == asked
+        opened.note(decision)
         self._period.reset()
         self._scene = self._observe()
         terminated, truncated = self._drive_to_decision()
         self._steps += 1
         if self.config.max_steps is not None and self._steps >= self.config.max_steps:
             truncated = True
-        changed = decision.action_taken != Action.KEEP
-        outcome = DecisionOutcome(
-            asked=asked,
-            illegal=decision.illegal,
-            changed=changed,
-            car_ahead=ahead,
-            collision=self._period.collision,
-            mean_speed_mph=self._period.mean_speed_mph,
-        )
-        reward = paper_reward(outcome, self.config.reward)
+        self._obs = encode(self._scene)
+        # The shared decision step (agent/decision_step.py): the caller stores and learns.
+        transition = close_decision(opened, self._period, self._obs, terminated, self.config.reward)
+        outcome = transition.outcome
         self._counts["asked_changes"] += int(asked != Action.KEEP)
         self._counts["illegal_changes"] += int(decision.illegal)
         self._counts["vetoes"] += int(decision.vetoed)
@@ -149,15 +146,15 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
             "illegal": decision.illegal,
             "vetoed": decision.vetoed,
             "veto_reason": decision.veto_reason,
-            "changed": changed,
-            "car_ahead": ahead,
+            "changed": outcome.changed,
+            "car_ahead": outcome.car_ahead,
             "collision": outcome.collision,
             "mean_speed_mph": outcome.mean_speed_mph,
             "sim_time_s": self.sim.sim_time_s,
         }
         if terminated or truncated:
             info["episode"] = self.episode_summary()
-        return encode(self._scene), reward, terminated, truncated, info
+        return self._obs, transition.reward, terminated, truncated, info
 
     # ---- internals ------------------------------------------------------------------------
     def _observe(self) -> Scene:

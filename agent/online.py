@@ -2,20 +2,25 @@
 
 `OnlineLearner` is one learner shared by every connection of a server (`serve --train`); its
 `controller_factory` makes one `OnlineController` per websocket. Per data frame the controller's
-`observe` builds the scene; when a decision is due the learner closes the previous decision's
-transition (reward from the telemetry frames since then: agent/reward.py, collisions from
-positions, never ground truth), stores it in the split replay, takes one gradient step, then
-picks the next action epsilon-greedily and hands it to the controller, whose safety check may
-veto it (the rule-based DQN). It is the same decision/reward bookkeeping as agent/env.py, driven
-by frames that arrive instead of frames it asks for.
+`observe` builds the scene; when a decision is due the learner runs the shared decision step
+(agent/decision_step.py, the same as the in-process env and `lanechange train`): it closes the
+previous decision's transition (reward from the telemetry frames since then, collisions from
+positions, never ground truth), stores it in the split replay and learns when due, then picks
+the next action epsilon-greedily and hands it to the controller, whose safety check may veto it
+(the rule-based DQN). Only the frames differ from the env: they arrive instead of being asked for.
 
-One episode is one lap: the ego's telemetry s is unwrapped frame by frame (`LapProgress`) and a
-lap ends when the car has driven max_s (less 10 m of slack) since the episode began; a decision
-cap or a time cap truncates it instead, and so does a reconnect that finds the car elsewhere
-than where the last connection left it (a restarted simulator starts at the start line): "car
-moved". After every episode: an atomic checkpoint (agent/checkpoint.py, the same layout and
-trainer record as `lanechange train`, so either can resume the other), a metrics row in
-metrics.csv and the exported greedy model (model.safetensors, for `serve --model`).
+Where "store, maybe learn" runs (agent/online_worker.py): inline, on the frame's thread (the
+library default: deterministic), or in a background worker thread (`background=True`, what
+`serve --train` uses), so a frame never waits on a gradient step or a checkpoint; decisions then
+act with a copy of the network refreshed from the learner between frames.
+
+One episode is one lap: the ego's telemetry s is unwrapped frame by frame (agent/lap_progress.py)
+and a lap ends when the car has driven max_s (less 10 m of slack) since the episode began; a
+decision cap or a time cap truncates it instead, and so does a reconnect that finds the car
+elsewhere than where the last connection left it (a restarted simulator starts at the start
+line): "car moved". After every episode: an atomic checkpoint (the same layout and trainer
+record as `lanechange train`, so either can resume the other), a metrics row in metrics.csv and
+the exported greedy model (model.safetensors, for `serve --model`): agent/online_records.py.
 
 Invariants:
 - A new connection continues the same learner (weights, replay, epsilon, episode, lap
@@ -24,17 +29,15 @@ Invariants:
   open keeps driving greedily.
 - Learning never breaks driving: an error in the learning work is logged (once per kind) and
   the frame is still answered by the controller.
-- The per-frame work is the controller's plus an s difference; the DQN forward pass, the
-  gradient step and the checkpoint happen only at decisions (about one per simulated second)
-  and episode ends.
+- The per-frame work is the controller's plus an s difference; the DQN forward pass and the
+  decision step happen only at decisions (about one per simulated second), the checkpoint at
+  episode ends (in the worker, with `background`).
 """
 
 from __future__ import annotations
 
-import csv
-import io
+import copy
 import logging
-import math
 import threading
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -45,13 +48,16 @@ import numpy as np
 import torch
 
 from agent import checkpoint, model_io
-from agent.dqn import DQN, DQNConfig, TrainingDiverged
+from agent.decision_step import Observation, OpenDecision, close_decision
+from agent.dqn import DQN, DQNConfig, epsilon
+from agent.lap_progress import LAP_SLACK_M, MAX_S_JUMP_M, LapProgress
+from agent.network import ACTIONS
+from agent.online_records import METRIC_FIELDS, TRAIN_FIELDS, Episode, episode_row, save_run
+from agent.online_worker import BackgroundLearning, InlineLearning
 from agent.replay import SplitReplayBuffer
-from agent.reward import PAPER_REWARD, DecisionOutcome, DecisionPeriod, RewardConfig, car_ahead
-from agent.reward import reward as paper_reward
+from agent.reward import PAPER_REWARD, DecisionPeriod, RewardConfig
 from agent.rollout import load_track
 from agent.state import encode
-from agent.train import METRIC_FIELDS as TRAIN_METRIC_FIELDS
 from planner.actions import Action
 from planner.config import PlannerConfig
 from planner.lane_controller import Decision, LaneChangeController
@@ -59,30 +65,25 @@ from planner.messages import Control, Telemetry
 from planner.scene import Scene
 from planner.track import Track
 
+__all__ = [
+    "LAP_SLACK_M",
+    "MAX_S_JUMP_M",
+    "METRIC_FIELDS",
+    "TRAIN_FIELDS",
+    "LapProgress",
+    "OnlineConfig",
+    "OnlineController",
+    "OnlineError",
+    "OnlineLearner",
+]
+
 log = logging.getLogger("agent.online")
 
 METRICS = "metrics.csv"
 MODEL = "model.safetensors"
 CHECKPOINTS = "checkpoints"
 MAX_EPISODE_SIM_S = 900.0  # a lap takes about 330 s at 47 MPH; 900 s means the car is stuck
-MAX_S_JUMP_M = 30.0  # a bigger s step between frames is a glitch or a teleport, not driving
-# A simulator that stops at the line (`lanechange sim --laps N` does) never shows the server the
-# frame past it: the last one is up to 16 ticks (7 m) short. Within this of a loop, a lap is done.
-LAP_SLACK_M = 10.0
-MPS_TO_MPH = 2.23693629
-# The columns shared with `lanechange train` (its resume rewrites these): all of train's but the
-# ones only a mock simulator can know.
-SIMULATOR_ONLY_FIELDS = ("sim_seed", "monitor_collisions", "monitor_incidents")
-TRAIN_FIELDS = tuple(f for f in TRAIN_METRIC_FIELDS if f not in SIMULATOR_ONLY_FIELDS)
-METRIC_FIELDS = (
-    *TRAIN_FIELDS,
-    "end_reason",
-    "distance_m",
-    "updates",
-    "replay_size",
-    "connections",
-    "dropped_transitions",
-)
+SAMPLE_RNG = "sample_rng"  # trainer-record key of the background worker's sampling Generator
 
 
 class OnlineError(ValueError):
@@ -101,6 +102,9 @@ class OnlineConfig:
     max_sim_s: simulated seconds per episode before it is truncated.
     epsilon_start: None: the DQN config's (1.0), or 0.1 when starting from init_model.
     torch_threads: set torch's intra-op threads (process-wide) when not None.
+    background: store and learn in a worker thread (frames never wait on a gradient step);
+        False: on the frame's thread, deterministic (exploration and replay sampling then share
+        one Generator, as in `lanechange train`).
     """
 
     out: Path
@@ -114,86 +118,10 @@ class OnlineConfig:
     safety_check: bool = True
     device: str = "cpu"
     torch_threads: int | None = None  # the network is tiny: 1 is fastest beside a server
+    background: bool = False
     dqn: DQNConfig = field(default_factory=DQNConfig)
     reward: RewardConfig = PAPER_REWARD
     planner: PlannerConfig = field(default_factory=PlannerConfig)
-
-
-@dataclass
-class LapProgress:
-    """Distance driven along the track, from telemetry s (which wraps at max_s).
-
-    Each frame adds the wrapped s difference to the previous frame; a step larger than `jump_m`
-    either way (the simulator's s glitches near the start/finish line, a car put back at the
-    start) is not counted. Carries over across connections, so a reconnect continues the lap.
-    """
-
-    max_s: float
-    jump_m: float = MAX_S_JUMP_M
-    progress_m: float = 0.0
-    last_s: float | None = None
-    ignored_jumps: int = 0
-
-    def add(self, s_m: float) -> float:
-        """Take one frame's s; returns the distance counted for it."""
-        last, self.last_s = self.last_s, s_m
-        if last is None or not math.isfinite(s_m):
-            return 0.0
-        half = self.max_s / 2.0
-        ds = (s_m - last + half) % self.max_s - half
-        if abs(ds) > self.jump_m:
-            self.ignored_jumps += 1
-            return 0.0
-        self.progress_m += ds
-        return ds
-
-    def jumped(self, s_m: float) -> bool:
-        """Would `s_m` be a jump from the last frame (not a step of driving)?"""
-        if self.last_s is None:
-            return False
-        half = self.max_s / 2.0
-        return not abs((s_m - self.last_s + half) % self.max_s - half) <= self.jump_m
-
-    def restart(self) -> None:
-        """Count from the next frame on, as at the start of a lap."""
-        self.progress_m = 0.0
-        self.last_s = None
-
-    @property
-    def lap_done(self) -> bool:
-        return self.progress_m >= self.max_s - LAP_SLACK_M
-
-    def next_lap(self) -> None:
-        self.progress_m -= self.max_s
-
-
-@dataclass
-class _Pending:
-    """A decision whose transition closes at the next decision (or the episode's end)."""
-
-    obs: dict[str, np.ndarray]
-    action: int
-    car_ahead: bool
-    illegal: bool = False
-    changed: bool = False
-
-
-@dataclass
-class _Episode:
-    index: int
-    started_wall: float = field(default_factory=time.perf_counter)
-    steps: int = 0
-    reward_sum: float = 0.0
-    sim_time_s: float = 0.0
-    distance_m: float = 0.0
-    lane_changes: int = 0
-    asked_changes: int = 0
-    illegal_changes: int = 0
-    vetoes: int = 0
-    collision_decisions: int = 0
-    connections: int = 0
-    dropped_transitions: int = 0
-    losses: list[float] = field(default_factory=list)
 
 
 class _LearnerDecides:
@@ -258,18 +186,39 @@ class OnlineLearner:
         self.started = time.perf_counter()
         self.last_checkpoint: Path | None = None
         self.last_save_s: float | None = None
+        self._sample_state: dict[str, Any] | None = None
         self._setup()
         self.progress = LapProgress(self.track.max_s)
-        self.episode = _Episode(int(self.rows[-1]["episode"]) + 1 if self.rows else 0)
-        self._pending: _Pending | None = None
+        self.episode = Episode(int(self.rows[-1]["episode"]) + 1 if self.rows else 0)
+        self._pending: OpenDecision | None = None
         self._period = DecisionPeriod()
         self._active_token = 0
         self._next_token = 1
         self._connection_starts = False
         self.connections = 0
         self.dropped_transitions = 0
-        self.learning = True  # False after the DQN diverged: keep driving, stop updating
+        self.episodes_ended = len(self.rows)  # on the frame side (rows follow in the worker)
         self._errors: dict[str, int] = {}
+        self._errors_lock = threading.Lock()
+        self.steps = self.dqn.steps  # transitions handed to the learning side (epsilon's step)
+        if config.background:
+            sample_rng = np.random.default_rng([config.seed, 1])
+            if self._sample_state is not None:
+                sample_rng.bit_generator.state = self._sample_state
+            self.learning_side: InlineLearning = BackgroundLearning(
+                self.dqn, self.replay, sample_rng, self._learn_error
+            )
+        else:
+            self.learning_side = InlineLearning(self.dqn, self.replay, self.rng, self._learn_error)
+
+    @property
+    def learning(self) -> bool:
+        """False after the DQN diverged: the car keeps driving greedily, no more updates."""
+        return self.learning_side.learning
+
+    def close(self) -> None:
+        """Finish the queued learning work (the background worker) and stop it."""
+        self.learning_side.close()
 
     # ---- set-up --------------------------------------------------------------------------
     def _setup(self) -> None:
@@ -290,6 +239,7 @@ class OnlineLearner:
             trainer = state["trainer"]
             self.rows = list(trainer.get("online_metrics") or trainer["metrics"])
             self.wall_before_s = float(trainer["wall_s"])
+            self._sample_state = trainer.get(SAMPLE_RNG)
             self.last_checkpoint = found
             log.info("online learning resumes %s (episode %d)", found, len(self.rows) + 1)
             return
@@ -384,99 +334,70 @@ class OnlineLearner:
             cap = self.config.max_steps
             if cap is not None and self.episode.steps >= cap:
                 self._end_episode(scene, "decision cap", obs=obs)
-        action = self.dqn.act(obs, self.rng) if self.learning else self.dqn.greedy(obs)
-        self._pending = _Pending(obs, int(action), car_ahead(scene))
+        action = self._act(obs)
+        self._pending = OpenDecision.on(obs, action, scene)
         self._period.reset()
         return Action(action)
 
+    def _act(self, obs: Observation) -> int:
+        """Epsilon-greedy at the current step's epsilon (greedy once learning has stopped);
+        the same rule and Generator use as DQN.act."""
+        side = self.learning_side
+        side.refresh()
+        if side.learning and self.rng.random() < epsilon(self.steps, self.dqn.config):
+            return int(self.rng.integers(0, ACTIONS))
+        return side.greedy(obs)
+
     def _greedy(self, scene: Scene) -> Action:
-        return Action(self.dqn.greedy(encode(scene)))
+        self.learning_side.refresh()
+        return Action(self.learning_side.greedy(encode(scene)))
 
     def _note_decision(self, decision: Decision | None) -> None:
         pending = self._pending
         if decision is None or pending is None:
             return
         episode = self.episode
-        pending.illegal = decision.illegal
-        pending.changed = decision.action_taken != Action.KEEP
+        pending.note(decision)
         episode.asked_changes += int(decision.action_asked != Action.KEEP)
         episode.illegal_changes += int(decision.illegal)
         episode.vetoes += int(decision.vetoed)
         episode.lane_changes += int(pending.changed)
 
-    def _close(self, next_obs: dict[str, np.ndarray], terminated: bool) -> None:
-        """Store the open transition with the reward of the frames since its decision, then
-        learn one step."""
+    def _close(self, next_obs: Observation, terminated: bool) -> None:
+        """The shared decision step: the open transition with the reward of the frames since its
+        decision, handed to the learning side to store and learn."""
         pending, self._pending = self._pending, None
         assert pending is not None
-        outcome = DecisionOutcome(
-            asked=Action(pending.action),
-            illegal=pending.illegal,
-            changed=pending.changed,
-            car_ahead=pending.car_ahead,
-            collision=self._period.collision,
-            mean_speed_mph=self._period.mean_speed_mph,
-        )
-        reward = paper_reward(outcome, self.config.reward)
-        self.replay.add(pending.obs, pending.action, float(reward), next_obs, terminated)
-        self.dqn.on_step()
+        transition = close_decision(pending, self._period, next_obs, terminated, self.config.reward)
         episode = self.episode
         episode.steps += 1
-        episode.reward_sum += float(reward)
-        episode.collision_decisions += int(outcome.collision)
-        config = self.dqn.config
-        if (
-            self.learning
-            and len(self.replay) >= config.learning_starts
-            and self.dqn.steps % config.train_every == 0
-        ):
-            try:
-                loss = self.dqn.update(self.replay.sample(config.batch_size, self.rng))
-            except TrainingDiverged as error:
-                self.learning = False
-                log.error("online learning stopped: %s; still driving greedily", error)
-                return
-            if loss is not None:
-                episode.losses.append(loss)
+        episode.reward_sum += transition.reward
+        assert transition.outcome is not None
+        episode.collision_decisions += int(transition.outcome.collision)
+        self.steps += 1
+        self.learning_side.submit(transition, episode.losses)
 
     # ---- episode ends --------------------------------------------------------------------
-    def _end_episode(
-        self, scene: Scene, reason: str, obs: dict[str, np.ndarray] | None = None
-    ) -> None:
+    def _end_episode(self, scene: Scene, reason: str, obs: Observation | None = None) -> None:
         if self._pending is not None:
             self._close(obs if obs is not None else encode(scene), terminated=reason == "lap")
         self._period.reset()
         episode = self.episode
-        sim_s = episode.sim_time_s
-        row: dict[str, Any] = {
-            "episode": episode.index,
-            "steps": episode.steps,
-            "total_steps": self.dqn.steps,
-            "epsilon": round(self.dqn.epsilon, 6),
-            "reward_sum": round(episode.reward_sum, 4),
-            "avg_speed_mph": round(episode.distance_m / sim_s * MPS_TO_MPH, 3) if sim_s else 0.0,
-            "lane_changes": episode.lane_changes,
-            "asked_changes": episode.asked_changes,
-            "illegal_changes": episode.illegal_changes,
-            "vetoes": episode.vetoes,
-            "collision_decisions": episode.collision_decisions,
-            "completed_lap": reason == "lap",
-            "sim_time_s": round(sim_s, 2),
-            "loss_mean": round(float(np.mean(episode.losses)), 6) if episode.losses else "",
-            "nonfinite_skipped": self.dqn.nonfinite_skipped,
-            "wall_s": round(time.perf_counter() - episode.started_wall, 3),
-            "end_reason": reason,
-            "distance_m": round(episode.distance_m, 1),
-            "updates": self.dqn.updates,
-            "replay_size": len(self.replay),
-            "connections": episode.connections,
-            "dropped_transitions": episode.dropped_transitions,
-        }
+        wall_s = time.perf_counter() - episode.started_wall
+        self.episode = Episode(episode.index + 1, connections=1)
+        self.episodes_ended += 1
+        rng = copy.deepcopy(self.rng)  # exploration's state now, for the checkpoint
+        self.learning_side.call(lambda: self._record(episode, reason, wall_s, rng))
+
+    def _record(
+        self, episode: Episode, reason: str, wall_s: float, rng: np.random.Generator
+    ) -> None:
+        """Episode-end job of the learning side: the row, the checkpoint, the log line."""
+        row = episode_row(episode, reason, wall_s, self.dqn, self.replay)
         self.rows.append(row)
-        self.episode = _Episode(episode.index + 1, connections=1)
         saved = time.perf_counter()
         try:
-            self._save(row)
+            self._save(rng)
         except Exception as error:  # a full disk must not stop the car
             self._learn_error(error)
         self.last_save_s = round(time.perf_counter() - saved, 3)
@@ -499,36 +420,20 @@ class OnlineLearner:
             self.last_save_s,
         )
 
-    def _save(self, row: dict[str, Any]) -> None:
-        wall_s = self.wall_before_s + time.perf_counter() - self.started
-        described = self._describe()
-        trainer = {
-            "episode": row["episode"],
-            "metrics": [{k: r[k] for k in TRAIN_FIELDS if k in r} for r in self.rows],
-            "online_metrics": self.rows,
-            "wall_s": wall_s,
-            "args": described,
-            "mode": "online",
-        }
-        tag = f"ep-{row['episode']:06d}"
-        self.last_checkpoint = checkpoint.save(
-            self.root, tag, self.dqn, self.replay, self.rng, trainer
+    def _save(self, rng: np.random.Generator) -> None:
+        extra: dict[str, Any] = {}
+        if self.config.background:
+            extra[SAMPLE_RNG] = self.learning_side.sample_rng.bit_generator.state
+        self.last_checkpoint = save_run(
+            self.rows,
+            self.dqn,
+            self.replay,
+            rng,
+            self.wall_before_s + time.perf_counter() - self.started,
+            self._describe(),
+            extra,
+            (self.root, self.metrics_path, self.model_path),
         )
-        self._write_metrics()
-        model_io.export(
-            self.dqn.online,
-            self.model_path,
-            {"episodes": len(self.rows), "train_wall_s": round(wall_s, 1), "args": described},
-        )
-
-    def _write_metrics(self) -> None:
-        buffer = io.StringIO()
-        writer = csv.DictWriter(
-            buffer, fieldnames=METRIC_FIELDS, lineterminator="\n", extrasaction="ignore"
-        )
-        writer.writeheader()
-        writer.writerows(self.rows)
-        checkpoint.atomic_write_bytes(self.metrics_path, buffer.getvalue().encode())
 
     def _describe(self) -> dict[str, Any]:
         described = asdict(self.config)
@@ -539,8 +444,9 @@ class OnlineLearner:
 
     def _learn_error(self, error: Exception) -> None:
         kind = type(error).__name__
-        seen = self._errors.get(kind, 0)
-        self._errors[kind] = seen + 1
+        with self._errors_lock:
+            seen = self._errors.get(kind, 0)
+            self._errors[kind] = seen + 1
         if seen == 0:
             log.exception("online learning error (%s); the car keeps driving", kind)
 
@@ -548,18 +454,25 @@ class OnlineLearner:
     def health(self) -> dict[str, Any]:
         """The /healthz extra: where learning stands (cheap, never raises)."""
         episode = self.episode
+        side = self.learning_side
+        updates_ms = list(side.update_ms)
         return {
             "learning": {
                 "active": self.learning,
+                "mode": side.mode,
                 "episode": episode.index,
                 "episode_decisions": episode.steps,
                 "episode_progress_m": round(self.progress.progress_m, 1),
                 "lap_m": round(self.track.max_s, 1),
-                "episodes_done": len(self.rows),
+                "episodes_done": self.episodes_ended,
+                "episodes_saved": len(self.rows),
                 "total_steps": self.dqn.steps,
                 "updates": self.dqn.updates,
-                "epsilon": round(self.dqn.epsilon, 4),
+                "epsilon": round(epsilon(self.steps, self.dqn.config), 4),
                 "replay_size": len(self.replay),
+                "queued": side.queue_size(),
+                "update_ms_p50": _percentile(updates_ms, 50),
+                "update_ms_p99": _percentile(updates_ms, 99),
                 "connections": self.connections,
                 "dropped_transitions": self.dropped_transitions,
                 "errors": dict(self._errors),
@@ -567,3 +480,7 @@ class OnlineLearner:
                 "last_save_s": self.last_save_s,
             }
         }
+
+
+def _percentile(values: list[float], q: float) -> float | None:
+    return round(float(np.percentile(values, q)), 3) if values else None

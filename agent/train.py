@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from agent import checkpoint, model_io, plots
+from agent.decision_step import Transition, store_and_learn
 from agent.dqn import DQN, DQNConfig
 from agent.env import EnvConfig, LaneChangeEnv
 from agent.replay import SplitReplayBuffer
@@ -145,7 +146,6 @@ def train(
         replay = SplitReplayBuffer(args.dqn.replay_capacity)
         rng = np.random.default_rng(args.seed)
         start, rows, wall_before = 0, [], 0.0
-    config = dqn.config
     env = LaneChangeEnv(args.env)
     model_path = args.out / MODEL
     started = time.perf_counter()
@@ -165,14 +165,13 @@ def train(
             while not done:
                 action = dqn.act(obs, rng)
                 next_obs, reward, terminated, truncated, info = env.step(action)
-                replay.add(obs, action, float(reward), next_obs, terminated)
-                dqn.on_step()
+                # The shared decision step (agent/decision_step.py), as online learning does.
+                transition = Transition(obs, action, float(reward), next_obs, terminated)
+                loss = store_and_learn(dqn, replay, rng, transition)
                 steps += 1
                 reward_sum += float(reward)
-                if len(replay) >= config.learning_starts and dqn.steps % config.train_every == 0:
-                    loss = dqn.update(replay.sample(config.batch_size, rng))
-                    if loss is not None:
-                        losses.append(loss)
+                if loss is not None:
+                    losses.append(loss)
                 obs = next_obs
                 done = terminated or truncated
             summary = info["episode"]

@@ -19,7 +19,14 @@ lanechange/benchmarks/.
 """
 
 # Module name in lanechange.benchmarks -> what it measures.
-BENCHMARKS = ("bridge_bench", "sim_bench", "planner_bench", "train_bench", "breakdown_bench")
+BENCHMARKS = (
+    "bridge_bench",
+    "sim_bench",
+    "planner_bench",
+    "train_bench",
+    "breakdown_bench",
+    "serve_train_bench",
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

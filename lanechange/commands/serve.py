@@ -161,6 +161,7 @@ def _online_learner(args: argparse.Namespace) -> OnlineLearner:
         max_steps=args.max_steps,
         epsilon_start=args.epsilon_start,
         torch_threads=1,
+        background=True,  # gradient steps and checkpoints off the event loop
     )
     try:
         return OnlineLearner(config)
@@ -189,6 +190,7 @@ def run(args: argparse.Namespace) -> int:
     if learning_only and not args.train:
         raise CliError(f"{learning_only[0]} is an option of online learning: add --train")
     extras: list[Any] = []
+    learner = None
     if args.train:
         learner = _online_learner(args)
         factory: Any = learner.controller_factory
@@ -208,6 +210,8 @@ def run(args: argparse.Namespace) -> int:
     except BridgeStartError as error:
         raise CliError(str(error)) from None
     finally:
+        if learner is not None:
+            learner.close()  # the queued learning work (an episode's checkpoint) finishes
         if ops.frames:
             ops.summary()
     return 0

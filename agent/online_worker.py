@@ -1,0 +1,203 @@
+"""Where online learning's "store, maybe learn" runs: on the frame's thread, or in a worker.
+
+`InlineLearning` runs `store_and_learn` (agent/decision_step.py) and the episode-end jobs at
+once, on the caller's thread: deterministic, the library default and what the tests compare
+with the in-process env. `BackgroundLearning` (what `serve --train` uses) hands them to one
+worker thread through a queue, so a frame never waits on a gradient step or a checkpoint:
+
+- the worker owns the training side: the DQN's online and target nets, the optimizer, the
+  replay and its own sampling Generator; jobs run in the order they were handed over, so an
+  episode-end checkpoint holds exactly the transitions of the frames before it;
+- decisions act with `acting`, a copy of the online net that the frame thread refreshes from
+  the newest weights the worker published (`refresh`, between frames); it is never locked and
+  never written to while the worker steps (torch releases the GIL inside its kernels);
+- a learning error is reported once per kind and learning goes on; `TrainingDiverged` stops
+  learning (the car keeps driving greedily).
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import queue
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+
+from agent.decision_step import Observation, Transition, store_and_learn
+from agent.dqn import DQN, TrainingDiverged
+from agent.replay import SplitReplayBuffer
+
+log = logging.getLogger("agent.online")
+
+Job = Callable[[], None]
+DRAIN_TIMEOUT_S = 60.0
+# The worker's Python work between torch kernels holds the GIL; a waiting frame thread gets it
+# after at most this long (CPython's default is 5 ms, a whole frame budget).
+SWITCH_INTERVAL_S = 0.0005
+UPDATE_WINDOW = 1000  # gradient-step durations kept for /healthz
+
+
+class _Acting:
+    """The network decisions are made with, with DQN's greedy rule."""
+
+    greedy = DQN.greedy  # the same argmax (and NaN guard) as training's acting
+
+    def __init__(self, online: torch.nn.Module, device: torch.device) -> None:
+        self.online = online
+        self.device = device
+
+
+class InlineLearning:
+    """Store and learn on the caller's thread, at once."""
+
+    mode = "inline"
+
+    def __init__(
+        self,
+        dqn: DQN,
+        replay: SplitReplayBuffer,
+        rng: np.random.Generator,
+        report_error: Callable[[Exception], None],
+    ) -> None:
+        self.dqn = dqn
+        self.replay = replay
+        self.sample_rng = rng
+        self.learning = True  # False after the DQN diverged: keep driving, stop updating
+        self.report_error = report_error
+        self.update_ms: list[float] = []
+
+    @property
+    def acting(self) -> Any:
+        """Something with `greedy(obs) -> int`: here the DQN itself."""
+        return self.dqn
+
+    def greedy(self, obs: Observation) -> int:
+        return int(self.acting.greedy(obs))
+
+    def submit(self, transition: Transition, losses: list[float]) -> None:
+        """Store the transition and learn when due; the loss goes to `losses`."""
+        self._learn(transition, losses)
+
+    def call(self, job: Job) -> None:
+        """Run an episode-end job after everything submitted before it."""
+        self._run_job(job)
+
+    def refresh(self) -> None:
+        """Bring `acting` up to the newest weights (nothing to do inline)."""
+
+    def drain(self) -> None:
+        """Wait until every submitted transition and job is done (nothing to wait for)."""
+
+    def close(self) -> None:
+        self.drain()
+
+    def queue_size(self) -> int:
+        return 0
+
+    # ---- the work itself (the worker's thread in BackgroundLearning) ----------------------
+    def _learn(self, transition: Transition, losses: list[float]) -> None:
+        updates = self.dqn.updates
+        started = time.perf_counter()
+        try:
+            loss = store_and_learn(
+                self.dqn, self.replay, self.sample_rng, transition, self.learning
+            )
+        except TrainingDiverged as error:
+            self.learning = False
+            log.error("online learning stopped: %s; still driving greedily", error)
+            return
+        except Exception as error:
+            self.report_error(error)
+            return
+        if self.dqn.updates != updates or loss is not None:
+            self.update_ms.append((time.perf_counter() - started) * 1e3)
+            del self.update_ms[:-UPDATE_WINDOW]
+            self._published()
+        if loss is not None:
+            losses.append(loss)
+
+    def _run_job(self, job: Job) -> None:
+        try:
+            job()
+        except Exception as error:
+            self.report_error(error)
+
+    def _published(self) -> None:
+        """New weights exist (BackgroundLearning publishes them for `acting`)."""
+
+
+class BackgroundLearning(InlineLearning):
+    """Store and learn in one worker thread; decisions act with a refreshed copy."""
+
+    mode = "background"
+
+    def __init__(
+        self,
+        dqn: DQN,
+        replay: SplitReplayBuffer,
+        sample_rng: np.random.Generator,
+        report_error: Callable[[Exception], None],
+    ) -> None:
+        super().__init__(dqn, replay, sample_rng, report_error)
+        self._acting = _Acting(copy.deepcopy(dqn.online).requires_grad_(False), dqn.device)
+        self._weights: tuple[int, dict[str, torch.Tensor]] | None = None
+        self._version = 0
+        self._loaded = 0
+        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        if sys.getswitchinterval() > SWITCH_INTERVAL_S:
+            sys.setswitchinterval(SWITCH_INTERVAL_S)  # process-wide: see SWITCH_INTERVAL_S
+        self._thread = threading.Thread(target=self._run, name="online-learning", daemon=True)
+        self._thread.start()
+
+    @property
+    def acting(self) -> Any:
+        return self._acting
+
+    def submit(self, transition: Transition, losses: list[float]) -> None:
+        self._queue.put((transition, losses))
+
+    def call(self, job: Job) -> None:
+        self._queue.put(job)
+
+    def refresh(self) -> None:
+        weights = self._weights  # one read: the worker replaces the tuple, never edits it
+        if weights is not None and weights[0] != self._loaded:
+            self._acting.online.load_state_dict(weights[1])
+            self._loaded = weights[0]
+
+    def drain(self) -> None:
+        if not self._thread.is_alive():
+            return
+        done = threading.Event()
+        self._queue.put(done.set)
+        if not done.wait(DRAIN_TIMEOUT_S):
+            log.error("online learning worker did not drain in %.0f s", DRAIN_TIMEOUT_S)
+
+    def close(self) -> None:
+        self.drain()
+        self._queue.put(None)
+        self._thread.join(DRAIN_TIMEOUT_S)
+
+    def queue_size(self) -> int:
+        return self._queue.qsize()
+
+    def _published(self) -> None:
+        self._version += 1
+        state = {k: v.detach().clone() for k, v in self.dqn.online.state_dict().items()}
+        self._weights = (self._version, state)
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if callable(item):
+                self._run_job(item)
+            else:
+                self._learn(*item)

@@ -1,0 +1,135 @@
+"""`serve_train_frame_ms`: frame round trips of a lock-step simulator against `serve --train`
+while the DQN learns.
+
+The server is `lanechange serve --train`'s composition (OnlineLearner with torch threads 1 and
+learning in a background worker, behind the ops monitor) in a `BackgroundServer`; the client is
+a separate process (it must not share the server's GIL): a mock simulator world that sends each
+telemetry frame in 1016-byte fragments, waits for the control, applies it and advances 1 tick
+(lock-step, as the real simulator at 50 frames a second). Learning starts after 8 decisions
+(the default waits for 200, too long for a benchmark), one gradient step per decision after.
+Round trips are timed from the first fragment sent to the control received, after a warm-up of
+20 simulated seconds (so the gradient steps are running); `updates` says how many gradient steps
+the server took. `serve_train_frame_ms_inline` is the same with learning on the event loop (the
+previous behaviour), for comparison.
+
+Run alone: `python -m lanechange.benchmarks.serve_train_bench [--quick]`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+WARMUP_FRAMES = 1000  # 20 s of simulated time at 1 tick a frame
+LEARNING_STARTS = 8
+_MODULE = "lanechange.benchmarks.serve_train_bench"
+
+
+def _percentiles(samples_ms: list[float]) -> dict[str, Any]:
+    ordered = sorted(samples_ms)
+    at = lambda q: ordered[min(len(ordered) - 1, int(q * len(ordered)))]  # noqa: E731
+    return {
+        "p50": round(at(0.5), 4),
+        "p99": round(at(0.99), 4),
+        "max": round(ordered[-1], 4),
+        "n": len(ordered),
+    }
+
+
+async def _client(url: str, frames: int) -> list[float]:
+    from websockets.asyncio.client import connect
+
+    from mock_sim.api import MockSim
+    from mock_sim.wire import Action, fragments, parse_server_message
+
+    sim = MockSim(None, "udacity", 0)
+    samples: list[float] = []
+    async with connect(
+        url, compression=None, user_agent_header="websocket-sharp/1.0", max_size=None
+    ) as ws:
+        for i in range(WARMUP_FRAMES + frames):
+            parts = fragments(sim.telemetry_frame())
+            start = time.perf_counter()
+            await ws.send(iter(parts))
+            reply = await ws.recv()
+            elapsed = (time.perf_counter() - start) * 1e3
+            frame = parse_server_message(reply)
+            if frame.action is not Action.CONTROL:
+                raise RuntimeError(f"unexpected reply {str(reply)[:60]!r}")
+            sim.apply_control(frame.next_x, frame.next_y)
+            sim.advance(1)
+            if i >= WARMUP_FRAMES:
+                samples.append(elapsed)
+    return samples
+
+
+def _measure(frames: int, background: bool) -> dict[str, Any]:
+    from agent.dqn import DQNConfig
+    from agent.online import OnlineConfig, OnlineLearner
+    from bridge.ops import OpsMonitor
+    from bridge.server import BackgroundServer
+    from bridge.settings import BridgeSettings
+
+    for name in ("agent.online", "bridge", "planner"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    with tempfile.TemporaryDirectory() as folder:
+        learner = OnlineLearner(
+            OnlineConfig(
+                out=Path(folder),
+                torch_threads=1,
+                background=background,
+                dqn=DQNConfig(learning_starts=LEARNING_STARTS),
+            )
+        )
+        ops = OpsMonitor(summary_every_s=None)
+        try:
+            with BackgroundServer(
+                BridgeSettings(port=0),
+                ops.wrap(learner.controller_factory),
+                health_extras=[ops.health, learner.health],
+            ) as server:
+                done = subprocess.run(
+                    [sys.executable, "-m", _MODULE, "--client", server.sim_url, str(frames)],
+                    capture_output=True,
+                    text=True,
+                    timeout=600,
+                    check=False,
+                )
+                health = server.app.health()
+        finally:
+            learner.close()
+    if done.returncode != 0:
+        raise RuntimeError(f"serve_train client failed: {done.stderr.strip()[-300:]}")
+    result = _percentiles(json.loads(done.stdout))
+    learning = health.get("learning", {})
+    result["updates"] = learning.get("updates")
+    result["update_ms_p50"] = learning.get("update_ms_p50")
+    result["server_frame_latency_p99_ms"] = health.get("frame_latency_p99_ms")
+    return result
+
+
+def run(quick: bool) -> dict[str, Any]:
+    frames = 1500 if quick else 5000
+    figures: dict[str, Any] = {
+        "serve_train_setting": (
+            f"lock-step, 1 tick a frame, udacity traffic, generated map, learning from "
+            f"decision {LEARNING_STARTS}, {WARMUP_FRAMES} warm-up frames"
+        ),
+        "serve_train_frame_ms": _measure(frames, background=True),
+    }
+    figures["serve_train_frame_ms_inline"] = _measure(frames, background=False)
+    return figures
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "--client":
+        print(json.dumps(asyncio.run(_client(sys.argv[2], int(sys.argv[3])))))
+    else:
+        print(json.dumps(run(quick="--quick" in sys.argv), indent=2))
