@@ -203,8 +203,9 @@ class World:
             end_s, end_d = 0.0, 0.0
         s, d = frenet.frenet_from_waypoint(t, self.x, self.y, wp)
         car_s, car_d = frenet.frenet_many(t, tr.x, tr.y, tr.x, tr.y)
-        car_s = np.nan_to_num(car_s, nan=0.0)
-        car_d = np.nan_to_num(car_d, nan=0.0)
+        if not (np.isfinite(car_s).all() and np.isfinite(car_d).all()):  # rare: skip the copies
+            car_s = np.nan_to_num(car_s, nan=0.0)
+            car_d = np.nan_to_num(car_d, nan=0.0)
         vx, vy = tr.velocities()
         fusion = np.stack([tr.x, tr.y, vx, vy, car_s, car_d], axis=1)
         yaw_deg = math.degrees(self.yaw_rad) % 360.0
