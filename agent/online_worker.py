@@ -197,7 +197,10 @@ class BackgroundLearning(InlineLearning):
             item = self._queue.get()
             if item is None:
                 return
-            if callable(item):
-                self._run_job(item)
-            else:
-                self._learn(*item)
+            try:
+                if callable(item):
+                    self._run_job(item)
+                else:
+                    self._learn(*item)
+            except Exception:  # never let the worker die: the queue would grow for ever
+                log.exception("online learning worker error; it goes on")

@@ -9,7 +9,7 @@ and its share of the frame.
 
 Stages of the in-process frame (they partition it; `loop_other` is the rest of run_lap's loop):
 - telemetry_build: `MockSim.telemetry_direct` (the wire's numbers, no text);
-- validation: `trusted_telemetry` (the planner's value object from the trusted frame);
+- validation: `Telemetry.model_validate` of that frame (agent/sim_telemetry.py);
 - observe: `LaneChangeController.observe` (sync, scene, lateral speeds, lane-change watch);
 - policy: the policy's `act` (decision frames only);
 - plan: `LaneChangeController.plan` (decision, safety check, path extension);
@@ -19,7 +19,7 @@ functions, in observe and plan), speed_profile (in plan).
 What the bridge adds per frame, timed beside the lap (not part of it): encode (`encode_control`
 of the frame's control) and, every 20th frame, the wire reference path the in-process frame
 skips: wire_telemetry_build (`MockSim.telemetry`: print and parse) and wire_validation
-(`Telemetry.model_validate`).
+(`Telemetry.model_validate` of the parsed object).
 
 Run alone: `python -m lanechange.benchmarks.breakdown_bench [--quick]`.
 """
@@ -143,7 +143,7 @@ def _instrumented_lap(max_sim_s: float) -> tuple[_Recorder, dict[str, Any]]:
         (MockSim, "telemetry_direct", telemetry_direct),
         (MockSim, "apply_control", rec.timed("sim_control", MockSim.apply_control)),
         (MockSim, "advance", rec.timed("sim_tick", MockSim.advance)),
-        (adapter, "trusted_telemetry", rec.timed("validation", adapter.trusted_telemetry)),
+        (adapter, "validate", rec.timed("validation", adapter.validate)),
     ]
     # The planner's inner call sites, where they exist (names may move as the planner changes).
     for name, stage in (

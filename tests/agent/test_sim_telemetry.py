@@ -2,15 +2,34 @@
 
 from __future__ import annotations
 
+import struct
+from typing import Any
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from agent.sim_telemetry import sim_telemetry, wire_telemetry
 from mock_sim.api import MockSim
 from mock_sim.driver import LaneKeeper
-from tests.planner.test_trusted import assert_identical
+from planner.messages import Telemetry
 
 _SIMS: dict[str, MockSim] = {}
+
+
+def _bits(value: Any) -> Any:
+    """A value with every float replaced by (type, its bits), recursively."""
+    if isinstance(value, tuple):
+        return ("tuple", tuple(_bits(v) for v in value))
+    if isinstance(value, float):
+        return ("float", struct.pack("<d", value))
+    return (type(value).__name__, value)
+
+
+def assert_identical(a: Telemetry, b: Telemetry) -> None:
+    assert list(a.__dict__) == list(b.__dict__)
+    for name in a.__dict__:
+        assert _bits(a.__dict__[name]) == _bits(b.__dict__[name]), name
+    assert a == b and a.model_fields_set == b.model_fields_set
 
 
 @settings(max_examples=25, deadline=None)
