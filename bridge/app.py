@@ -223,9 +223,9 @@ class BridgeApp:
                 replies = session.receive_text(text)
             for reply in replies:
                 try:
-                    await asyncio.wait_for(
-                        send({"type": "websocket.send", "text": reply}), timeout_s
-                    )
+                    # asyncio.timeout, not wait_for: no extra task (and loop turn) per frame.
+                    async with asyncio.timeout(timeout_s):
+                        await send({"type": "websocket.send", "text": reply})
                 except TimeoutError:
                     self.reason_log.warn(
                         "send_timeout",
