@@ -7,8 +7,9 @@ long, a time cap (truncated). Observations are the paper's state (agent/state.py
 "grid" (1x45x3) and "vector" (3); actions are Discrete(3) (keep, left, right); rewards are the
 paper's (agent/reward.py), computed from telemetry only.
 
-Same code path as the bridge: each frame is the JSON object the wire would carry, validated by
-`planner.messages.Telemetry`, fed to the same `LaneChangeController`. Only the socket is gone.
+Same code path as the bridge: each frame is the telemetry the wire would carry (built without
+the text round trip: agent/sim_telemetry.py), fed to the same `LaneChangeController`. Only the
+socket is gone.
 
 Ticks per cycle: 10 by default (one telemetry frame every 0.2 s of simulated time, five per
 one-second decision period). The planner keeps exact copies of its points and handles 1 to 15
@@ -28,15 +29,15 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agent.reward import PAPER_REWARD, DecisionOutcome, DecisionPeriod, RewardConfig, car_ahead
-from agent.reward import reward as paper_reward
+from agent.decision_step import OpenDecision, close_decision
+from agent.reward import PAPER_REWARD, DecisionPeriod, RewardConfig
 from agent.rollout import load_track
+from agent.sim_telemetry import sim_telemetry
 from agent.state import GRID_SHAPE, VECTOR_SIZE, encode
 from mock_sim.api import MockSim
 from planner.actions import Action
 from planner.config import PlannerConfig
 from planner.lane_controller import LaneChangeController
-from planner.messages import Telemetry
 from planner.scene import Scene
 
 DEFAULT_TICKS_PER_CYCLE = 10
@@ -88,6 +89,7 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
         self.sim = MockSim(self.config.map_path, self.config.traffic, 0)
         self.controller: LaneChangeController | None = None
         self._scene: Scene | None = None
+        self._obs: dict[str, np.ndarray] | None = None  # the observation of the open decision
         self._period = DecisionPeriod()
         self._steps = 0
         self._counts: dict[str, int] = {}
@@ -111,33 +113,29 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
         }
         self._scene = self._observe()
         self._drive_to_decision()
-        return encode(self._scene), {"sim_seed": sim_seed, "sim_time_s": self.sim.sim_time_s}
+        self._obs = encode(self._scene)
+        return self._obs, {"sim_seed": sim_seed, "sim_time_s": self.sim.sim_time_s}
 
     def step(self, action: int) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
-        controller, scene = self.controller, self._scene
-        if controller is None or scene is None:
+        controller, scene, obs = self.controller, self._scene, self._obs
+        if controller is None or scene is None or obs is None:
             raise RuntimeError("call reset() before step()")
         asked = Action(int(action))
-        ahead = car_ahead(scene)
+        opened = OpenDecision.on(obs, int(asked), scene)
         self._apply(controller.plan(asked))
         decision = controller.last_decision
         assert decision is not None and decision.action_asked == asked
+        opened.note(decision)
         self._period.reset()
         self._scene = self._observe()
         terminated, truncated = self._drive_to_decision()
         self._steps += 1
         if self.config.max_steps is not None and self._steps >= self.config.max_steps:
             truncated = True
-        changed = decision.action_taken != Action.KEEP
-        outcome = DecisionOutcome(
-            asked=asked,
-            illegal=decision.illegal,
-            changed=changed,
-            car_ahead=ahead,
-            collision=self._period.collision,
-            mean_speed_mph=self._period.mean_speed_mph,
-        )
-        reward = paper_reward(outcome, self.config.reward)
+        self._obs = encode(self._scene)
+        # The shared decision step (agent/decision_step.py): the caller stores and learns.
+        transition = close_decision(opened, self._period, self._obs, terminated, self.config.reward)
+        outcome = transition.outcome
         self._counts["asked_changes"] += int(asked != Action.KEEP)
         self._counts["illegal_changes"] += int(decision.illegal)
         self._counts["vetoes"] += int(decision.vetoed)
@@ -148,20 +146,20 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
             "illegal": decision.illegal,
             "vetoed": decision.vetoed,
             "veto_reason": decision.veto_reason,
-            "changed": changed,
-            "car_ahead": ahead,
+            "changed": outcome.changed,
+            "car_ahead": outcome.car_ahead,
             "collision": outcome.collision,
             "mean_speed_mph": outcome.mean_speed_mph,
             "sim_time_s": self.sim.sim_time_s,
         }
         if terminated or truncated:
             info["episode"] = self.episode_summary()
-        return encode(self._scene), reward, terminated, truncated, info
+        return self._obs, transition.reward, terminated, truncated, info
 
     # ---- internals ------------------------------------------------------------------------
     def _observe(self) -> Scene:
         assert self.controller is not None
-        telemetry = Telemetry.model_validate(self.sim.telemetry())
+        telemetry = sim_telemetry(self.sim)
         self._period.add(telemetry)
         return self.controller.observe(telemetry)
 

@@ -62,6 +62,44 @@ def round_like_wire(value: float) -> float | int:
     return int(text) if text.lstrip("-").isdigit() else float(text)
 
 
+# 10^k for k = 0..13, exact in float64 (built from ints, so no pow() rounding is involved), and
+# the thresholds 10^-6 .. 10^6 that pick k for a magnitude.
+_POW10 = np.array([float(10**k) for k in range(14)])
+_DECADES = np.array([10.0**e for e in range(-6, 7)])
+
+
+def wire_numbers(values: Sequence[float] | np.ndarray) -> list[float | str]:
+    """What a JSON decoder gets for each number after the simulator printed it, as floats.
+
+    Equal, bit for bit, to `float(json.loads(format_float(v)))` (integral numbers as floats,
+    -0 as 0.0); NaN and infinities stay the wire's strings ("NaN", "INFINITY"). Vectorised for
+    1e-6 <= |v| < 1e7, where every step is exact: a float32 times 10^k (k <= 12) fits float64's
+    53 bits, np.round ties to even like the printer, and one correctly rounded division gives
+    the float the decoder would parse. Other magnitudes go through the printer itself.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        v = np.asarray(values, dtype=np.float32).astype(np.float64)
+        a = np.abs(v)
+        # k = 6 - (decimal exponent); a guess that is one off next to a power of ten (or any
+        # magnitude outside the range) leaves the 7 digits m outside [1e6, 1e7): not `ok`.
+        k = 13 - np.searchsorted(_DECADES, a, side="right")
+        m = a * _POW10[k]
+        ok = ((m >= 1e6) & (m < 1e7) & (k < 13)) | (a == 0.0)
+        # + 0.0 turns -0.0 into 0.0, as the printer does.
+        out = np.copysign(np.round(m) / _POW10[k], v) + 0.0
+    result: list[float | str] = out.tolist()
+    if not ok.all():
+        for i in np.flatnonzero(~ok).tolist():
+            decoded = round_like_wire(float(v[i]))
+            if math.isnan(decoded):
+                result[i] = "NaN"
+            elif math.isinf(decoded):
+                result[i] = "INFINITY"
+            else:
+                result[i] = float(decoded)
+    return result
+
+
 def parse_control_float(value: float) -> np.float32:
     """float.Parse(x.ToString()) of a JSON number as the simulator stores it (float32, 7 digits)."""
     return np.float32(float(format_float(value)))
