@@ -4,6 +4,8 @@
   reassembly and the message-size cap (close 1009) are the websocket server's job (uvicorn with
   `websockets-sansio`, see `bridge.server`); this app only sees whole messages.
 - `GET /healthz`: JSON with status, open connections and the frame counters.
+- With a `ViewHub` (`view=`): the live view's page at `/`, its assets under `/view/` and its
+  websocket at `/view/ws` (bridge.view_web; their own origin rule: the page's own origin).
 - A request whose `Origin` header is not allowed (by default any Origin at all: the simulator
   sends none, a browser page always sends one) is refused with HTTP 403; a websocket beyond
   `max_connections` with HTTP 503. Both are cheap, because a refused simulator retries at once.
@@ -27,6 +29,8 @@ from typing import Any
 from bridge.protocol import BridgeSession, SessionCounters
 from bridge.reasonlog import ReasonLog, excerpt
 from bridge.settings import BridgeSettings
+from bridge.view import ViewHub
+from bridge.view_web import VIEW_WS_PATH, info_document, is_view_path, serve_http, view_websocket
 from planner.controller import ControllerFactory
 
 logger = logging.getLogger("bridge")
@@ -48,10 +52,15 @@ class BridgeApp:
         settings: BridgeSettings,
         *,
         health_extras: Sequence[HealthExtra] = (),
+        view: ViewHub | None = None,
     ) -> None:
         self.controller_factory = controller_factory
         self.settings = settings
         self.health_extras = list(health_extras)
+        self.view = view
+        self._view_documents = {"/view/info": info_document("live")}
+        if view is not None:
+            self.health_extras.append(view.health)
         self.reason_log = ReasonLog(logger)
         self.open_sessions: set[BridgeSession] = set()
         self.closed_totals = SessionCounters()
@@ -100,6 +109,14 @@ class BridgeApp:
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         kind = scope["type"]
+        if self.view is not None and kind in ("websocket", "http"):
+            path = scope.get("path", "")
+            if kind == "websocket" and path == VIEW_WS_PATH:
+                await view_websocket(self.view, scope, receive, send)
+                return
+            if kind == "http" and is_view_path(path):
+                await serve_http(scope, send, self._view_documents)
+                return
         if kind == "websocket":
             await self._websocket(scope, receive, send)
         elif kind == "http":
@@ -254,6 +271,10 @@ def create_app(
     settings: BridgeSettings | None = None,
     *,
     health_extras: Sequence[HealthExtra] = (),
+    view: ViewHub | None = None,
 ) -> BridgeApp:
-    """The bridge's ASGI application: one controller (from the factory) per websocket."""
-    return BridgeApp(controller_factory, settings or BridgeSettings(), health_extras=health_extras)
+    """The bridge's ASGI application: one controller (from the factory) per websocket; with
+    `view`, also the live view (wrap the factory with `view.wrap` so it gets frames)."""
+    return BridgeApp(
+        controller_factory, settings or BridgeSettings(), health_extras=health_extras, view=view
+    )

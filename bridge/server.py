@@ -25,6 +25,7 @@ import uvicorn
 
 from bridge.app import BridgeApp, HealthExtra, create_app
 from bridge.settings import BridgeSettings
+from bridge.view import ViewHub
 from planner.controller import ControllerFactory
 
 logger = logging.getLogger("bridge")
@@ -118,11 +119,12 @@ def run_server(
     controller_factory: ControllerFactory,
     *,
     health_extras: Sequence[HealthExtra] = (),
+    view: ViewHub | None = None,
 ) -> None:
     """Serve until SIGINT (KeyboardInterrupt) or SIGTERM (normal return). Raises
     `PortInUseError` / `BridgeStartError` at once when it cannot listen."""
     sock = bind_socket(settings.host, settings.port)
-    app = create_app(controller_factory, settings, health_extras=health_extras)
+    app = create_app(controller_factory, settings, health_extras=health_extras, view=view)
     server = uvicorn.Server(uvicorn_config(app, settings))
     port = _bound_port(sock)
     logger.info(
@@ -133,6 +135,8 @@ def run_server(
         _url_host(settings.host),
         port,
     )
+    if view is not None:
+        logger.info("live view: http://%s:%d/", _url_host(settings.host), port)
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
     try:
@@ -165,9 +169,12 @@ class BackgroundServer:
         *,
         health_extras: Sequence[HealthExtra] = (),
         start_timeout_s: float = 10.0,
+        view: ViewHub | None = None,
     ) -> None:
         self.settings = settings or BridgeSettings(port=0)
-        self.app = create_app(controller_factory, self.settings, health_extras=health_extras)
+        self.app = create_app(
+            controller_factory, self.settings, health_extras=health_extras, view=view
+        )
         self._start_timeout_s = start_timeout_s
         self._server: uvicorn.Server | None = None
         self._thread: threading.Thread | None = None

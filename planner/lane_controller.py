@@ -29,6 +29,7 @@ from planner.actions import Action, Policy
 from planner.config import PlannerConfig
 from planner.lateral import LateralPlan
 from planner.messages import Control, Telemetry
+from planner.observer import Publisher
 from planner.safety import (
     EgoPrediction,
     SafetyVerdict,
@@ -39,6 +40,7 @@ from planner.safety import (
 from planner.scene import LANE_COUNT, LANE_WIDTH_M, Scene, build_scene, lane_centre_m, lane_of
 from planner.speed import curve_speed_envelope, speed_profile
 from planner.track import MAP_MISMATCH_M, Track
+from planner.view_snapshot import decision_snapshot, safety_snapshot
 
 log = logging.getLogger("planner")
 
@@ -137,6 +139,8 @@ class LaneChangeController:
     last_decision: Decision | None = field(default=None, init=False)
     scene: Scene | None = field(default=None, init=False)
     sim_time_s: float = field(default=0.0, init=False)
+    # Live view: "decision" and "safety" snapshots, built only while somebody subscribes.
+    observers: Publisher = field(default_factory=Publisher, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self._env = _envelope(self.track, self.config)
@@ -345,7 +349,22 @@ class LaneChangeController:
         ego = self._predict_ego(plan, target)
         speeds = self._lateral_speed
         cars = cars_to_check(self.scene, target, self.config.follow_corridor_m, speeds)
-        return check_lane_change(ego, cars, threshold_m, speeds)
+        verdict = check_lane_change(ego, cars, threshold_m, speeds)
+        self.observers.publish(
+            "safety",
+            lambda: safety_snapshot(
+                self.track,
+                sim_time_s=self.sim_time_s,
+                ego_s_m=self._car.s,
+                target_lane=target,
+                threshold_m=threshold_m,
+                ego=ego,
+                cars=cars,
+                lateral_speeds=speeds,
+                verdict=verdict,
+            ),
+        )
+        return verdict
 
     def _watch_lane_change(self) -> None:
         """During a change: abort it while still in the origin lane if the target lane is no
@@ -469,6 +488,8 @@ class LaneChangeController:
             veto_reason=reason,
             target_lane=target if taken != Action.KEEP else lane,
         )
+        decision = self.last_decision
+        self.observers.publish("decision", lambda: decision_snapshot(decision))
 
     def _predict_ego(self, candidate: LateralPlan, target: int) -> EgoPrediction:
         """The ego's planned trajectory for a change: lateral plan + planned speed profile."""

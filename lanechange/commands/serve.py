@@ -30,6 +30,12 @@ Simulator on Windows, this server in WSL or Docker: forward port 4567 to the hos
 Numbers with decimal commas (a non-English locale) break the simulator's JSON: start it with
 LC_ALL=C or LANG=en_US.UTF-8, or set Windows' regional format to English (United States).
 
+Live view: open http://127.0.0.1:4567/ in a browser (same port): a bird's-eye view around the
+car, the last decisions (asked, taken, vetoed and why), the DQN's Q-values and 45x3 grid, the
+safety check's predicted trajectories, speed / acceleration / jerk against the simulator's
+limits and the counters. It is read-only and costs nothing while no page is open; --no-view
+turns it off. `lanechange view TRACE.jsonl` replays a `lanechange sim --trace` recording.
+
 Health and counters: GET http://127.0.0.1:4567/healthz (JSON): connections, frames, decisions,
 vetoes, the last frame's latency (and, with --train, where learning stands). Every decision is
 logged at info level (time, lane, action asked and taken, veto reason, speed), with a summary
@@ -117,6 +123,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "so web pages cannot drive the car (the simulator sends none)",
     )
 
+    parser.add_argument(
+        "--no-view",
+        action="store_true",
+        help="do not serve the live view (the page at / and its websocket /view/ws)",
+    )
+
     learn = parser.add_argument_group("online learning (--train)")
     learn.add_argument(
         "--train", action="store_true", help="learn online from the connected simulator"
@@ -175,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
     from bridge.ops import OpsMonitor
     from bridge.server import BridgeStartError, run_server
     from bridge.settings import BridgeSettings
+    from bridge.view import ViewHub
 
     learning_only = [
         flag
@@ -195,6 +208,9 @@ def run(args: argparse.Namespace) -> int:
         extras.append(learner.health)
     else:
         factory = _policy_factory(args)
+    view = None if args.no_view else ViewHub()
+    if view is not None:
+        factory = view.wrap(factory)
     ops = OpsMonitor()
     settings = BridgeSettings(
         host=args.host,
@@ -204,7 +220,7 @@ def run(args: argparse.Namespace) -> int:
         uvicorn_log_level="info" if getattr(args, "verbose", False) else "warning",
     )
     try:
-        run_server(settings, ops.wrap(factory), health_extras=[ops.health, *extras])
+        run_server(settings, ops.wrap(factory), health_extras=[ops.health, *extras], view=view)
     except BridgeStartError as error:
         raise CliError(str(error)) from None
     finally:
