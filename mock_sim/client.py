@@ -97,6 +97,7 @@ class _Run:
         self.ping_answered = True
         self.last_progress = time.monotonic()
         self.trace: IO[str] | None = None
+        self.traced_controls = -1  # controls_applied when the last traced path was written
         self.done = asyncio.Event()
 
     # -- emission ---------------------------------------------------------------------------
@@ -178,14 +179,35 @@ class _Run:
         return wire.NULL_TELEMETRY
 
     def _trace_tick(self, world: World) -> None:
+        """One line per tick: ego, traffic, incident flags, the monitors' last readings and
+        how far along its path the ego is (`path_i`); the path itself (as kept after the
+        closest-point trim, 1 cm) when a new control arrived; the run's set-up on the first."""
         assert self.trace is not None
-        record = {
+        record: dict[str, Any] = {
             "tick": world.ticks,
             "t_s": round(world.ticks * DT_S, 2),
             "ego": {k: round(v, 4) for k, v in world.ego_state().items()},
             "traffic": world.traffic_state(),
             "incidents": world.incident_flags(),
+            "monitor": {
+                "accel_mps2": round(world.monitor.last_accel, 3),
+                "jerk_mps3": round(world.monitor.last_jerk, 3),
+            },
+            "path_i": world.path_i,
         }
+        if self.traced_controls < 0:
+            record["run"] = {
+                "map": str(self.sim.track.path),
+                "traffic": world.traffic_config.name,
+                "seed": world.seed,
+                "dt_s": DT_S,
+            }
+        if world.controls_applied != self.traced_controls:
+            self.traced_controls = world.controls_applied
+            record["control"] = {
+                "x": [round(v, 2) for v in world.path_x],
+                "y": [round(v, 2) for v in world.path_y],
+            }
         self.trace.write(json.dumps(record, separators=(",", ":")) + "\n")
 
     # -- connection -------------------------------------------------------------------------

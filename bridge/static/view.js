@@ -6,7 +6,7 @@
 
   var CAR_LENGTH_M = 4.47;
   var CAR_WIDTH_M = 2.43;
-  var PX_PER_M = 5.0;
+  var PX_PER_M = 8.0;  // the canvas shows 59 m ahead and 30 m behind, as the DQN's grid
   var SAFETY_SHOWN_S = 3.0;  // a safety prediction stays drawn this long (sim time)
   var ACTIONS = ['KEEP', 'LEFT', 'RIGHT'];
 
@@ -31,7 +31,7 @@
   // ---- the bird's-eye view ---------------------------------------------------------------
   function Camera(canvas, ego) {
     this.cx = canvas.width / 2;
-    this.cy = canvas.height * 0.62;
+    this.cy = canvas.height * 0.66;
     this.x = ego.x; this.y = ego.y;
     this.cos = Math.cos(ego.yaw_rad); this.sin = Math.sin(ego.yaw_rad);
     this.range = Math.hypot(canvas.width, canvas.height) / PX_PER_M;
@@ -186,6 +186,10 @@
   function drawQ(frame) {
     var box = $('q-values');
     var q = frame.q;
+    if (frame.source === 'trace') {
+      box.innerHTML = '<p class="note">Q-values are the server\'s: a simulator trace does not hold them</p>';
+      return;
+    }
     if (!q || !q.q) { return; }
     box.textContent = '';
     var finite = q.q.filter(function (v) { return v !== null; });

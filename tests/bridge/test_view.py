@@ -1,0 +1,279 @@
+"""The live view without a browser: observers, the hub's latest-wins slots, origins, replay."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+import websockets
+from websockets.asyncio.client import connect
+
+from bridge.replay import TraceError, load_trace
+from bridge.server import BackgroundServer
+from bridge.settings import BridgeSettings
+from bridge.view import ViewController, ViewHub
+from lanechange.cli import main
+from lanechange.policies import load_track, make_controller_factory
+from mock_sim.api import MockSim
+from planner.actions import Action
+from planner.lane_controller import LaneChangeController
+from planner.messages import Telemetry
+from planner.observer import Publisher
+from tests.bridge.helpers import FixedController
+
+
+class AlwaysLeft:
+    """Asks for a left change at every decision: the safety check runs each time."""
+
+    def act(self, scene: Any) -> Action:
+        return Action.LEFT
+
+
+def drive(controller: Any, sim: MockSim, frames: int, ticks: int = 5) -> None:
+    """Closed loop in-process: telemetry -> controller -> control -> physics."""
+    for _ in range(frames):
+        control = controller.on_telemetry(Telemetry.model_validate(sim.telemetry()))
+        sim.apply_control(control.next_x, control.next_y)
+        sim.advance(ticks)
+
+
+# ---- the observer interface -----------------------------------------------------------------
+
+
+def test_publisher_builds_nothing_without_subscribers() -> None:
+    publisher = Publisher()
+    calls: list[int] = []
+
+    def build() -> dict[str, Any]:
+        calls.append(1)
+        return {"n": len(calls)}
+
+    publisher.publish("x", build)
+    assert calls == [] and not publisher.watched
+    seen: list[tuple[str, dict[str, Any]]] = []
+    publisher.subscribe(lambda topic, snap: seen.append((topic, snap)))
+    publisher.publish("x", build)
+    assert calls == [1] and seen == [("x", {"n": 1})]
+
+
+def test_a_failing_observer_is_dropped_and_never_reaches_the_planner() -> None:
+    publisher = Publisher()
+
+    def broken(topic: str, snapshot: dict[str, Any]) -> None:
+        raise RuntimeError("boom")
+
+    publisher.subscribe(broken)
+    publisher.publish("x", dict)  # must not raise
+    assert not publisher.watched
+
+
+def test_controller_publishes_decisions_and_safety_only_while_watched() -> None:
+    track = load_track(None)
+    sim = MockSim(seed=3, traffic="dense", start="scattered")
+    controller = LaneChangeController(track, AlwaysLeft())
+    drive(controller, sim, 100)  # nobody watches: nothing is built
+    assert controller.stats.decisions > 0
+    seen: dict[str, list[dict[str, Any]]] = {"decision": [], "safety": []}
+    controller.observers.subscribe(lambda topic, snap: seen[topic].append(snap))
+    drive(controller, sim, 150)
+    assert seen["decision"], "no decision published"
+    assert {d["asked"] for d in seen["decision"]} == {"LEFT"}
+    assert seen["safety"], "a lane change was asked but no safety check was published"
+    check = seen["safety"][0]
+    assert check["ego"] and all(len(p) == 2 for p in check["ego"])
+    assert isinstance(check["safe"], bool)
+    json.dumps(seen)  # plain JSON
+
+
+def test_dqn_policy_publishes_q_values_and_the_grid() -> None:
+    factory = make_controller_factory("rule-based-dqn")
+    controller: Any = factory()
+    seen: list[dict[str, Any]] = []
+    controller.policy.observers.subscribe(lambda topic, snap: seen.append(snap))
+    drive(controller, MockSim(seed=1), 80)
+    assert seen
+    assert len(seen[0]["q"]) == 3 and seen[0]["action"] in ("KEEP", "LEFT", "RIGHT")
+    grid = seen[0]["grid"]
+    assert len(grid) == 45 and all(len(row) == 3 for row in grid)
+    assert any(0.0 < v < 1.0 for row in grid for v in row), "the ego is not in the grid"
+
+
+# ---- the hub ----------------------------------------------------------------------------------
+
+
+def test_a_viewer_that_does_not_read_keeps_only_the_latest_frame() -> None:
+    async def scenario() -> tuple[str, int]:
+        hub = ViewHub(max_hz=1e9)
+        viewer = hub.attach(asyncio.get_running_loop())
+        assert viewer is not None
+        for i in range(100):
+            hub.push({"type": "frame", "i": i})
+        text = await viewer.next_frame()
+        return text, viewer.dropped
+
+    text, dropped = asyncio.run(scenario())
+    assert json.loads(text)["i"] == 99
+    assert dropped == 99
+
+
+def test_the_hub_limits_the_frame_rate() -> None:
+    now = [0.0]
+    hub = ViewHub(max_hz=10.0, clock=lambda: now[0])
+    assert not hub.due()  # nobody watches
+    loop = asyncio.new_event_loop()
+    try:
+        hub.attach(loop)
+        assert hub.due()
+        hub.push({"type": "frame"})
+        now[0] = 0.05
+        assert not hub.due()
+        now[0] = 0.1
+        assert hub.due()
+    finally:
+        loop.close()
+
+
+def test_view_controller_subscribes_only_while_somebody_watches() -> None:
+    hub = ViewHub(max_hz=1e9)
+    make = hub.wrap(make_controller_factory("rule-based-dqn"))
+    wrapped = make()
+    assert isinstance(wrapped, ViewController)
+    inner: Any = wrapped.inner
+    sim = MockSim(seed=2)
+    drive(wrapped, sim, 30)
+    assert not inner.observers.watched and not inner.policy.observers.watched
+    assert hub.frames_pushed == 0
+    loop = asyncio.new_event_loop()
+    try:
+        viewer = hub.attach(loop)
+        assert viewer is not None
+        drive(wrapped, sim, 60)
+        assert inner.observers.watched and inner.policy.observers.watched
+        frame = json.loads(viewer._latest or "{}")
+        assert frame["type"] == "frame" and frame["ego"]["speed_mps"] > 0
+        assert frame["path"] and frame["consumed"]
+        assert frame["decisions"] and frame["decisions"][0]["q"] is not None
+        assert frame["monitor"]["accel_mps2"] is not None
+        assert frame["counters"]["frames"] == inner.stats.frames
+        hub.detach(viewer)
+        drive(wrapped, sim, 2)
+        assert not inner.observers.watched
+    finally:
+        loop.close()
+
+
+# ---- origins over a real socket ---------------------------------------------------------------
+
+
+@pytest.fixture
+def view_server() -> Any:
+    hub = ViewHub()
+    with BackgroundServer(BridgeSettings(port=0), hub.wrap(FixedController), view=hub) as server:
+        yield server
+
+
+async def _status_of(url: str, origin: str | None) -> int | str:
+    try:
+        async with connect(url, origin=origin, open_timeout=5):  # type: ignore[arg-type]
+            return "open"
+    except websockets.InvalidStatus as error:
+        return error.response.status_code
+
+
+def test_view_websocket_accepts_only_its_own_origin(view_server: Any) -> None:
+    own = view_server.http_url
+    ws = view_server.url + "/view/ws"
+    assert asyncio.run(_status_of(ws, own)) == "open"
+    assert asyncio.run(_status_of(ws, "http://evil.example")) == 403
+    assert asyncio.run(_status_of(ws, None)) == 403
+    # The simulator's endpoint still refuses any Origin, the page's own included.
+    assert asyncio.run(_status_of(view_server.sim_url, own)) == 403
+
+
+def test_page_and_assets_are_served_from_the_package(view_server: Any) -> None:
+    import urllib.error
+    import urllib.request
+
+    def get(path: str, method: str = "GET", origin: str | None = None) -> tuple[int, bytes, str]:
+        request = urllib.request.Request(view_server.http_url + path, method=method)
+        if origin:
+            request.add_header("Origin", origin)
+        try:
+            with urllib.request.urlopen(request, timeout=5) as response:
+                return response.status, response.read(), response.headers["content-type"]
+        except urllib.error.HTTPError as error:
+            return error.code, b"", ""
+
+    status, body, kind = get("/")
+    assert status == 200 and kind.startswith("text/html") and b"/view/view.js" in body
+    assert b"http://" not in body and b"https://" not in body  # no CDN
+    status, body, kind = get("/view/view.js")
+    assert status == 200 and kind.startswith("text/javascript") and b"WebSocket" in body
+    assert get("/view/info")[1] == b'{"mode": "live"}'
+    assert get("/", "POST")[0] == 405
+    assert get("/", origin="http://evil.example")[0] == 403
+    assert get("/healthz")[0] == 200
+
+
+# ---- traces and replay ------------------------------------------------------------------------
+
+
+def _tick(t_s: float, **extra: Any) -> dict[str, Any]:
+    ego = {"x_m": 1.0, "y_m": 2.0, "yaw_rad": 0.0, "speed_mps": 3.0, "s_m": 4.0, "d_m": 6.0}
+    return {"tick": round(t_s / 0.02), "t_s": t_s, "ego": {**ego, "lane": 1.0}, "traffic": [],
+            "incidents": {"collision": False}, **extra}  # fmt: skip
+
+
+def _write(path: Path, records: list[dict[str, Any]], tail: str = "") -> Path:
+    path.write_text("".join(json.dumps(r) + "\n" for r in records) + tail)
+    return path
+
+
+def test_replay_keeps_ten_frames_a_second_and_every_incident(tmp_path: Path) -> None:
+    records = [_tick(round(0.02 * (k + 1), 2)) for k in range(100)]
+    records[12]["incidents"] = {"collision": True}  # one tick only, between two kept frames
+    records[0]["control"] = {"x": [1.0, 1.5, 2.0], "y": [2.0, 2.0, 2.0]}
+    records[0]["path_i"] = 1
+    replay = load_trace(_write(tmp_path / "t.jsonl", records))
+    times = [f["t_s"] for f in replay.frames]
+    assert times[0] == 0.02 and times[-1] == 2.0 and len(times) == 21
+    assert replay.frames[-1]["incidents"] == {"collision": 1}
+    assert any(f["incidents_now"] == ["collision"] for f in replay.frames)
+    assert replay.frames[0]["path"] == [[1.5, 2.0], [2.0, 2.0]]
+
+
+@pytest.mark.parametrize(
+    ("content", "expected"),
+    [
+        ("", "holds no ticks"),
+        ("not json\n", ":1: not a JSON line"),
+        ('{"tick": 1}\n', "not a `lanechange sim --trace` record"),
+        ("[1, 2]\n", "not a `lanechange sim --trace` record"),
+    ],
+)
+def test_bad_traces_are_one_line_errors(tmp_path: Path, content: str, expected: str) -> None:
+    path = tmp_path / "bad.jsonl"
+    path.write_text(content)
+    with pytest.raises(TraceError, match=expected) as info:
+        load_trace(path)
+    assert "\n" not in str(info.value)
+
+
+def test_a_trace_cut_short_by_a_killed_run_still_replays(tmp_path: Path) -> None:
+    path = _write(tmp_path / "t.jsonl", [_tick(0.02), _tick(0.04)], tail='{"tick": 3, "t_')
+    assert [f["t_s"] for f in load_trace(path).frames] == [0.02, 0.04]
+
+
+def test_view_command_bad_trace_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["view", str(tmp_path / "missing.jsonl")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("lanechange view: error: cannot read") and "\n" not in err
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text("{}\n")
+    assert main(["view", str(bad)]) == 2
+    assert "not a `lanechange sim --trace` record" in capsys.readouterr().err
