@@ -26,7 +26,7 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -42,7 +42,6 @@ log = logging.getLogger("bridge.view")
 MAX_HZ = 10.0
 MAX_VIEWERS = 8
 DECISIONS_KEPT = 8
-TRAIL_POINTS = 160  # consumed points kept: 3.2 s, enough for one jerk reading (1.1 s + 1 s)
 CONSUMED_SHOWN = 60
 CARS_WITHIN_M = 160.0
 LINE_STEP_M = 2.0
@@ -59,7 +58,10 @@ INCIDENTS = ("speed_limit", "max_accel", "max_jerk", "collision", "out_of_lane")
 
 def dumps(doc: Any) -> str:
     """Compact JSON, non-finite numbers as null (browsers reject NaN)."""
-    return json.dumps(_finite(doc), separators=(",", ":"), allow_nan=False)
+    try:
+        return json.dumps(doc, separators=(",", ":"), allow_nan=False)
+    except ValueError:  # rare: walk the document only when a NaN or infinity is in it
+        return json.dumps(_finite(doc), separators=(",", ":"), allow_nan=False)
 
 
 def _finite(value: Any) -> Any:
@@ -237,8 +239,9 @@ class ViewController:
         self._pending_q: Snapshot | None = None
         self._q: Snapshot | None = None
         self._safety: Snapshot | None = None
-        self._trail_x: deque[float] = deque(maxlen=TRAIL_POINTS)
-        self._trail_y: deque[float] = deque(maxlen=TRAIL_POINTS)
+        self._trail_x: deque[float] = deque(maxlen=CONSUMED_SHOWN)
+        self._trail_y: deque[float] = deque(maxlen=CONSUMED_SHOWN)
+        self._motion = MotionReadings()
         self._sent: Control | None = None
         self._latencies_ms: deque[float] = deque(maxlen=256)
         self._flags = dict.fromkeys(INCIDENTS, False)
@@ -300,6 +303,7 @@ class ViewController:
             if 0 < consumed <= len(sent.next_x):
                 self._trail_x.extend(sent.next_x[:consumed])
                 self._trail_y.extend(sent.next_y[:consumed])
+                self._motion.add(sent.next_x[:consumed], sent.next_y[:consumed])
         self._sent = control
 
     # ---- the frame -----------------------------------------------------------------------
@@ -323,7 +327,7 @@ class ViewController:
                  round(math.hypot(vx, vy), 2)]
             )  # fmt: skip
         speed_mps = t.speed_mph * MPH_TO_MPS
-        accel, jerk = self._readings()
+        accel, jerk = self._motion.accel_mps2, self._motion.jerk_mps3
         self._count_incidents(
             speed_limit=speed_mps > LIMITS["speed_mps"],
             max_accel=accel is not None and accel >= LIMITS["accel_mps2"],
@@ -331,12 +335,8 @@ class ViewController:
             collision=collision,
             out_of_lane=not 0.8 <= t.d_m <= LANE_COUNT * LANE_WIDTH_M - 0.8,
         )
-        n_trail = min(CONSUMED_SHOWN, len(self._trail_x))
         consumed = [
-            [round(x, 2), round(y, 2)]
-            for x, y in zip(
-                list(self._trail_x)[-n_trail:], list(self._trail_y)[-n_trail:], strict=True
-            )
+            [round(x, 2), round(y, 2)] for x, y in zip(self._trail_x, self._trail_y, strict=True)
         ]
         stats = getattr(self.inner, "stats", None)
         return {
@@ -382,15 +382,6 @@ class ViewController:
             "incidents": dict(self._incidents),
         }
 
-    def _readings(self) -> tuple[float | None, float | None]:
-        """The last acceleration and jerk the simulator's monitors would read on the trail."""
-        if len(self._trail_x) < 2 * limits.WINDOW + 1:
-            return None, None
-        report = limits.monitor(list(self._trail_x), list(self._trail_y), from_rest=False)
-        accel = report.accel[-1] if report.accel else None
-        jerk = report.jerk[-1] if report.jerk else None
-        return accel, jerk
-
     def _count_incidents(self, **flags: bool) -> None:
         for name, raised in flags.items():
             if raised and not self._flags[name]:
@@ -401,3 +392,50 @@ class ViewController:
 def _p99(values: deque[float]) -> float:
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))]
+
+
+class MotionReadings:
+    """The simulator's acceleration and jerk monitors (PROTOCOL.md §7, as planner.limits
+    measures them) run incrementally over the consumed points: one reading per 10 points,
+    one jerk per 5 readings, so the cost is spread over the frames."""
+
+    def __init__(self) -> None:
+        self._last: tuple[float, float] | None = None
+        self._speeds: list[float] = []
+        self._xs: list[float] = []
+        self._ys: list[float] = []
+        self._prev_mean_speed: float | None = None
+        self._accels: list[float] = []
+        self._prev_mean_accel: float | None = None
+        self.accel_mps2: float | None = None
+        self.jerk_mps3: float | None = None
+
+    def add(self, xs: Sequence[float], ys: Sequence[float]) -> None:
+        for x, y in zip(xs, ys, strict=True):
+            last = self._last
+            self._last = (x, y)
+            if last is None:
+                continue
+            self._speeds.append(math.hypot(x - last[0], y - last[1]) / limits.DT_S)
+            self._xs.append(x)
+            self._ys.append(y)
+            if len(self._speeds) == limits.WINDOW:
+                self._window()
+
+    def _window(self) -> None:
+        v_mean = sum(self._speeds) / limits.WINDOW
+        kappa = limits.window_curvature(np.array(self._xs), np.array(self._ys))
+        self._speeds, self._xs, self._ys = [], [], []
+        previous, self._prev_mean_speed = self._prev_mean_speed, v_mean
+        if previous is None:  # the first window only primes the running mean
+            return
+        a_t = (v_mean - previous) / (limits.WINDOW * limits.DT_S)
+        self.accel_mps2 = math.hypot(a_t, v_mean * v_mean * kappa)
+        self._accels.append(self.accel_mps2)
+        if len(self._accels) == limits.JERK_WINDOWS:
+            mean_a = sum(self._accels) / limits.JERK_WINDOWS
+            self._accels = []
+            if self._prev_mean_accel is not None:
+                span_s = limits.JERK_WINDOWS * limits.WINDOW * limits.DT_S
+                self.jerk_mps3 = (mean_a - self._prev_mean_accel) / span_s
+            self._prev_mean_accel = mean_a

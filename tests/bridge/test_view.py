@@ -277,3 +277,23 @@ def test_view_command_bad_trace_is_one_line(
     bad.write_text("{}\n")
     assert main(["view", str(bad)]) == 2
     assert "not a `lanechange sim --trace` record" in capsys.readouterr().err
+
+
+def test_motion_readings_match_the_planners_monitor() -> None:
+    import numpy as np
+
+    from bridge.view import MotionReadings
+    from planner import limits
+
+    # An accelerating drive around a 150 m curve: 1 + 11 windows of 10 points.
+    t = np.arange(111) * limits.DT_S
+    arc = 5.0 * t + 1.5 * t**2
+    x, y = 150.0 * np.sin(arc / 150.0), 150.0 * (1.0 - np.cos(arc / 150.0))
+    readings = MotionReadings()
+    for k in range(0, 111, 7):  # consumed in uneven batches, as frames consume them
+        readings.add(x[k : k + 7].tolist(), y[k : k + 7].tolist())
+    report = limits.monitor(x, y, from_rest=False)
+    assert readings.accel_mps2 == pytest.approx(report.accel[-1], rel=1e-9)
+    assert readings.jerk_mps3 is not None
+    assert abs(readings.jerk_mps3) == pytest.approx(report.jerk[-1], rel=1e-9)
+    assert report.accel[-1] > 3.0  # the curve and the acceleration both count
