@@ -86,9 +86,7 @@ async def _viewers(host: str, port: int) -> None:
     origin = f"http://{host}:{port}"
 
     async def read(k: int) -> None:
-        async with connect(
-            f"ws://{host}:{port}/view/ws", origin=origin, max_size=None  # type: ignore[arg-type]
-        ) as ws:
+        async with connect(f"ws://{host}:{port}/view/ws", origin=origin, max_size=None) as ws:
             async for message in ws:
                 json.loads(message)
                 counts[k] += 1

@@ -177,7 +177,7 @@ def view_server() -> Any:
 
 async def _status_of(url: str, origin: str | None) -> int | str:
     try:
-        async with connect(url, origin=origin, open_timeout=5):  # type: ignore[arg-type]
+        async with connect(url, origin=origin, open_timeout=5):
             return "open"
     except websockets.InvalidStatus as error:
         return error.response.status_code
