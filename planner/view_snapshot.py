@@ -22,9 +22,9 @@ if TYPE_CHECKING:
 PREDICTION_EVERY = 5  # samples of 0.02 s: one drawn point per 0.1 s
 
 
-def _xy(track: Track, s: np.ndarray, d: np.ndarray) -> list[list[float]]:
-    x, y = track.to_xy(s, d)
-    return [[round(float(a), 2), round(float(b), 2)] for a, b in zip(x, y, strict=True)]
+def _points(x: np.ndarray, y: np.ndarray) -> list[list[float]]:
+    xy: list[list[float]] = np.round(np.stack([x, y], axis=1), 2).tolist()
+    return xy
 
 
 def decision_snapshot(decision: Decision) -> dict[str, Any]:
@@ -57,14 +57,23 @@ def safety_snapshot(
     the way `planner.safety.predicted_distances` moves them, with the verdict."""
     pick = slice(None, None, PREDICTION_EVERY)
     times = ego.times_s[pick]
-    ego_pts = _xy(track, ego_s_m + ego.ds_m[pick], ego.d_m[pick])
-    predicted = []
+    n = len(times)
+    s_all = [ego_s_m + ego.ds_m[pick]]
+    d_all = [ego.d_m[pick]]
     for car in cars:
         rate = lateral_speeds.get(car.id, 0.0)
         dest = lateral_destination_m(car.d_m, rate)
-        d = np.clip(car.d_m + rate * times, min(car.d_m, dest), max(car.d_m, dest))
-        s = ego_s_m + car.gap_m + car.speed_mps * times
-        predicted.append({"id": car.id, "points": _xy(track, s, d)})
+        d_all.append(np.clip(car.d_m + rate * times, min(car.d_m, dest), max(car.d_m, dest)))
+        s_all.append(ego_s_m + car.gap_m + car.speed_mps * times)
+    x, y = track.to_xy(np.concatenate(s_all), np.concatenate(d_all))  # one call for all
+    ego_pts = _points(x[:n], y[:n])
+    predicted = [
+        {
+            "id": car.id,
+            "points": _points(x[(k + 1) * n : (k + 2) * n], y[(k + 1) * n : (k + 2) * n]),
+        }
+        for k, car in enumerate(cars)
+    ]
     return {
         "t_s": round(sim_time_s, 2),
         "target_lane": target_lane,

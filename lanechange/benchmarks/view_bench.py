@@ -5,8 +5,14 @@ mock simulator in lock-step (1 tick per frame, a separate process) driving the s
 rule-based DQN, measured in the same run without viewers and with 3 viewers attached (in
 another process, like browsers): two that read every frame and one stalled viewer that
 never reads (a raw socket with a 4 KiB receive buffer, so its TCP window closes at once).
-Phases alternate (none, viewers, none, viewers) over the same seed, so both see the same
-traffic and decisions; the target is a p99 within 10% of the no-viewer figure.
+Phases alternate (none, viewers, none, viewers, ...) over the same seed, so both see the same
+traffic and decisions and drifts in the machine's load fall on both; the target is a p99
+within 10% of the no-viewer figure.
+
+`view_controller_ms` is the producer's side alone, in one process without sockets: the time of
+one `on_telemetry` of the wrapped controller over the same closed loop (mock world, same seed,
+dense traffic so lane changes and safety checks happen), with nobody watching and with a
+viewer attached (snapshots built, frames encoded at 10 Hz of wall time).
 
 Run alone: `python -m lanechange.benchmarks.view_bench [--quick]`.
 """
@@ -115,8 +121,41 @@ def _run_client(url: str, frames: int) -> list[float]:
     return samples
 
 
+def _controller_ms(frames: int) -> dict[str, Any]:
+    from mock_sim.api import MockSim
+    from planner.messages import Telemetry
+
+    base = make_controller_factory(POLICY)
+    figures: dict[str, Any] = {}
+    for name in ("no_viewers", "one_viewer"):
+        hub = ViewHub()
+        controller = hub.wrap(base)()
+        loop = asyncio.new_event_loop()
+        if name == "one_viewer":
+            hub.attach(loop)  # never read: the hub keeps one pending frame
+        sim = MockSim(seed=SEED, traffic="dense", start="scattered")
+        samples = []
+        for i in range(frames + WARMUP_FRAMES):
+            telemetry = Telemetry.model_validate(sim.telemetry())
+            start = time.perf_counter()
+            control = controller.on_telemetry(telemetry)
+            elapsed = (time.perf_counter() - start) * 1e3
+            sim.apply_control(control.next_x, control.next_y)
+            sim.advance(1)
+            if i >= WARMUP_FRAMES:
+                samples.append(elapsed)
+        loop.close()
+        figures[name] = _percentiles(samples)
+        figures[name]["mean"] = round(sum(samples) / len(samples), 4)
+        figures[name]["frames_pushed"] = hub.frames_pushed
+    figures["mean_overhead_ms"] = round(
+        figures["one_viewer"]["mean"] - figures["no_viewers"]["mean"], 4
+    )
+    return figures
+
+
 def run(quick: bool) -> dict[str, Any]:
-    frames = 300 if quick else 1500
+    frames, rounds = (300, 2) if quick else (500, 4)
     hub = ViewHub()
     factory = hub.wrap(make_controller_factory(POLICY))
     alone: list[float] = []
@@ -124,7 +163,7 @@ def run(quick: bool) -> dict[str, Any]:
     received = [0, 0]
     stalled_dropped = 0
     with BackgroundServer(BridgeSettings(port=0), factory, view=hub) as server:
-        for _ in range(2):
+        for _ in range(rounds):
             alone += _run_client(server.sim_url, frames)
             viewers = subprocess.Popen(
                 [sys.executable, "-m", "lanechange.benchmarks.view_bench", "--viewers",
@@ -159,7 +198,8 @@ def run(quick: bool) -> dict[str, Any]:
             "frames_pushed": hub.frames_pushed,
             "frames_read_by_each_reading_viewer": received,
             "stalled_viewer_frames_dropped": stalled_dropped,
-        }
+        },
+        "view_controller_ms": _controller_ms(1000 if quick else 2000),
     }
 
 

@@ -297,3 +297,36 @@ def test_motion_readings_match_the_planners_monitor() -> None:
     assert readings.jerk_mps3 is not None
     assert abs(readings.jerk_mps3) == pytest.approx(report.jerk[-1], rel=1e-9)
     assert report.accel[-1] > 3.0  # the curve and the acceleration both count
+
+
+def test_a_stalled_browser_socket_loses_frames_and_never_blocks_the_pusher() -> None:
+    """A real socket that never reads: once its buffers are full, the server's send waits,
+    the hub keeps replacing the one pending frame, and pushing never waits."""
+    import base64
+    import os
+    import socket
+    import time
+
+    hub = ViewHub(max_hz=1e9)
+    with BackgroundServer(BridgeSettings(port=0), FixedController, view=hub) as server:
+        sock = socket.socket()
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        sock.connect(("127.0.0.1", server.port))
+        key = base64.b64encode(os.urandom(16)).decode()
+        sock.sendall(
+            f"GET /view/ws HTTP/1.1\r\nHost: 127.0.0.1:{server.port}\r\nUpgrade: websocket\r\n"
+            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+            f"Origin: {server.http_url}\r\n\r\n".encode()
+        )
+        deadline = time.monotonic() + 5.0
+        while not hub.viewers and time.monotonic() < deadline:
+            time.sleep(0.01)
+        (viewer,) = hub.viewers
+        big = {"type": "frame", "pad": "x" * 200_000}
+        for _ in range(300):  # 60 MB offered, from another thread than the server's loop
+            hub.push(big)
+            time.sleep(0.002)
+        sent = viewer.offered - viewer.dropped
+        assert viewer.dropped > 0
+        assert sent * 200_000 < 30_000_000, f"{sent} frames went into a socket nobody reads"
+        sock.close()
