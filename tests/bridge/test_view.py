@@ -119,6 +119,21 @@ def test_a_viewer_that_does_not_read_keeps_only_the_latest_frame() -> None:
     assert dropped == 99
 
 
+def test_several_viewers_each_get_every_frame_they_keep_up_with() -> None:
+    async def scenario() -> list[list[int]]:
+        hub = ViewHub(max_hz=1e9)
+        viewers = [hub.attach(asyncio.get_running_loop()) for _ in range(3)]
+        got: list[list[int]] = [[], [], []]
+        for i in range(5):
+            hub.push({"type": "frame", "i": i})
+            for k, viewer in enumerate(viewers):
+                assert viewer is not None
+                got[k].append(json.loads(await viewer.next_frame())["i"])
+        return got
+
+    assert asyncio.run(scenario()) == [[0, 1, 2, 3, 4]] * 3
+
+
 def test_the_hub_limits_the_frame_rate() -> None:
     now = [0.0]
     hub = ViewHub(max_hz=10.0, clock=lambda: now[0])
@@ -277,6 +292,9 @@ def test_view_command_bad_trace_is_one_line(
     bad.write_text("{}\n")
     assert main(["view", str(bad)]) == 2
     assert "not a `lanechange sim --trace` record" in capsys.readouterr().err
+    elsewhere = _write(tmp_path / "t.jsonl", [_tick(0.02, run={"map": "/nowhere/map.csv"})])
+    assert main(["view", str(elsewhere)]) == 2
+    assert "pass --map PATH" in capsys.readouterr().err
 
 
 def test_motion_readings_match_the_planners_monitor() -> None:
