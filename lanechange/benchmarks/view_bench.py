@@ -92,13 +92,14 @@ async def _viewers(host: str, port: int) -> None:
     origin = f"http://{host}:{port}"
 
     async def read(k: int) -> None:
-        async with connect(f"ws://{host}:{port}/view/ws", origin=origin, max_size=None) as ws:
+        url = f"ws://{host}:{port}/view/ws"
+        async with connect(url, origin=origin, max_size=None, close_timeout=1.0) as ws:
             async for message in ws:
                 json.loads(message)
                 counts[k] += 1
 
     tasks = [asyncio.create_task(read(k)) for k in range(2)]
-    await asyncio.sleep(0.5)  # all three attached before the client starts
+    await asyncio.sleep(0.1)
     print("ready", flush=True)
     await asyncio.get_running_loop().run_in_executor(None, sys.stdin.read)
     for task in tasks:
@@ -175,13 +176,20 @@ def run(quick: bool) -> dict[str, Any]:
             assert viewers.stdin is not None and viewers.stdout is not None
             if viewers.stdout.readline().strip() != "ready":
                 raise RuntimeError("bench viewers did not start")
+            deadline = time.monotonic() + 15.0
+            while len(hub.viewers) < 3 and time.monotonic() < deadline:
+                time.sleep(0.01)  # all three attached before the client starts
             attached = len(hub.viewers)
             watched += _run_client(server.sim_url, frames)
             stalled_dropped += max((v.dropped for v in hub.viewers), default=0)
             viewers.stdin.close()
             counts = json.loads(viewers.stdout.readline() or "[0, 0]")
             received = [a + b for a, b in zip(received, counts, strict=True)]
-            viewers.wait(10)
+            try:
+                viewers.wait(30)
+            except subprocess.TimeoutExpired:  # it has reported; do not wait on its goodbyes
+                viewers.kill()
+                viewers.wait(5)
             if attached != 3:
                 raise RuntimeError(f"expected 3 viewers attached, found {attached}")
     base, view = _percentiles(alone), _percentiles(watched)
