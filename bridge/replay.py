@@ -7,6 +7,10 @@ draws it. A flag raised on any tick between two kept frames shows on the later o
 incidents are counted as the simulator counts them (rising edges, every tick). The trace is the
 simulator's side: decisions, Q-values and safety predictions are the server's and not in it.
 
+`load_trace` also takes a recording of the live view (`lanechange serve --view-record FILE`:
+the track's lane lines, then the frames the view pushed, with decisions, Q-values and safety
+predictions); a connection that starts again at t = 0 continues the timeline.
+
 `ReplayApp` serves the page, `/view/info`, `/view/track.json` and `/view/replay.json`;
 `ReplayServer` runs it under uvicorn (blocking or in a thread).
 """
@@ -43,6 +47,7 @@ class Replay:
     frames: list[dict[str, Any]]
     run: dict[str, Any] = field(default_factory=dict)
     ticks: int = 0
+    track: dict[str, Any] | None = None  # lane lines, when the file carries them
 
     @property
     def start_s(self) -> float:
@@ -176,6 +181,9 @@ def load_trace(path: Path, every_s: float = EVERY_S) -> Replay:
         raise TraceError(f"cannot read {path}: {reason}") from None
     lines = text.split("\n")
     cut_short = not text.endswith("\n") and len(lines) > 1
+    first = next((line for line in lines if line.strip()), "")
+    if first.startswith('{"type":'):
+        return _view_recording(path, lines, cut_short)
     reader = _Reader()
     frames: list[dict[str, Any]] = []
     run: dict[str, Any] = {}
@@ -205,12 +213,46 @@ def load_trace(path: Path, every_s: float = EVERY_S) -> Replay:
     return Replay(frames, run, reader.ticks)
 
 
+def _view_recording(path: Path, lines: list[str], cut_short: bool) -> Replay:
+    """The frames of a live-view recording, on one continuous timeline."""
+    track: dict[str, Any] | None = None
+    frames: list[dict[str, Any]] = []
+    offset_s = 0.0
+    last_s = -math.inf
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as error:
+            if cut_short and number == len(lines):
+                break
+            raise TraceError(f"{path}:{number}: not a JSON line ({error.msg})") from None
+        kind = record.get("type") if isinstance(record, dict) else None
+        if kind == "track":
+            track = record
+        elif kind == "frame" and isinstance(record.get("ego"), dict) and "t_s" in record:
+            t_s = float(record["t_s"]) + offset_s
+            if t_s < last_s:  # a new connection: its sim time starts again
+                offset_s = last_s
+                t_s = float(record["t_s"]) + offset_s
+            record["t_s"] = round(t_s, 2)
+            last_s = t_s
+            frames.append(record)
+        else:
+            raise TraceError(f"{path}:{number}: not a live-view frame (`serve --view-record`)")
+    if not frames:
+        raise TraceError(f"{path} holds no frames: the view records only while a simulator drives")
+    return Replay(frames, {"recorded_by": "lanechange serve --view-record"}, 0, track)
+
+
 class ReplayApp:
     """ASGI app: the view's page and one replay's documents. Read-only, GET only."""
 
     def __init__(self, replay: Replay, track: Any, source: str) -> None:
         replay_body = dumps(replay.document(source)).encode()
-        track_body = dumps(track_message(track)).encode()
+        lines = replay.track if replay.track is not None else track_message(track)
+        track_body = dumps(lines).encode()
         self.documents = {
             "/view/info": info_document("replay", source=source),
             "/view/track.json": lambda: track_body,

@@ -10,6 +10,10 @@ browsers, without ever slowing the simulator's loop.
 - Each viewer holds at most one unsent frame: a newer one replaces it (latest wins), so a slow
   or stalled viewer loses frames and the controller never waits for a socket.
 
+With `record` (an open text file) the hub also writes every frame it pushes, one JSON line
+each after the track's, whether or not a browser watches: `lanechange serve --view-record`;
+`lanechange view` replays such a file with the decisions, Q-values and predictions in it.
+
 Speed, acceleration and jerk are measured on the consumed points the way the simulator's
 monitors do (planner.limits). "Incidents seen" are the view's own estimate at push time (speed,
 acceleration, jerk over the limits, a car's box on the ego's, the ego outside the lanes); the
@@ -27,7 +31,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -131,7 +135,9 @@ class ViewHub:
         max_hz: float = MAX_HZ,
         max_viewers: int = MAX_VIEWERS,
         clock: Callable[[], float] = time.monotonic,
+        record: IO[str] | None = None,
     ) -> None:
+        self.record = record
         self.min_interval_s = 1.0 / max_hz
         self.max_viewers = max_viewers
         self.clock = clock
@@ -148,7 +154,7 @@ class ViewHub:
     # ---- viewers -------------------------------------------------------------------------
     @property
     def watched(self) -> bool:
-        return bool(self._viewers)
+        return bool(self._viewers) or self.record is not None
 
     @property
     def viewers(self) -> tuple[Viewer, ...]:
@@ -176,10 +182,12 @@ class ViewHub:
         self.track_text = dumps(track_message(track))
         self._track_key = id(track)
         self.track_version += 1
+        if self.record is not None:
+            self.record.write(self.track_text + "\n")
 
     def due(self) -> bool:
         """True when a frame may be pushed now (watched, and the rate allows)."""
-        return bool(self._viewers) and self.clock() - self._last_push_s >= self.min_interval_s
+        return self.watched and self.clock() - self._last_push_s >= self.min_interval_s
 
     def push(self, frame: dict[str, Any]) -> None:
         self._last_push_s = self.clock()
@@ -187,6 +195,9 @@ class ViewHub:
         self.frames_pushed += 1
         for viewer in self._viewers:
             viewer.offer(text)
+        if self.record is not None:
+            with self._lock:  # controllers of several connections may push at once
+                self.record.write(text + "\n")
 
     def wrap(self, factory: ControllerFactory) -> ControllerFactory:
         """A factory making the same controllers, each behind a ViewController."""

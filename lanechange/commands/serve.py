@@ -129,6 +129,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="do not serve the live view (the page at / and its websocket /view/ws)",
     )
 
+    parser.add_argument(
+        "--view-record",
+        type=Path,
+        metavar="FILE",
+        help="write every frame of the live view to FILE (JSON lines; replay it with "
+        "`lanechange view FILE`), whether or not a page is open",
+    )
+
     learn = parser.add_argument_group("online learning (--train)")
     learn.add_argument(
         "--train", action="store_true", help="learn online from the connected simulator"
@@ -201,6 +209,8 @@ def run(args: argparse.Namespace) -> int:
     ]
     if learning_only and not args.train:
         raise CliError(f"{learning_only[0]} is an option of online learning: add --train")
+    if args.view_record and args.no_view:
+        raise CliError("--view-record records the live view: drop --no-view")
     extras: list[Any] = []
     if args.train:
         learner = _online_learner(args)
@@ -208,7 +218,8 @@ def run(args: argparse.Namespace) -> int:
         extras.append(learner.health)
     else:
         factory = _policy_factory(args)
-    view = None if args.no_view else ViewHub()
+    record = _open_record(args.view_record) if args.view_record else None
+    view = None if args.no_view else ViewHub(record=record)
     if view is not None:
         factory = view.wrap(factory)
     ops = OpsMonitor()
@@ -226,7 +237,16 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if ops.frames:
             ops.summary()
+        if record is not None:
+            record.close()
     return 0
+
+
+def _open_record(path: Path) -> Any:
+    try:
+        return path.open("w", encoding="utf-8")
+    except OSError as error:
+        raise CliError(f"cannot write {path}: {error.strerror or error}") from None
 
 
 def _policy_factory(args: argparse.Namespace) -> Any:

@@ -16,6 +16,9 @@ the simulator's monitors read them, and the incidents it counted, with play/paus
 timeline to scrub. The trace is the simulator's side of the run: the server's decisions,
 Q-values and safety predictions are shown live only (`lanechange serve`, then open its page).
 
+It also replays a recording of the live view (`lanechange serve --view-record FILE`), which
+holds the decisions, Q-values and safety predictions as the page showed them.
+
 The map: --map, else the one the trace names (recorded by `lanechange sim`), else the
 project's generated track.
 
@@ -64,7 +67,10 @@ def run(args: argparse.Namespace) -> int:
         replay = load_trace(args.trace)
     except TraceError as error:
         raise CliError(str(error)) from None
-    track = load_track(_map_path(args, replay.run.get("map")))
+    if replay.track is not None and args.map is None:
+        track = None  # a live-view recording carries its lane lines
+    else:
+        track = load_track(_map_path(args, replay.run.get("map")))
     app = ReplayApp(replay, track, args.trace.name)
     try:
         server = ReplayServer(app, args.host, args.port)

@@ -348,3 +348,25 @@ def test_a_stalled_browser_socket_loses_frames_and_never_blocks_the_pusher() -> 
         assert viewer.dropped > 0
         assert sent * 200_000 < 30_000_000, f"{sent} frames went into a socket nobody reads"
         sock.close()
+
+
+def test_a_view_recording_replays_with_its_decisions(tmp_path: Path) -> None:
+    path = tmp_path / "view.jsonl"
+    with path.open("w") as record:
+        hub = ViewHub(max_hz=1e9, record=record)  # recording alone counts as watching
+        make = hub.wrap(make_controller_factory("rule-based-dqn"))
+        for seed in (1, 2):  # two connections: the second's sim time starts at 0 again
+            drive(make(), MockSim(seed=seed), 60)
+    replay = load_trace(path)
+    assert replay.track is not None and len(replay.track["lines"]) == 4
+    times = [f["t_s"] for f in replay.frames]
+    assert times == sorted(times) and len(times) == 120
+    assert times[-1] > 1.5 * times[59]  # the second connection continues the timeline
+    decided = [f for f in replay.frames if f["decisions"]]
+    assert decided and decided[-1]["decisions"][0]["q"] is not None
+    assert decided[-1]["q"]["grid"]
+
+
+def test_serve_refuses_a_view_record_without_the_view(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["serve", "--no-view", "--view-record", "x.jsonl"]) == 2
+    assert "drop --no-view" in capsys.readouterr().err
