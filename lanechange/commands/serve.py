@@ -34,7 +34,8 @@ Live view: open http://127.0.0.1:4567/ in a browser (same port): a bird's-eye vi
 car, the last decisions (asked, taken, vetoed and why), the DQN's Q-values and 45x3 grid, the
 safety check's predicted trajectories, speed / acceleration / jerk against the simulator's
 limits and the counters. It is read-only and costs nothing while no page is open; --no-view
-turns it off. `lanechange view TRACE.jsonl` replays a `lanechange sim --trace` recording.
+turns it off; --view-record FILE also writes its frames to FILE. `lanechange view FILE`
+replays such a file, or a `lanechange sim --trace` recording.
 
 Health and counters: GET http://127.0.0.1:4567/healthz (JSON): connections, frames, decisions,
 vetoes, the last frame's latency (and, with --train, where learning stands). Every decision is
