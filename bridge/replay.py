@@ -237,6 +237,10 @@ def _view_recording(path: Path, lines: list[str], cut_short: bool) -> Replay:
                 offset_s = last_s
                 t_s = float(record["t_s"]) + offset_s
             record["t_s"] = round(t_s, 2)
+            if offset_s:  # the times inside the frame move with it
+                for inner in [record.get("safety"), *(record.get("decisions") or [])]:
+                    if isinstance(inner, dict) and isinstance(inner.get("t_s"), int | float):
+                        inner["t_s"] = round(inner["t_s"] + offset_s, 2)
             last_s = t_s
             frames.append(record)
         else:

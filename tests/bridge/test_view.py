@@ -364,6 +364,11 @@ def test_a_view_recording_replays_with_its_decisions(tmp_path: Path) -> None:
     assert times[-1] > 1.5 * times[59]  # the second connection continues the timeline
     decided = [f for f in replay.frames if f["decisions"]]
     assert decided and decided[-1]["decisions"][0]["q"] is not None
+    assert (
+        decided[-1]["decisions"][0]["t_s"]
+        <= decided[-1]["t_s"]
+        < decided[-1]["decisions"][0]["t_s"] + 5
+    )
     assert decided[-1]["q"]["grid"]
 
 
