@@ -12,7 +12,8 @@ within 10% of the no-viewer figure.
 `view_controller_ms` is the producer's side alone, in one process without sockets: the time of
 one `on_telemetry` of the wrapped controller over the same closed loop (mock world, same seed,
 dense traffic so lane changes and safety checks happen), with nobody watching and with a
-viewer attached (snapshots built, frames encoded at 10 Hz of wall time).
+viewer attached (snapshots built, frames encoded at 10 Hz of wall time), alternating; its
+`cpu_mean` is the thread's CPU time per frame, the figure a loaded machine cannot inflate.
 
 Run alone: `python -m lanechange.benchmarks.view_bench [--quick]`.
 """
@@ -122,36 +123,41 @@ def _run_client(url: str, frames: int) -> list[float]:
     return samples
 
 
-def _controller_ms(frames: int) -> dict[str, Any]:
+def _controller_ms(frames: int, rounds: int) -> dict[str, Any]:
     from mock_sim.api import MockSim
     from planner.messages import Telemetry
 
     base = make_controller_factory(POLICY)
+    wall: dict[str, list[float]] = {"no_viewers": [], "one_viewer": []}
+    cpu: dict[str, list[float]] = {"no_viewers": [], "one_viewer": []}
+    pushed = 0
+    for _ in range(rounds):
+        for name in wall:
+            hub = ViewHub()
+            controller = hub.wrap(base)()
+            loop = asyncio.new_event_loop()
+            if name == "one_viewer":
+                hub.attach(loop)  # never read: the hub keeps one pending frame
+            sim = MockSim(seed=SEED, traffic="dense", start="scattered")
+            for i in range(frames + WARMUP_FRAMES):
+                telemetry = Telemetry.model_validate(sim.telemetry())
+                start, start_cpu = time.perf_counter(), time.thread_time()
+                control = controller.on_telemetry(telemetry)
+                if i >= WARMUP_FRAMES:
+                    wall[name].append((time.perf_counter() - start) * 1e3)
+                    cpu[name].append((time.thread_time() - start_cpu) * 1e3)
+                sim.apply_control(control.next_x, control.next_y)
+                sim.advance(1)
+            loop.close()
+            pushed += hub.frames_pushed
     figures: dict[str, Any] = {}
-    for name in ("no_viewers", "one_viewer"):
-        hub = ViewHub()
-        controller = hub.wrap(base)()
-        loop = asyncio.new_event_loop()
-        if name == "one_viewer":
-            hub.attach(loop)  # never read: the hub keeps one pending frame
-        sim = MockSim(seed=SEED, traffic="dense", start="scattered")
-        samples = []
-        for i in range(frames + WARMUP_FRAMES):
-            telemetry = Telemetry.model_validate(sim.telemetry())
-            start = time.perf_counter()
-            control = controller.on_telemetry(telemetry)
-            elapsed = (time.perf_counter() - start) * 1e3
-            sim.apply_control(control.next_x, control.next_y)
-            sim.advance(1)
-            if i >= WARMUP_FRAMES:
-                samples.append(elapsed)
-        loop.close()
-        figures[name] = _percentiles(samples)
-        figures[name]["mean"] = round(sum(samples) / len(samples), 4)
-        figures[name]["frames_pushed"] = hub.frames_pushed
-    figures["mean_overhead_ms"] = round(
-        figures["one_viewer"]["mean"] - figures["no_viewers"]["mean"], 4
-    )
+    for name in wall:
+        figures[name] = _percentiles(wall[name])
+        figures[name]["cpu_mean"] = round(sum(cpu[name]) / len(cpu[name]), 4)
+    overhead = figures["one_viewer"]["cpu_mean"] - figures["no_viewers"]["cpu_mean"]
+    figures["cpu_overhead_ms_per_frame"] = round(overhead, 4)
+    figures["frames_pushed"] = pushed
+    figures["note"] = "cpu_mean: this thread's CPU time, which other processes cannot inflate"
     return figures
 
 
@@ -207,7 +213,7 @@ def run(quick: bool) -> dict[str, Any]:
             "frames_read_by_each_reading_viewer": received,
             "stalled_viewer_frames_dropped": stalled_dropped,
         },
-        "view_controller_ms": _controller_ms(1000 if quick else 2000),
+        "view_controller_ms": _controller_ms(*((500, 1) if quick else (1000, 2))),
     }
 
 
