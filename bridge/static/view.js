@@ -190,7 +190,12 @@
       box.innerHTML = '<p class="note">Q-values are the server\'s: a simulator trace does not hold them</p>';
       return;
     }
-    if (!q || !q.q) { return; }
+    if (!q || !q.q) {
+      if ((frame.decisions || []).length) {  // decisions but no Q-values: not a DQN policy
+        box.innerHTML = '<p class="note">this policy publishes no Q-values</p>';
+      }
+      return;
+    }
     box.textContent = '';
     var finite = q.q.filter(function (v) { return v !== null; });
     var lo = Math.min.apply(null, finite.concat([0])), hi = Math.max.apply(null, finite.concat([0]));
