@@ -36,10 +36,12 @@ from planner.manoeuvre import (
     in_straddle_band,
 )
 from planner.messages import Control, Telemetry
-from planner.safety import EgoPrediction, cars_to_check, predict_ego
+from planner.observer import Publisher
+from planner.safety import EgoPrediction, SafetyVerdict, cars_to_check, predict_ego
 from planner.scene import LANE_COUNT, Scene, build_scene, lane_centre_m, lane_of
 from planner.speed import curve_speed_envelope, speed_profile
 from planner.track import MAP_MISMATCH_M, Track
+from planner.view_snapshot import decision_snapshot, safety_snapshot
 
 log = logging.getLogger("planner")
 
@@ -146,6 +148,8 @@ class LaneChangeController:
     last_decision: Decision | None = field(default=None, init=False)
     scene: Scene | None = field(default=None, init=False)
     sim_time_s: float = field(default=0.0, init=False)
+    # Live view: "decision" and "safety" snapshots, built only while somebody subscribes.
+    observers: Publisher = field(default_factory=Publisher, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self._env = _envelope(self.track, self.config)
@@ -389,7 +393,7 @@ class LaneChangeController:
                     if c.id not in ids
                 ]
                 side = {c.id for c in cars} - ids
-        return assess(
+        assessment = assess(
             scenarios,
             cars,
             threshold_m,
@@ -399,6 +403,21 @@ class LaneChangeController:
             side,
             plan.d_end_m,
         )
+        self.observers.publish(
+            "safety",
+            lambda: safety_snapshot(
+                self.track,
+                sim_time_s=self.sim_time_s,
+                ego_s_m=self._car.s,
+                target_lane=target,
+                threshold_m=threshold_m,
+                ego=scenarios[0][1],
+                cars=cars,
+                lateral_speeds=self._lateral_speed,
+                verdict=_as_verdict(assessment),
+            ),
+        )
+        return assessment
 
     def _watch_lane_change(self) -> None:
         """Every frame of a change (or of its abort): keep going while the move is safe;
@@ -540,6 +559,8 @@ class LaneChangeController:
             veto_reason=reason,
             target_lane=target if taken != Action.KEEP else lane,
         )
+        decision = self.last_decision
+        self.observers.publish("decision", lambda: decision_snapshot(decision))
 
     def _predict_scenarios(
         self, plan: LateralPlan, target: int
@@ -679,3 +700,14 @@ def _less_dangerous(alt: Assessment, current: Assessment) -> bool:
     if not current.collision_safe or not alt.collision_safe:
         return alt.margin_m > current.margin_m + SWITCH_GAIN_M
     return alt.straddle_steps < current.straddle_steps - SWITCH_GAIN_STEPS
+
+
+def _as_verdict(assessment: Assessment) -> SafetyVerdict:
+    """The live view's form of a whole-manoeuvre assessment (planner/view_snapshot.py)."""
+    return SafetyVerdict(
+        safe=assessment.safe,
+        min_distance_m=assessment.distance_m,
+        car_id=assessment.car_id,
+        at_time_s=assessment.at_time_s,
+        reason="" if assessment.safe else assessment.reason(),
+    )
