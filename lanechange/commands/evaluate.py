@@ -16,6 +16,10 @@ check's vetoes, each mean with a 95% interval (Student t; Wilson for the safety 
 Seeds: lap j of --seed E uses simulator seed 1000000 + 1000*E + j; training uses seeds below
 1000000, so no evaluation lap repeats a training lap's traffic.
 Writes --json (all figures and every lap), a Markdown table beside it (.md) and a chart (.png).
+
+--ray [ADDRESS]: run the laps as Ray tasks (needs `pip install 'lanechange[ray]'`): no address
+starts a local Ray on this machine's CPUs; `auto` or `ray://HOST:PORT` joins a cluster. The
+figures are the local run's (same laps, same JSON apart from wall times).
 """
 
 POLICY_CHOICES = ("keep-lane", "random", "rule-based", "dqn", "rule-based-dqn")
@@ -47,6 +51,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=Path("runs/evaluate/table2.json"),
         help="where to write the results (default: runs/evaluate/table2.json)",
+    )
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="run the laps as Ray tasks: no ADDRESS (or 'local') on this machine, "
+        "'auto' or ray://HOST:PORT on a cluster",
     )
 
 
@@ -84,7 +97,15 @@ def run(args: argparse.Namespace) -> int:
     configure_threads(1)
     if not getattr(args, "verbose", False):
         logging.getLogger("planner").setLevel(logging.WARNING)
-    runner = make_lap_runner(args.map, args.traffic, args.ticks_per_cycle, args.model)
+    from lanechange.outputs import check_writable
+
+    check_writable(args.json.parent, "--json")
+    if args.ray is None:
+        runner = make_lap_runner(args.map, args.traffic, args.ticks_per_cycle, args.model)
+    else:
+        from lanechange.ray_cli import ray_eval_runner
+
+        runner = ray_eval_runner(args, names)
 
     def progress(name: str, sim_seed: int, lap: dict) -> None:
         print(
