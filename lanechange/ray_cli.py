@@ -49,3 +49,14 @@ def ray_eval_runner(args: argparse.Namespace, names: list[str]) -> Any:
         args.model,
         ray_address(args.ray),
     )
+
+
+def ray_train(train_args: Any, args: argparse.Namespace) -> Any:
+    """The train command's `--actors N [--ray ADDRESS]` path (Ape-X on Ray)."""
+    if not 1 <= args.actors <= 1024:
+        raise CliError("--actors must be between 1 and 1024")
+    connect_or_fail(args.ray)
+    from agent.distributed.apex import ApexArgs, train_apex
+
+    apex = ApexArgs(actors=args.actors, address=ray_address(args.ray))
+    return train_apex(train_args, apex, progress=not args.no_progress)

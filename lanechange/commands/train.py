@@ -18,6 +18,12 @@ and their sha256; pass it to serve/evaluate with --model) and training.png (mean
 changes per episode, like the paper's Fig. 5).
 
 Simulator seeds for training are 1000*SEED + episode, kept apart from evaluation's.
+
+--actors N [--ray ADDRESS]: Ape-X style on Ray (needs `pip install 'lanechange[ray]'`): N rollout
+actors drive laps with a recent copy of the network, each at its own exploration rate, and this
+process learns, keeping the replay, checkpoints, metrics and figure as above. Without --ray a
+local Ray on this machine's CPUs; `auto` or ray://HOST:PORT joins a cluster. Without --actors
+training is the single-process loop (bit-reproducible on CPU).
 """
 
 
@@ -53,6 +59,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="cap decisions per episode (smoke runs; default: a full lap)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--actors",
+        type=int,
+        default=None,
+        metavar="N",
+        help="Ape-X training with N rollout actors on Ray (default: single process)",
+    )
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="with --actors: Ray address ('auto', ray://HOST:PORT; default a local Ray)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,6 +91,11 @@ def run(args: argparse.Namespace) -> int:
     if args.traffic not in TRAFFIC_PROFILES:
         names = ", ".join(sorted(TRAFFIC_PROFILES))
         raise CliError(f"unknown traffic {args.traffic!r}; choose from {names}")
+    from lanechange.outputs import check_writable
+
+    if args.ray is not None and args.actors is None:
+        raise CliError("--ray needs --actors N (the number of rollout actors)")
+    check_writable(args.out, "--out")
     configure_threads(1)  # the network is tiny: one thread is fastest and deterministic
     if not getattr(args, "verbose", False):
         # One info line per veto is right for serving, noise under a progress bar.
@@ -93,7 +119,12 @@ def run(args: argparse.Namespace) -> int:
         env=env,
     )
     try:
-        result = train(train_args, progress=not args.no_progress)
+        if args.actors is None:
+            result = train(train_args, progress=not args.no_progress)
+        else:
+            from lanechange.ray_cli import ray_train
+
+            result = ray_train(train_args, args)
     except (TrainError, CheckpointError, MapError) as error:
         raise CliError(str(error)) from error
     except TrainingDiverged as error:
