@@ -12,6 +12,9 @@ from typing import Any
 
 
 def _pyplot() -> Any:
+    from agent.mplconfig import ensure_config_dir
+
+    ensure_config_dir()  # a read-only HOME (the container's root) would make matplotlib warn
     import matplotlib
 
     matplotlib.use("Agg")

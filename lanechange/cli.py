@@ -18,7 +18,7 @@ from pathlib import Path
 from lanechange.config import CONFIG_ENV, settings_defaults
 from lanechange.errors import CliError
 
-COMMANDS = ("serve", "sim", "demo", "train", "evaluate", "bench")
+COMMANDS = ("serve", "sim", "demo", "train", "evaluate", "bench", "sweep")
 
 
 def build_parser() -> argparse.ArgumentParser:
