@@ -1,4 +1,5 @@
-# lanechange bridge image: CPU torch, dependencies in their own layer, runs as a non-root user.
+# lanechange image: CPU torch, dependencies in their own layer, runs as a non-root user.
+# The same image runs the bridge, the mock simulator, training and (profile "cluster") Ray.
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
@@ -8,21 +9,25 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 
 WORKDIR /app
 
-# Dependency layer: rebuilt only when pyproject.toml changes. torch comes from the CPU-only
-# index first, so the resolver never pulls a multi-GB CUDA build.
-COPY pyproject.toml ./
+# Dependency layer: built from the requirements files generated from pyproject.toml
+# (docker/requirements.py), so editing pyproject's lint or test settings does not rebuild it.
+# torch comes from the CPU-only index first, so the resolver never pulls a CUDA build.
+# WITH_RAY=0 leaves out Ray (evaluate --ray, train --actors, sweep, the cluster profile).
+ARG WITH_RAY=1
+COPY docker/requirements.txt docker/requirements-ray.txt /tmp/requirements/
 RUN pip install --index-url https://download.pytorch.org/whl/cpu "torch==2.13.0" \
- && python -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" > /tmp/requirements.txt \
- && pip install -r /tmp/requirements.txt \
- && rm /tmp/requirements.txt
+ && pip install -r /tmp/requirements/requirements.txt \
+ && if [ "$WITH_RAY" = "1" ]; then pip install -r /tmp/requirements/requirements-ray.txt; fi \
+ && rm -r /tmp/requirements
 
-# Code layer.
-COPY README.md ./
+# Code layer: the project itself, without dependencies (they are all above).
+COPY pyproject.toml README.md ./
 COPY bridge ./bridge
 COPY planner ./planner
 COPY agent ./agent
 COPY mock_sim ./mock_sim
 COPY lanechange ./lanechange
+COPY examples ./examples
 RUN pip install --no-deps . \
  && useradd --create-home --uid 10001 lanechange \
  && mkdir -p /results /runs && chown lanechange /results /runs
@@ -30,10 +35,18 @@ RUN pip install --no-deps . \
 USER lanechange
 WORKDIR /home/lanechange
 
+# The root is read-only under compose: matplotlib's config and the bridge's health record live
+# on the /tmp tmpfs. `lanechange serve` writes the port it listens on to LANECHANGE_HEALTH_FILE
+# and the HEALTHCHECK probes that port, so a bridge on another port is still checked right.
+ENV MPLCONFIGDIR=/tmp/matplotlib \
+    LANECHANGE_HEALTH_FILE=/tmp/lanechange-serve.json
+
 EXPOSE 4567
 HEALTHCHECK --interval=10s --timeout=3s --start-period=20s --retries=3 \
-  CMD ["python", "-c", "import json, sys, urllib.request; sys.exit(0 if json.load(urllib.request.urlopen('http://127.0.0.1:4567/healthz', timeout=2))['status'] == 'ok' else 1)"]
+  CMD ["python", "-m", "lanechange.healthcheck"]
 
 # Inside the container the bridge must listen on all interfaces; docker-compose publishes it on
-# the host's loopback only (127.0.0.1:4567:4567).
+# the host's loopback only (127.0.0.1:4567:4567). With host networking (docker run --network
+# host, Linux) this would listen on every host interface: run `lanechange serve --host
+# 127.0.0.1` there instead (README, "Docker").
 CMD ["lanechange", "serve", "--host", "0.0.0.0", "--port", "4567"]

@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q -e '.[dev,ray]'
 	@if $(BIN)/python -m pip list 2>/dev/null | grep -qi '^nvidia-'; then echo "error: a CUDA build of torch was installed; pin torch==2.13.0" >&2; exit 1; fi
 	touch $(STAMP)
 

@@ -34,9 +34,7 @@ def actor_epsilon(base: float, index: int, actors: int, alpha: float = 7.0) -> f
 class RolloutWorker:
     """See the module docstring. `seed` and `index` give the worker its own random stream."""
 
-    def __init__(
-        self, env: EnvConfig, map_file: ShippedFile | None, index: int, seed: int
-    ) -> None:
+    def __init__(self, env: EnvConfig, map_file: ShippedFile | None, index: int, seed: int) -> None:
         quiet_worker()
         if map_file is not None:
             env = replace(env, map_path=materialise(map_file))
@@ -109,6 +107,12 @@ def transitions(chunk: dict[str, Any]) -> list[tuple[dict[str, np.ndarray], int,
         obs = {"grid": chunk["grid"][i], "vector": chunk["vector"][i]}
         next_obs = {"grid": chunk["next_grid"][i], "vector": chunk["next_vector"][i]}
         rows.append(
-            (obs, int(chunk["action"][i]), float(chunk["reward"][i]), next_obs, bool(chunk["done"][i]))
+            (
+                obs,
+                int(chunk["action"][i]),
+                float(chunk["reward"][i]),
+                next_obs,
+                bool(chunk["done"][i]),
+            )
         )
     return rows

@@ -38,9 +38,7 @@ def train_args_for(cell: Cell, out: Path, map_path: Path | None) -> Any:
     for key, value in cell.config:
         section, _, name = key.partition(".")
         sections[section][name] = value
-    env = replace(
-        EnvConfig(map_path=map_path, traffic=cell.setting("traffic")), **sections["env"]
-    )
+    env = replace(EnvConfig(map_path=map_path, traffic=cell.setting("traffic")), **sections["env"])
     return TrainArgs(
         episodes=cell.setting("episodes"),
         seed=cell.seed,
@@ -61,12 +59,12 @@ def run_cell(cell: Cell, map_file: ShippedFile | None) -> dict[str, Any]:
         result = train(train_args_for(cell, Path(folder) / "train", map_path), progress=False)
         policy = cell.setting("eval_policy")
         runner = make_lap_runner(
-            map_path, cell.setting("traffic"), cell.setting("eval_ticks_per_cycle"),
+            map_path,
+            cell.setting("traffic"),
+            cell.setting("eval_ticks_per_cycle"),
             result.model_path,
         )
-        table = evaluate(
-            [policy], cell.setting("eval_episodes"), cell.setting("eval_seed"), runner
-        )
+        table = evaluate([policy], cell.setting("eval_episodes"), cell.setting("eval_seed"), runner)
         rows = result.rows
         return {
             **describe(cell),

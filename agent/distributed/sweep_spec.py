@@ -104,6 +104,7 @@ class Cell:
     config: tuple[tuple[str, Any], ...]  # sorted (key, value) of base + this grid point
     seed: int
     shared: tuple[tuple[str, Any], ...]  # the [sweep] settings (less seeds)
+    varied: tuple[str, ...] = ()  # the [grid] keys, for the label (not part of the id)
 
     @property
     def config_id(self) -> str:
@@ -116,7 +117,8 @@ class Cell:
 
     @property
     def label(self) -> str:
-        return ", ".join(f"{k}={v}" for k, v in self.config) or "defaults"
+        shown = [(k, v) for k, v in self.config if k in self.varied]
+        return ", ".join(f"{k}={v}" for k, v in shown) or "base settings"
 
     def setting(self, name: str) -> Any:
         return dict(self.shared)[name]
@@ -181,7 +183,7 @@ def parse_spec(document: Mapping[str, Any], base_dir: Path = Path(".")) -> Sweep
         raise SweepError(f"{len(points) * len(seeds)} cells; a sweep runs at most {MAX_CELLS}")
     shared_items = tuple(sorted((k, v) for k, v in shared.items() if k != "seeds"))
     cells = tuple(
-        Cell(tuple(sorted({**base, **point}.items())), int(seed), shared_items)
+        Cell(tuple(sorted({**base, **point}.items())), int(seed), shared_items, tuple(grid))
         for point in points
         for seed in seeds
     )

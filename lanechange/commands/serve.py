@@ -189,6 +189,10 @@ def run(args: argparse.Namespace) -> int:
     if learning_only and not args.train:
         raise CliError(f"{learning_only[0]} is an option of online learning: add --train")
     extras: list[Any] = []
+    if args.train and args.out is not None:
+        from lanechange.outputs import check_writable
+
+        check_writable(args.out, "--out")
     if args.train:
         learner = _online_learner(args)
         factory: Any = learner.controller_factory
@@ -203,6 +207,10 @@ def run(args: argparse.Namespace) -> int:
         allowed_origins=tuple(args.allow_origin or ()),
         uvicorn_log_level="info" if getattr(args, "verbose", False) else "warning",
     )
+    from lanechange.healthcheck import announce, warn_if_wildcard
+
+    warn_if_wildcard(args.host)
+    announce(args.host, args.port)  # the container's HEALTHCHECK probes this port
     try:
         run_server(settings, ops.wrap(factory), health_extras=[ops.health, *extras])
     except BridgeStartError as error:

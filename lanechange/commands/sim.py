@@ -86,6 +86,11 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--laps must be >= 1, got {args.laps}")
     if args.ticks_per_cycle < 1:
         raise CliError(f"--ticks-per-cycle must be >= 1, got {args.ticks_per_cycle}")
+    from lanechange.outputs import check_writable
+
+    for option, path in (("--json", args.json), ("--trace", args.trace)):
+        if path is not None:
+            check_writable(path.parent, option)  # before the lap, not after it
     try:
         sim = MockSim(map_path=args.map, traffic=args.traffic, seed=args.seed)
     except (OSError, ValueError) as error:

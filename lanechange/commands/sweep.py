@@ -60,8 +60,7 @@ def run(args: argparse.Namespace) -> int:
 
     todo = sum(1 for cell in spec.cells if finished(out, cell) is None)
     print(
-        f"sweep: {len(spec.cells)} cells ({len(spec.cells) - todo} finished before), "
-        f"out {out}",
+        f"sweep: {len(spec.cells)} cells ({len(spec.cells) - todo} finished before), out {out}",
         file=sys.stderr,
         flush=True,
     )
