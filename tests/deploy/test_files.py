@@ -45,7 +45,9 @@ def test_dockerfile_installs_dependencies_before_copying_code() -> None:
         i for i, (kw, rest) in enumerate(rows) if kw == "RUN" and "pip install" in rest
     )
     code_copy = next(i for i in copies if "planner" in rows[i][1])
-    assert rows[copies[0]][1].startswith("pyproject.toml")
+    # Dependencies come from the generated requirements files, not pyproject.toml itself, so an
+    # edit to pyproject's lint settings does not invalidate the dependency layer.
+    assert rows[copies[0]][1].startswith("docker/requirements.txt")
     assert copies[0] < first_dep_install < code_copy
 
 
@@ -57,7 +59,7 @@ def test_dockerfile_runs_as_non_root_with_healthcheck_and_port() -> None:
     assert keywords.index("USER") < keywords.index("CMD")
     assert ("EXPOSE", "4567") in rows
     health = next(rest for kw, rest in rows if kw == "HEALTHCHECK")
-    assert "/healthz" in health
+    assert "lanechange.healthcheck" in health  # probes /healthz on the port serve recorded
     cmd = next(rest for kw, rest in rows if kw == "CMD")
     assert cmd.startswith('["lanechange", "serve", "--host", "0.0.0.0"')
 
@@ -65,12 +67,12 @@ def test_dockerfile_runs_as_non_root_with_healthcheck_and_port() -> None:
 def test_compose_services_ports_volumes_and_profiles() -> None:
     spec = compose()
     services = spec["services"]
-    assert set(services) == {"bridge", "mock-sim", "train"}
+    assert set(services) == {"bridge", "mock-sim", "train", "ray-head", "ray-worker"}
     assert services["bridge"]["ports"] == ["127.0.0.1:4567:4567"]
     for name, service in services.items():
         for port in service.get("ports", []):
             assert str(port).startswith("127.0.0.1:"), f"{name} publishes on all interfaces"
-    assert "/healthz" in " ".join(services["bridge"]["healthcheck"]["test"])
+    assert "lanechange.healthcheck" in " ".join(services["bridge"]["healthcheck"]["test"])
     assert services["mock-sim"]["depends_on"]["bridge"]["condition"] == "service_healthy"
     assert services["train"]["profiles"] == ["train"]
     assert any(v.startswith("results:") for v in services["mock-sim"]["volumes"])
@@ -81,7 +83,11 @@ def test_compose_services_ports_volumes_and_profiles() -> None:
 
 
 def every_command() -> list[tuple[str, list[str]]]:
-    commands = [(name, svc["command"]) for name, svc in compose()["services"].items()]
+    commands = [
+        (name, svc["command"])
+        for name, svc in compose()["services"].items()
+        if "cluster" not in svc.get("profiles", [])  # Ray's own `ray start`: tested apart
+    ]
     cmd = next(rest for kw, rest in dockerfile_instructions() if kw == "CMD")
     commands.append(("Dockerfile CMD", yaml.safe_load(cmd)))
     return commands
