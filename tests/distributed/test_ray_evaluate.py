@@ -35,5 +35,5 @@ def test_four_lap_evaluation_on_ray_equals_the_local_run(
     assert (tmp_path / "ray.png").stat().st_size > 0
     # The same per-lap progress lines, in the same order.
     progress = [line for line in local_out.err.splitlines() if line.startswith("evaluate: ")]
-    assert progress == [l for l in ray_out.err.splitlines() if l.startswith("evaluate: ")]
+    assert progress == [x for x in ray_out.err.splitlines() if x.startswith("evaluate: ")]
     assert len(progress) == 4
