@@ -19,7 +19,7 @@ lanechange/benchmarks/.
 """
 
 # Module name in lanechange.benchmarks -> what it measures.
-BENCHMARKS = ("bridge_bench", "sim_bench", "planner_bench", "train_bench")
+BENCHMARKS = ("bridge_bench", "sim_bench", "planner_bench", "train_bench", "ray_bench")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
