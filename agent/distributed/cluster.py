@@ -45,6 +45,9 @@ def connect(address: str | None = None, num_cpus: int | None = None) -> Any:
             num_cpus=num_cpus or os.cpu_count() or 1,
             include_dashboard=False,
             object_store_memory=LOCAL_OBJECT_STORE_BYTES,
+            # Ray renices its workers by 15 by default; laps on Ray should run at the priority
+            # the same laps get in this process, or a busy machine starves them.
+            _system_config={"worker_niceness": 0},
         )
     else:
         options["address"] = address

@@ -19,6 +19,7 @@ def ray_local() -> Iterator[Any]:
             log_to_driver=False,
             logging_level=logging.WARNING,
             object_store_memory=256 * 1024**2,
+            _system_config={"worker_niceness": 0},  # as agent.distributed.cluster.connect
         )
     yield ray
     ray.shutdown()

@@ -146,3 +146,34 @@ def test_without_ray_the_commands_name_the_install_command(
 def test_ray_without_actors_is_refused(tmp_path: Path, capsys: Any) -> None:
     assert main(["train", "--ray", "--out", str(tmp_path / "run")]) == 2
     assert "--ray needs --actors" in capsys.readouterr().err
+
+
+def test_ray_stays_at_the_edge() -> None:
+    """DESIGN.md: only agent/distributed and the CLI import Ray, and only inside functions."""
+    import ast
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    for package in ("bridge", "planner", "agent", "mock_sim", "lanechange"):
+        for path in (root / package).rglob("*.py"):
+            tree = ast.parse(path.read_text())
+            for node in ast.walk(tree):
+                names = []
+                if isinstance(node, ast.Import):
+                    names = [alias.name.split(".")[0] for alias in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                    names = [node.module.split(".")[0]]
+                if "ray" not in names:
+                    continue
+                relative = path.relative_to(root).as_posix()
+                assert relative.startswith(("agent/distributed/", "lanechange/")), relative
+                assert node.col_offset > 0, f"{relative}: import ray at module level"
+    probe = (
+        "import sys, lanechange.cli, agent.train, agent.evaluate, agent.distributed.apex, "
+        "agent.distributed.sweep, agent.distributed.evaluate; "
+        "lanechange.cli.build_parser(); print('ray' in sys.modules)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, timeout=120
+    )
+    assert done.stdout.strip() == "False", done.stderr
