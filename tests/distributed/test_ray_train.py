@@ -48,7 +48,6 @@ def test_two_actor_run_writes_loadable_checkpoints_and_resumes(
     assert [int(r["episode"]) for r in rows] == [0, 1, 2]
     assert {r["actor"] for r in rows} <= {"0", "1"}
     assert all(int(r["steps"]) == 12 for r in rows)
-    # Epsilon per actor: actor 1 explores less (Ape-X's spread).
     resumed = ApexTrainer(replace(small_args(out, 5), resume=True), apex, progress=False).run()
     assert resumed.episodes_done == 5
     rows_after = metrics(out)
