@@ -27,6 +27,7 @@ BENCHMARKS = (
     "breakdown_bench",
     "serve_train_bench",
     "view_bench",
+    "ray_bench",
 )
 
 

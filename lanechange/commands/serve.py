@@ -214,6 +214,10 @@ def run(args: argparse.Namespace) -> int:
     if args.view_record and args.no_view:
         raise CliError("--view-record records the live view: drop --no-view")
     extras: list[Any] = []
+    if args.train and args.out is not None:
+        from lanechange.outputs import check_writable
+
+        check_writable(args.out, "--out")
     learner = None
     if args.train:
         learner = _online_learner(args)
@@ -233,6 +237,10 @@ def run(args: argparse.Namespace) -> int:
         allowed_origins=tuple(args.allow_origin or ()),
         uvicorn_log_level="info" if getattr(args, "verbose", False) else "warning",
     )
+    from lanechange.healthcheck import announce, warn_if_wildcard
+
+    warn_if_wildcard(args.host)
+    announce(args.host, args.port)  # the container's HEALTHCHECK probes this port
     try:
         run_server(settings, ops.wrap(factory), health_extras=[ops.health, *extras], view=view)
     except BridgeStartError as error:
