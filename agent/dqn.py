@@ -17,6 +17,7 @@ from torch import nn
 
 from agent.network import ACTIONS, QNetwork
 from agent.replay import Batch
+from agent.state import vector_size
 
 MAX_CONSECUTIVE_NONFINITE = 3
 
@@ -43,8 +44,13 @@ class DQNConfig:
     epsilon_start: float = 1.0
     epsilon_decay: float = 0.99985
     epsilon_min: float = 0.03
+    # Levers beyond the paper (all off in the paper's setup; see agent/presets.py):
+    double: bool = False  # Double DQN: the online net picks a', the target net values it
+    dueling: bool = False  # dueling head: Q = V + A - mean(A)
+    n_step: int = 1  # n-step returns: r_t + ... + gamma^(n-1) r_(t+n-1) + gamma^n max Q
+    state: str = "paper"  # the network's input: "paper" or "lookahead" (agent/state.py)
 
-    def to_dict(self) -> dict[str, float | int]:
+    def to_dict(self) -> dict[str, float | int | bool | str]:
         return asdict(self)
 
 
@@ -61,9 +67,16 @@ def obs_tensors(obs: dict[str, np.ndarray], device: torch.device) -> tuple[torch
 
 
 def td_loss(
-    online: nn.Module, target: nn.Module, batch: Batch, gamma: float, device: torch.device
+    online: nn.Module,
+    target: nn.Module,
+    batch: Batch,
+    gamma: float,
+    device: torch.device,
+    double: bool = False,
 ) -> torch.Tensor:
-    """Huber loss between Q(s, a) and r + gamma * (1 - done) * max_a' Q_target(s', a')."""
+    """Huber loss between Q(s, a) and r + gamma * (1 - done) * Q_target(s', a'), where a' is
+    argmax Q_target(s') (DQN) or argmax Q_online(s') (Double DQN). For n-step transitions the
+    caller passes gamma^n and r is the discounted n-step sum."""
     grid = torch.as_tensor(batch.grid, device=device)
     vector = torch.as_tensor(batch.vector, device=device)
     action = torch.as_tensor(batch.action, device=device)
@@ -72,7 +85,12 @@ def td_loss(
     next_vector = torch.as_tensor(batch.next_vector, device=device)
     done = torch.as_tensor(batch.done, device=device)
     with torch.no_grad():
-        next_q = target(next_grid, next_vector).max(dim=1).values
+        next_target = target(next_grid, next_vector)
+        if double:
+            best = online(next_grid, next_vector).argmax(dim=1, keepdim=True)
+            next_q = next_target.gather(1, best).squeeze(1)
+        else:
+            next_q = next_target.max(dim=1).values
         td_target = reward + gamma * (1.0 - done) * next_q
     q = online(grid, vector).gather(1, action.unsqueeze(1)).squeeze(1)
     return nn.functional.smooth_l1_loss(q, td_target)
@@ -85,7 +103,9 @@ class DQN:
         self.config = config
         self.device = torch.device(device)
         torch.manual_seed(seed)
-        self.online = QNetwork().to(self.device)
+        if config.n_step < 1:
+            raise ValueError("n_step must be at least 1")
+        self.online = QNetwork(vector_size(config.state), config.dueling).to(self.device)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.learning_rate)
@@ -124,7 +144,9 @@ class DQN:
 
     def update(self, batch: Batch) -> float | None:
         """One gradient step. Returns the loss, or None when it was skipped as non-finite."""
-        loss = td_loss(self.online, self.target, batch, self.config.gamma, self.device)
+        config = self.config
+        gamma = config.gamma**config.n_step
+        loss = td_loss(self.online, self.target, batch, gamma, self.device, config.double)
         if not bool(torch.isfinite(loss)):
             return self._skip()
         self.optimizer.zero_grad(set_to_none=True)

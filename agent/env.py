@@ -31,7 +31,7 @@ from gymnasium import spaces
 from agent.reward import PAPER_REWARD, DecisionOutcome, DecisionPeriod, RewardConfig, car_ahead
 from agent.reward import reward as paper_reward
 from agent.rollout import load_track
-from agent.state import GRID_SHAPE, VECTOR_SIZE, encode
+from agent.state import GRID_SHAPE, encode, vector_size
 from mock_sim.api import MockSim
 from planner.actions import Action
 from planner.config import PlannerConfig
@@ -48,7 +48,8 @@ class EnvConfig:
     """map_path: highway_map.csv (None: the generated track); traffic: mock traffic model;
     ticks_per_cycle: physics ticks between frames; safety_check: the rule-based constraint;
     max_steps: decisions per episode before truncation (None: a whole lap);
-    max_sim_s: simulated seconds per episode before truncation."""
+    max_sim_s: simulated seconds per episode before truncation;
+    state: "paper" (the paper's state) or "lookahead" (adds lane flow up to 200 m ahead)."""
 
     map_path: Path | None = None
     traffic: str = "udacity"
@@ -58,6 +59,7 @@ class EnvConfig:
     max_sim_s: float = MAX_LAP_SIM_S
     reward: RewardConfig = PAPER_REWARD
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    state: str = "paper"
 
 
 class _NoPolicy:
@@ -80,7 +82,9 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
         self.observation_space = spaces.Dict(
             {
                 "grid": spaces.Box(-1.0, 1.0, shape=GRID_SHAPE, dtype=np.float32),
-                "vector": spaces.Box(0.0, 1.0, shape=(VECTOR_SIZE,), dtype=np.float32),
+                "vector": spaces.Box(
+                    0.0, 1.0, shape=(vector_size(self.config.state),), dtype=np.float32
+                ),
             }
         )
         self.action_space = spaces.Discrete(3)
@@ -111,7 +115,10 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
         }
         self._scene = self._observe()
         self._drive_to_decision()
-        return encode(self._scene), {"sim_seed": sim_seed, "sim_time_s": self.sim.sim_time_s}
+        return encode(self._scene, self.config.state), {
+            "sim_seed": sim_seed,
+            "sim_time_s": self.sim.sim_time_s,
+        }
 
     def step(self, action: int) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         controller, scene = self.controller, self._scene
@@ -156,7 +163,7 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
         }
         if terminated or truncated:
             info["episode"] = self.episode_summary()
-        return encode(self._scene), reward, terminated, truncated, info
+        return encode(self._scene, self.config.state), reward, terminated, truncated, info
 
     # ---- internals ------------------------------------------------------------------------
     def _observe(self) -> Scene:

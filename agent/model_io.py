@@ -42,6 +42,7 @@ def export(network: QNetwork, path: Path, info: dict[str, Any] | None = None) ->
         "file": path.name,
         "sha256": sha256_of(path),
         "bytes": path.stat().st_size,
+        "network": network.architecture(),
         "info": info or {},
     }
     atomic_write_json(manifest_path(path), manifest)
@@ -77,7 +78,11 @@ def load(path: Path | None = None) -> QNetwork:
         tensors = safetensors.torch.load_file(str(path))
     except Exception as error:  # safetensors raises its own error types for bad headers
         raise ModelError(f"model file {path} is not a valid safetensors file: {error}") from error
-    network = QNetwork()
+    shape = manifest.get("network", {})  # absent in files from before the dueling option
+    try:
+        network = QNetwork(int(shape.get("vector_size", 3)), bool(shape.get("dueling", False)))
+    except (TypeError, ValueError, RuntimeError) as error:
+        raise ModelError(f"{manifest_path(path)} has a bad network entry: {error}") from error
     try:
         network.load_state_dict(tensors, strict=True)
     except RuntimeError as error:

@@ -9,6 +9,10 @@ so that a training lap costs about a second on one CPU core:
     vector 3    -> dense 32 -> ReLU
     concat 384  -> dense 128 -> ReLU -> dense 3 (Q for keep, left, right)
 
+With `dueling=True` the last layer splits into a state value and per-action advantages
+(Wang et al. 2016): Q = V + A - mean(A). `vector_size` is 3 for the paper's state, 9 for the
+lookahead state (agent/state.py).
+
 The strides along s halve the cost of a training step against unstrided convolutions (the
 update is most of a training lap's CPU time) for no loss we could measure.
 """
@@ -24,8 +28,10 @@ ACTIONS = 3
 
 
 class QNetwork(nn.Module):
-    def __init__(self) -> None:
+    def __init__(self, vector_size: int = VECTOR_SIZE, dueling: bool = False) -> None:
         super().__init__()
+        self.vector_size = vector_size
+        self.dueling = dueling
         self.conv = nn.Sequential(
             nn.Conv2d(1, 16, kernel_size=(4, 3), stride=(2, 1), padding=(1, 1)),
             nn.ReLU(),
@@ -35,13 +41,22 @@ class QNetwork(nn.Module):
         )
         with torch.no_grad():
             conv_out = self.conv(torch.zeros(1, *GRID_SHAPE)).shape[1]
-        self.vector = nn.Sequential(nn.Linear(VECTOR_SIZE, 32), nn.ReLU())
-        self.head = nn.Sequential(nn.Linear(conv_out + 32, 128), nn.ReLU(), nn.Linear(128, ACTIONS))
+        self.vector = nn.Sequential(nn.Linear(vector_size, 32), nn.ReLU())
+        outputs = ACTIONS + 1 if dueling else ACTIONS
+        self.head = nn.Sequential(nn.Linear(conv_out + 32, 128), nn.ReLU(), nn.Linear(128, outputs))
 
     def forward(self, grid: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
-        """grid (B, 1, 45, 3), vector (B, 3) -> Q-values (B, 3)."""
+        """grid (B, 1, 45, 3), vector (B, vector_size) -> Q-values (B, 3)."""
         features = torch.cat([self.conv(grid), self.vector(vector)], dim=1)
-        return self.head(features)
+        out = self.head(features)
+        if not self.dueling:
+            return out
+        value, advantage = out[:, :1], out[:, 1:]
+        return value + advantage - advantage.mean(dim=1, keepdim=True)
+
+    def architecture(self) -> dict[str, int | bool]:
+        """What model_io records so that a file is loaded into the same shape."""
+        return {"vector_size": self.vector_size, "dueling": self.dueling}
 
 
 assert GRID_SHAPE == (1, ROWS, COLUMNS)

@@ -12,7 +12,7 @@ import torch
 
 from agent import model_io
 from agent.network import QNetwork
-from agent.state import encode
+from agent.state import STATES, encode
 from planner.actions import Action
 from planner.scene import Scene
 
@@ -22,6 +22,8 @@ class DQNPolicy:
 
     def __init__(self, network: QNetwork) -> None:
         self.network = network.eval()
+        sizes = {size: name for name, size in STATES.items()}
+        self.state = sizes[network.vector_size]  # the state variant the network was trained on
 
     @classmethod
     def from_file(cls, path: Path | None = None) -> DQNPolicy:
@@ -29,7 +31,7 @@ class DQNPolicy:
         return cls(model_io.load(path))
 
     def q_values(self, scene: Scene) -> torch.Tensor:
-        obs = encode(scene)
+        obs = encode(scene, self.state)
         with torch.no_grad():
             return self.network(
                 torch.from_numpy(obs["grid"]).unsqueeze(0),

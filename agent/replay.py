@@ -34,16 +34,16 @@ class Batch:
 class RingBuffer:
     """Fixed-capacity FIFO of transitions."""
 
-    def __init__(self, capacity: int) -> None:
+    def __init__(self, capacity: int, vector_size: int = VECTOR_SIZE) -> None:
         if capacity < 1:
             raise ValueError("replay capacity must be at least 1")
         self.capacity = capacity
         self.grid = np.zeros((capacity, *GRID_SHAPE), dtype=np.float32)
-        self.vector = np.zeros((capacity, VECTOR_SIZE), dtype=np.float32)
+        self.vector = np.zeros((capacity, vector_size), dtype=np.float32)
         self.action = np.zeros(capacity, dtype=np.int64)
         self.reward = np.zeros(capacity, dtype=np.float32)
         self.next_grid = np.zeros((capacity, *GRID_SHAPE), dtype=np.float32)
-        self.next_vector = np.zeros((capacity, VECTOR_SIZE), dtype=np.float32)
+        self.next_vector = np.zeros((capacity, vector_size), dtype=np.float32)
         self.done = np.zeros(capacity, dtype=np.float32)
         self.position = 0
         self.size = 0
@@ -74,9 +74,9 @@ class RingBuffer:
 class SplitReplayBuffer:
     """Keep-lane and lane-change ring buffers; batches half from each."""
 
-    def __init__(self, capacity_per_side: int = 50_000) -> None:
-        self.keep = RingBuffer(capacity_per_side)
-        self.change = RingBuffer(capacity_per_side)
+    def __init__(self, capacity_per_side: int = 50_000, vector_size: int = VECTOR_SIZE) -> None:
+        self.keep = RingBuffer(capacity_per_side, vector_size)
+        self.change = RingBuffer(capacity_per_side, vector_size)
 
     def __len__(self) -> int:
         return self.keep.size + self.change.size
@@ -125,7 +125,7 @@ class SplitReplayBuffer:
     def load(cls, path: Path) -> SplitReplayBuffer:
         with np.load(path, allow_pickle=False) as data:
             keep_meta = data["keep.meta"]
-            buffer = cls(int(keep_meta[0]))
+            buffer = cls(int(keep_meta[0]), int(data["keep.vector"].shape[1]))
             for name, side in (("keep", buffer.keep), ("change", buffer.change)):
                 capacity, position, size = (int(v) for v in data[f"{name}.meta"])
                 if capacity != side.capacity:
@@ -134,3 +134,49 @@ class SplitReplayBuffer:
                     getattr(side, field)[:size] = data[f"{name}.{field}"]
                 side.position, side.size = position, size
         return buffer
+
+
+class NStepAccumulator:
+    """Turns 1-step transitions into n-step ones before they reach the replay.
+
+    Emits (s_t, a_t, r_t + gamma r_(t+1) + ... + gamma^(n-1) r_(t+n-1), s_(t+n), done) once n
+    steps are pending; at a terminal step it flushes every pending transition with its shorter
+    sum and done=True (no bootstrap, so the shorter horizon needs no other discount). At a
+    truncation the pending ones are dropped: their bootstrap would need gamma^k with k < n,
+    which the replay does not store. With n = 1 it passes transitions straight through.
+    """
+
+    def __init__(self, n: int, gamma: float) -> None:
+        if n < 1:
+            raise ValueError("n_step must be at least 1")
+        self.n = n
+        self.gamma = gamma
+        self._pending: list[tuple[dict[str, np.ndarray], int, float]] = []
+
+    def add(
+        self,
+        obs: dict[str, np.ndarray],
+        action: int,
+        reward: float,
+        next_obs: dict[str, np.ndarray],
+        terminated: bool,
+        truncated: bool = False,
+    ) -> list[tuple[dict[str, np.ndarray], int, float, dict[str, np.ndarray], bool]]:
+        """Add one step; returns the n-step transitions now complete."""
+        self._pending.append((obs, action, reward))
+        out = []
+        if terminated:
+            while self._pending:
+                out.append(self._pop(next_obs, True))
+        elif len(self._pending) >= self.n:
+            out.append(self._pop(next_obs, False))
+        if truncated:
+            self._pending.clear()
+        return out
+
+    def _pop(
+        self, next_obs: dict[str, np.ndarray], done: bool
+    ) -> tuple[dict[str, np.ndarray], int, float, dict[str, np.ndarray], bool]:
+        total = sum(self.gamma**k * r for k, (_, _, r) in enumerate(self._pending))
+        obs, action, _ = self._pending.pop(0)
+        return obs, action, float(total), next_obs, done

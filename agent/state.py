@@ -14,6 +14,11 @@ the grid, handles fast cars behind).
 
 Vector: (normalised ego speed, 1 if a lane exists to the left of the ego's lane, 1 if one
 exists to the right). All arrays are float32.
+
+The "lookahead" state (ours, not the paper's) appends six numbers to the vector: for each lane
+0..2, the gap to its nearest car ahead over 200 m (the scene's range; 1 when there is none) and
+that car's normalised speed (0.5 when there is none: an empty lane flows at the limit). The grid
+stops at 60 m; these say which lane flows better beyond it, which the sensor fusion reports.
 """
 
 from __future__ import annotations
@@ -34,7 +39,17 @@ SPEED_SCALE_MPH = 100.0
 MAX_NORMALISED_SPEED = 0.499
 
 GRID_SHAPE = (1, ROWS, COLUMNS)  # one channel for the CNN
-VECTOR_SIZE = 3
+VECTOR_SIZE = 3  # the paper's vector
+LOOKAHEAD_M = 200.0
+FREE_LANE_SPEED = 0.5
+STATES: dict[str, int] = {"paper": VECTOR_SIZE, "lookahead": VECTOR_SIZE + 2 * COLUMNS}
+
+
+def vector_size(state: str = "paper") -> int:
+    """Length of the vector input of a state variant ("paper" or "lookahead")."""
+    if state not in STATES:
+        raise ValueError(f"unknown state {state!r}; choose from {', '.join(STATES)}")
+    return STATES[state]
 
 
 def normalised_speed(speed_mps: float) -> float:
@@ -79,6 +94,24 @@ def encode_vector(scene: Scene) -> np.ndarray:
     )
 
 
-def encode(scene: Scene) -> dict[str, np.ndarray]:
-    """The observation the env emits and the network takes: {"grid": 1x45x3, "vector": 3}."""
-    return {"grid": encode_grid(scene), "vector": encode_vector(scene)}
+def encode_lookahead(scene: Scene) -> np.ndarray:
+    """Per lane: (gap to the car ahead / 200 m, its normalised speed); (1, 0.5) when free."""
+    values: list[float] = []
+    for lane in range(COLUMNS):
+        leader = scene.leader(lane)
+        if leader is None or leader.gap_m > LOOKAHEAD_M:
+            values += [1.0, FREE_LANE_SPEED]
+        else:
+            values += [leader.gap_m / LOOKAHEAD_M, normalised_speed(leader.speed_mps)]
+    return np.array(values, dtype=np.float32)
+
+
+def encode(scene: Scene, state: str = "paper") -> dict[str, np.ndarray]:
+    """The observation the env emits and the network takes: {"grid": 1x45x3, "vector": 3}
+    ("vector": 9 for the lookahead state)."""
+    vector = encode_vector(scene)
+    if state == "lookahead":
+        vector = np.concatenate([vector, encode_lookahead(scene)])
+    elif state != "paper":
+        raise ValueError(f"unknown state {state!r}; choose from {', '.join(STATES)}")
+    return {"grid": encode_grid(scene), "vector": vector}

@@ -26,8 +26,9 @@ import torch
 from agent import checkpoint, model_io, plots
 from agent.dqn import DQN, DQNConfig
 from agent.env import EnvConfig, LaneChangeEnv
-from agent.replay import SplitReplayBuffer
+from agent.replay import NStepAccumulator, SplitReplayBuffer
 from agent.seeds import MAX_EPISODES, train_seed
+from agent.state import vector_size
 
 log = logging.getLogger(__name__)
 
@@ -142,11 +143,16 @@ def train(
         log.info("resuming %s at episode %d", found, start + 1)
     else:
         dqn = DQN(args.dqn, device=args.device, seed=args.seed)
-        replay = SplitReplayBuffer(args.dqn.replay_capacity)
+        replay = SplitReplayBuffer(args.dqn.replay_capacity, vector_size(args.dqn.state))
         rng = np.random.default_rng(args.seed)
         start, rows, wall_before = 0, [], 0.0
     config = dqn.config
+    if config.state != args.env.state:
+        raise TrainError(
+            f"the network takes the {config.state!r} state, the env gives {args.env.state!r}"
+        )
     env = LaneChangeEnv(args.env)
+    nstep = NStepAccumulator(config.n_step, config.gamma)
     model_path = args.out / MODEL
     started = time.perf_counter()
 
@@ -165,7 +171,10 @@ def train(
             while not done:
                 action = dqn.act(obs, rng)
                 next_obs, reward, terminated, truncated, info = env.step(action)
-                replay.add(obs, action, float(reward), next_obs, terminated)
+                for transition in nstep.add(
+                    obs, action, float(reward), next_obs, terminated, truncated
+                ):
+                    replay.add(*transition)
                 dqn.on_step()
                 steps += 1
                 reward_sum += float(reward)

@@ -17,12 +17,45 @@ metrics.csv (one row per episode), model.safetensors + model.json (the greedy po
 and their sha256; pass it to serve/evaluate with --model) and training.png (mean speed and lane
 changes per episode, like the paper's Fig. 5).
 
+Presets (--preset): "paper" reproduces the paper's setup (state, reward, network, split replay,
+epsilon schedule, 100 laps); "default" (the default) adds the levers that paid in our ablation
+(see the README's Learning section). Flags override single fields of the preset.
+
 Simulator seeds for training are 1000*SEED + episode, kept apart from evaluation's.
 """
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--episodes", type=int, default=100, help="laps to train (default: 100)")
+    parser.add_argument(
+        "--preset",
+        default="default",
+        help="named training config: paper (the paper's setup, 100 laps) or default "
+        "(default: default)",
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=None, help="laps to train (default: the preset's)"
+    )
+    parser.add_argument(
+        "--double",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="Double DQN targets (default: the preset's)",
+    )
+    parser.add_argument(
+        "--dueling",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="dueling Q head (default: the preset's)",
+    )
+    parser.add_argument(
+        "--n-step", type=int, default=None, help="n-step returns (default: the preset's)"
+    )
+    parser.add_argument(
+        "--state",
+        choices=("paper", "lookahead"),
+        default=None,
+        help="paper: 45x3 grid + 3-vector; lookahead: + lane flow to 200 m (default: preset's)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="run seed, 0..999 (default: 0)")
     parser.add_argument(
         "--map", type=Path, default=None, help="highway_map.csv (default: generated track)"
@@ -56,10 +89,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from agent.checkpoint import CheckpointError
     from agent.dqn import TrainingDiverged, configure_threads
-    from agent.env import EnvConfig
-    from agent.train import TrainArgs, TrainError, train
+    from agent.presets import preset, with_levers
+    from agent.train import TrainError, train
     from lanechange.errors import CliError
     from planner.errors import MapError
 
@@ -74,7 +109,18 @@ def run(args: argparse.Namespace) -> int:
     if not getattr(args, "verbose", False):
         # One info line per veto is right for serving, noise under a progress bar.
         logging.getLogger("planner").setLevel(logging.WARNING)
-    env = EnvConfig(
+    try:
+        base = with_levers(
+            preset(args.preset),
+            double=args.double,
+            dueling=args.dueling,
+            n_step=args.n_step,
+            state=args.state,
+        )
+    except ValueError as error:
+        raise CliError(str(error)) from None
+    env = replace(
+        base.env,
         map_path=args.map,
         traffic=args.traffic,
         safety_check=not args.no_safety_check,
@@ -83,9 +129,10 @@ def run(args: argparse.Namespace) -> int:
     if args.ticks_per_cycle is not None:
         if args.ticks_per_cycle < 1:
             raise CliError("--ticks-per-cycle must be at least 1")
-        env = EnvConfig(**{**env.__dict__, "ticks_per_cycle": args.ticks_per_cycle})
-    train_args = TrainArgs(
-        episodes=args.episodes,
+        env = replace(env, ticks_per_cycle=args.ticks_per_cycle)
+    train_args = replace(
+        base,
+        episodes=args.episodes if args.episodes is not None else base.episodes,
         seed=args.seed,
         out=args.out,
         resume=args.resume,
