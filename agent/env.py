@@ -4,7 +4,7 @@ One step is one decision period: the action goes to the controller as its decisi
 world advances (K ticks per telemetry cycle, the controller planning each frame) until the
 controller next wants a decision. One episode is one lap (terminated) or, if the lap takes too
 long, a time cap (truncated). Observations are the paper's state (agent/state.py) as a Dict of
-"grid" (1x45x3) and "vector" (3); actions are Discrete(3) (keep, left, right); rewards are the
+"grid" (45x3) and "vector" (3); actions are Discrete(3) (keep, left, right); rewards are the
 paper's (agent/reward.py), computed from telemetry only.
 
 Same code path as the bridge: each frame is the JSON object the wire would carry, validated by

@@ -119,10 +119,13 @@ def make_lap_runner(
     traffic: str = "udacity",
     ticks_per_cycle: int = 1,
     model_path: Any = None,
+    external: Mapping[str, tuple[Callable[[], Any], bool]] | None = None,
 ) -> LapRunner:
     """In-process laps for the four Table II policies (and keep-lane): the planner's own policies
     through `agent.rollout`, the DQN ones with the model loaded once (the shipped one when
-    `model_path` is None); `dqn` runs without the safety check, `rule-based-dqn` with it."""
+    `model_path` is None); `dqn` runs without the safety check, `rule-based-dqn` with it.
+    `external` maps other names (a user's `package.module:Name`, `sb3:PATH`) to a policy
+    builder and whether the safety check applies."""
     from agent.policy import DQNPolicy
     from agent.rollout import load_track, make_controller, run_lap
     from planner.config import PlannerConfig
@@ -131,7 +134,12 @@ def make_lap_runner(
     dqn_policy: list[DQNPolicy] = []
 
     def runner(name: str, sim_seed: int) -> Mapping[str, Any]:
-        if name in ("dqn", "rule-based-dqn"):
+        if external and name in external:
+            build, safety = external[name]
+            controller = LaneChangeController(
+                load_track(map_path), build(), PlannerConfig(), safety_check=safety
+            )
+        elif name in ("dqn", "rule-based-dqn"):
             if not dqn_policy:
                 dqn_policy.append(DQNPolicy.from_file(model_path))
             controller = LaneChangeController(

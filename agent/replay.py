@@ -22,7 +22,7 @@ FIELDS = ("grid", "vector", "action", "reward", "next_grid", "next_vector", "don
 
 @dataclass(frozen=True, slots=True)
 class Batch:
-    grid: np.ndarray  # (B, 1, 45, 3) float32
+    grid: np.ndarray  # (B, 45, 3) float32
     vector: np.ndarray  # (B, 3) float32
     action: np.ndarray  # (B,) int64
     reward: np.ndarray  # (B,) float32
@@ -131,7 +131,10 @@ class SplitReplayBuffer:
                 if capacity != side.capacity:
                     raise ValueError("replay sides have different capacities")
                 for field in FIELDS:
-                    getattr(side, field)[:size] = data[f"{name}.{field}"]
+                    stored = data[f"{name}.{field}"]
+                    if field.endswith("grid") and stored.ndim == 4:  # before the 2-D grid
+                        stored = stored[:, 0]
+                    getattr(side, field)[:size] = stored
                 side.position, side.size = position, size
         return buffer
 

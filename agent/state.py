@@ -38,7 +38,7 @@ MPS_TO_MPH = 2.23693629
 SPEED_SCALE_MPH = 100.0
 MAX_NORMALISED_SPEED = 0.499
 
-GRID_SHAPE = (1, ROWS, COLUMNS)  # one channel for the CNN
+GRID_SHAPE = (ROWS, COLUMNS)  # 2-D, not an image: the network adds its channel axis
 VECTOR_SIZE = 3  # the paper's vector
 LOOKAHEAD_M = 200.0
 FREE_LANE_SPEED = 0.5
@@ -69,16 +69,16 @@ def car_rows(gap_m: float) -> range:
 
 
 def encode_grid(scene: Scene) -> np.ndarray:
-    """The 1x45x3 grid of `scene` (see the module docstring for the layout)."""
+    """The 45x3 grid of `scene` (see the module docstring for the layout)."""
     grid = np.full(GRID_SHAPE, EMPTY, dtype=np.float32)
     for car in scene.cars:
         if not 0 <= car.lane < COLUMNS:
             continue
         for row in car_rows(car.gap_m):
-            grid[0, row, car.lane] = -normalised_speed(car.speed_mps)
+            grid[row, car.lane] = -normalised_speed(car.speed_mps)
     if 0 <= scene.ego_lane < COLUMNS:
         for row in car_rows(0.0):
-            grid[0, row, scene.ego_lane] = normalised_speed(scene.ego_speed_mps)
+            grid[row, scene.ego_lane] = normalised_speed(scene.ego_speed_mps)
     return grid
 
 
@@ -107,7 +107,7 @@ def encode_lookahead(scene: Scene) -> np.ndarray:
 
 
 def encode(scene: Scene, state: str = "paper") -> dict[str, np.ndarray]:
-    """The observation the env emits and the network takes: {"grid": 1x45x3, "vector": 3}
+    """The observation the env emits and the network takes: {"grid": 45x3, "vector": 3}
     ("vector": 9 for the lookahead state)."""
     vector = encode_vector(scene)
     if state == "lookahead":

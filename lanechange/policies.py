@@ -1,5 +1,9 @@
 """Policy registry and controller factories: the composition root's one place to name policies.
 
+`--policy` also takes a policy from outside (`external_spec`): `package.module:Name` (any
+object with `act(scene) -> Action`, the planner's Policy protocol) or `sb3:PATH.zip` (a
+Stable-Baselines3 model trained on our Gymnasium env); both run behind the safety check.
+
 `make_controller_factory` resolves the map (default: mock_sim's generated track, so the planner
 never imports mock_sim), loads the Track once and returns a factory that builds a fresh
 `LaneChangeController` per connection. Each entry of `POLICIES` names a builder and whether
@@ -70,9 +74,61 @@ POLICY_NAMES: tuple[str, ...] = tuple(POLICIES)
 
 
 def _spec(name: str) -> PolicySpec:
+    if ":" in name:
+        return external_spec(name)
     if name not in POLICIES:
-        raise CliError(f"unknown policy {name!r}: choose one of {', '.join(POLICIES)}")
+        raise CliError(
+            f"unknown policy {name!r}: choose one of {', '.join(POLICIES)}, "
+            "package.module:Name or sb3:PATH.zip"
+        )
     return POLICIES[name]
+
+
+def external_spec(name: str) -> PolicySpec:
+    """A policy from outside the registry, always behind the safety check:
+
+    - "sb3:PATH.zip": a Stable-Baselines3 DQN trained on `agent.env.LaneChangeEnv`;
+    - "package.module:Name": a class (built with no arguments) or an object with
+      `act(scene: planner.scene.Scene) -> planner.actions.Action` (planner.actions.Policy).
+
+    Resolved once here so that a bad path fails at start with a one-line CliError.
+    """
+    prefix, _, rest = name.partition(":")
+    if prefix == "sb3":
+        from agent.sb3_policy import SB3Policy, SB3PolicyError
+
+        try:
+            policy = SB3Policy.from_file(Path(rest))
+        except SB3PolicyError as exc:
+            raise CliError(str(exc)) from None
+        return PolicySpec(lambda model, seed: policy, True, f"Stable-Baselines3 model {rest}")
+    target = _import_object(prefix, rest, name)
+    if isinstance(target, type):
+        if not callable(getattr(target, "act", None)):
+            raise CliError(f"policy {name}: class {rest} has no act(scene) method")
+        try:
+            target()
+        except Exception as exc:
+            raise CliError(f"policy {name}: {rest}() failed: {exc}") from None
+        return PolicySpec(lambda model, seed: target(), True, f"user policy {name}")
+    if not callable(getattr(target, "act", None)):
+        raise CliError(f"policy {name}: {rest} has no act(scene) method")
+    return PolicySpec(lambda model, seed: target, True, f"user policy {name}")
+
+
+def _import_object(module_name: str, attribute: str, name: str) -> object:
+    import importlib
+
+    if not module_name or not attribute:
+        raise CliError(f"policy {name!r}: write package.module:Name or sb3:PATH.zip")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:  # a user's module can fail to import in any way
+        raise CliError(f"policy {name}: cannot import {module_name}: {exc}") from None
+    try:
+        return getattr(module, attribute)
+    except AttributeError:
+        raise CliError(f"policy {name}: module {module_name} has no {attribute}") from None
 
 
 def make_policy(name: str, model_path: Path | None = None, seed: int = 0) -> Policy:

@@ -28,7 +28,10 @@ Nothing needs to be installed beyond `make demo`; no simulator binary and no map
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--policy", default=None, help=f"decision policy (default: {DEFAULT_POLICY}, the best one)"
+        "--policy",
+        default=None,
+        help=f"decision policy (default: {DEFAULT_POLICY}, the best one); also "
+        "package.module:Name or sb3:PATH.zip",
     )
     parser.add_argument(
         "--model", type=Path, default=None, help="DQN weights (default: the shipped model)"

@@ -25,7 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--policies",
         default="random,rule-based,dqn,rule-based-dqn",
-        help="comma-separated policies (default: random,rule-based,dqn,rule-based-dqn)",
+        help="comma-separated policies (default: random,rule-based,dqn,rule-based-dqn); also "
+        "package.module:Name (a class or object with act(scene) -> Action) or sb3:PATH.zip, "
+        "both behind the safety check",
     )
     parser.add_argument("--episodes", type=int, default=10, help="laps per policy (default: 10)")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed, 0..999 (default: 0)")
@@ -62,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     from planner.errors import MapError
 
     names = [n.strip() for n in args.policies.split(",") if n.strip()]
-    unknown = [n for n in names if n not in POLICY_CHOICES]
+    unknown = [n for n in names if n not in POLICY_CHOICES and ":" not in n]
     if not names or unknown:
         raise CliError(
             f"unknown policy {unknown[0] if unknown else '(none)'}; "
@@ -84,7 +86,16 @@ def run(args: argparse.Namespace) -> int:
     configure_threads(1)
     if not getattr(args, "verbose", False):
         logging.getLogger("planner").setLevel(logging.WARNING)
-    runner = make_lap_runner(args.map, args.traffic, args.ticks_per_cycle, args.model)
+    from lanechange.policies import external_spec
+
+    external = {}
+    for name in names:
+        if ":" in name:
+            spec = external_spec(name)  # CliError in one line for a bad path or class
+            external[name] = (lambda spec=spec: spec.build(None, 0), spec.safety_check)
+    runner = make_lap_runner(
+        args.map, args.traffic, args.ticks_per_cycle, args.model, external=external
+    )
 
     def progress(name: str, sim_seed: int, lap: dict) -> None:
         print(

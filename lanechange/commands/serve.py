@@ -92,7 +92,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="NAME",
         help=(
-            "decision policy: keep-lane, rule-based, random, dqn, rule-based-dqn "
+            "decision policy: keep-lane, rule-based, random, dqn, rule-based-dqn, "
+            "package.module:Name (your act(scene) -> Action) or sb3:PATH.zip "
             f"(default {DEFAULT_POLICY}, with the shipped model)"
         ),
     )
