@@ -4,8 +4,8 @@ One step is one decision period: the action goes to the controller as its decisi
 world advances (K ticks per telemetry cycle, the controller planning each frame) until the
 controller next wants a decision. One episode is one lap (terminated) or, if the lap takes too
 long, a time cap (truncated). Observations are the paper's state (agent/state.py) as a Dict of
-"grid" (45x3) and "vector" (3); actions are Discrete(3) (keep, left, right); rewards are the
-paper's (agent/reward.py), computed from telemetry only.
+"grid" (the 45x3 grid, flat: 135) and "vector" (3); actions are Discrete(3) (keep, left,
+right); rewards are the paper's (agent/reward.py), computed from telemetry only.
 
 Same code path as the bridge: each frame is the JSON object the wire would carry, validated by
 `planner.messages.Telemetry`, fed to the same `LaneChangeController`. Only the socket is gone.

@@ -22,6 +22,8 @@ PAPER_TABLE_II = {
     "rule-based": (45.22, 8.40, 0.6),
     "dqn": (46.16, 37.40, 0.2),
     "rule-based-dqn": (46.99, 8.80, 0.8),
+    # The shipped model of `lanechange train --preset paper` under the same safety check.
+    "paper-rule-based-dqn": (46.99, 8.80, 0.8),
 }
 
 LapRunner = Callable[[str, int], Mapping[str, Any]]
@@ -126,18 +128,26 @@ def make_lap_runner(
     `model_path` is None); `dqn` runs without the safety check, `rule-based-dqn` with it.
     `external` maps other names (a user's `package.module:Name`, `sb3:PATH`) to a policy
     builder and whether the safety check applies."""
+    from agent.model_io import PAPER_MODEL
     from agent.policy import DQNPolicy
     from agent.rollout import load_track, make_controller, run_lap
     from planner.config import PlannerConfig
     from planner.lane_controller import LaneChangeController
 
     dqn_policy: list[DQNPolicy] = []
+    paper_policy: list[DQNPolicy] = []
 
     def runner(name: str, sim_seed: int) -> Mapping[str, Any]:
         if external and name in external:
             build, safety = external[name]
             controller = LaneChangeController(
                 load_track(map_path), build(), PlannerConfig(), safety_check=safety
+            )
+        elif name == "paper-rule-based-dqn":
+            if not paper_policy:
+                paper_policy.append(DQNPolicy.from_file(PAPER_MODEL))
+            controller = LaneChangeController(
+                load_track(map_path), paper_policy[0], PlannerConfig(), safety_check=True
             )
         elif name in ("dqn", "rule-based-dqn"):
             if not dqn_policy:

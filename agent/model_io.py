@@ -22,6 +22,8 @@ MODEL_FORMAT = "lanechange-dqn-qnetwork/1"
 MAX_MODEL_BYTES = 16 * 1024 * 1024  # the network is ~0.3 MB
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 DEFAULT_MODEL = MODELS_DIR / "rule-based-dqn.safetensors"
+# The paper's setup (`lanechange train --preset paper`), shipped for the paper-rule-based-dqn row.
+PAPER_MODEL = MODELS_DIR / "paper-rule-based-dqn.safetensors"
 
 
 class ModelError(ValueError):

@@ -4,7 +4,7 @@ The paper draws two inputs (grid through convolutions, vector through a dense la
 dense layers into one Q-value per action; it gives no layer sizes, so these are ours, kept small
 so that a training lap costs about a second on one CPU core:
 
-    grid 45x3 (one channel) -> conv 16 (4x3, stride 2 along s, lane pad 1) -> ReLU -> 16x22x3
+    grid 45x3 (135 flat) -> conv 16 (4x3, stride 2 along s, lane pad 1) -> ReLU -> 16x22x3
                 -> conv 32 (4x3, stride 2 along s, no lane pad) -> ReLU -> 32x11x1 = 352
     vector 3    -> dense 32 -> ReLU
     concat 384  -> dense 128 -> ReLU -> dense 3 (Q for keep, left, right)
@@ -40,14 +40,15 @@ class QNetwork(nn.Module):
             nn.Flatten(),
         )
         with torch.no_grad():
-            conv_out = self.conv(torch.zeros(1, 1, *GRID_SHAPE)).shape[1]
+            conv_out = self.conv(torch.zeros(1, 1, ROWS, COLUMNS)).shape[1]
         self.vector = nn.Sequential(nn.Linear(vector_size, 32), nn.ReLU())
         outputs = ACTIONS + 1 if dueling else ACTIONS
         self.head = nn.Sequential(nn.Linear(conv_out + 32, 128), nn.ReLU(), nn.Linear(128, outputs))
 
     def forward(self, grid: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
-        """grid (B, 45, 3), vector (B, vector_size) -> Q-values (B, 3)."""
-        features = torch.cat([self.conv(grid.unsqueeze(1)), self.vector(vector)], dim=1)
+        """grid (B, 135) (45x3 row-major), vector (B, vector_size) -> Q-values (B, 3)."""
+        image = grid.reshape(-1, 1, ROWS, COLUMNS)
+        features = torch.cat([self.conv(image), self.vector(vector)], dim=1)
         out = self.head(features)
         if not self.dueling:
             return out
@@ -59,4 +60,4 @@ class QNetwork(nn.Module):
         return {"vector_size": self.vector_size, "dueling": self.dueling}
 
 
-assert GRID_SHAPE == (ROWS, COLUMNS)
+assert GRID_SHAPE == (ROWS * COLUMNS,)

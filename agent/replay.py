@@ -22,7 +22,7 @@ FIELDS = ("grid", "vector", "action", "reward", "next_grid", "next_vector", "don
 
 @dataclass(frozen=True, slots=True)
 class Batch:
-    grid: np.ndarray  # (B, 45, 3) float32
+    grid: np.ndarray  # (B, 135) float32: the 45x3 grid, row-major
     vector: np.ndarray  # (B, 3) float32
     action: np.ndarray  # (B,) int64
     reward: np.ndarray  # (B,) float32
@@ -132,8 +132,8 @@ class SplitReplayBuffer:
                     raise ValueError("replay sides have different capacities")
                 for field in FIELDS:
                     stored = data[f"{name}.{field}"]
-                    if field.endswith("grid") and stored.ndim == 4:  # before the 2-D grid
-                        stored = stored[:, 0]
+                    if field.endswith("grid") and stored.ndim > 2:  # before the flat grid
+                        stored = stored.reshape(len(stored), -1)
                     getattr(side, field)[:size] = stored
                 side.position, side.size = position, size
         return buffer

@@ -38,7 +38,9 @@ MPS_TO_MPH = 2.23693629
 SPEED_SCALE_MPH = 100.0
 MAX_NORMALISED_SPEED = 0.499
 
-GRID_SHAPE = (ROWS, COLUMNS)  # 2-D, not an image: the network adds its channel axis
+# Flat (row-major: index = row * 3 + lane), so that Gymnasium tools take it as the vector it is
+# rather than as an image (SB3's env checker warns on 2-D and 3-D boxes); the network reshapes.
+GRID_SHAPE = (ROWS * COLUMNS,)
 VECTOR_SIZE = 3  # the paper's vector
 LOOKAHEAD_M = 200.0
 FREE_LANE_SPEED = 0.5
@@ -70,7 +72,7 @@ def car_rows(gap_m: float) -> range:
 
 def encode_grid(scene: Scene) -> np.ndarray:
     """The 45x3 grid of `scene` (see the module docstring for the layout)."""
-    grid = np.full(GRID_SHAPE, EMPTY, dtype=np.float32)
+    grid = np.full((ROWS, COLUMNS), EMPTY, dtype=np.float32)
     for car in scene.cars:
         if not 0 <= car.lane < COLUMNS:
             continue
@@ -79,7 +81,7 @@ def encode_grid(scene: Scene) -> np.ndarray:
     if 0 <= scene.ego_lane < COLUMNS:
         for row in car_rows(0.0):
             grid[row, scene.ego_lane] = normalised_speed(scene.ego_speed_mps)
-    return grid
+    return grid.reshape(GRID_SHAPE)
 
 
 def encode_vector(scene: Scene) -> np.ndarray:
@@ -107,7 +109,7 @@ def encode_lookahead(scene: Scene) -> np.ndarray:
 
 
 def encode(scene: Scene, state: str = "paper") -> dict[str, np.ndarray]:
-    """The observation the env emits and the network takes: {"grid": 45x3, "vector": 3}
+    """The observation the env emits and the network takes: {"grid": 135 (45x3 flat), "vector": 3}
     ("vector": 9 for the lookahead state)."""
     vector = encode_vector(scene)
     if state == "lookahead":

@@ -56,7 +56,18 @@ POLICIES: dict[str, PolicySpec] = {
         True,
         "the paper's method: the trained DQN under the rule-based safety check",
     ),
+    "paper-rule-based-dqn": PolicySpec(
+        lambda model, seed: _dqn(_paper_model()),
+        True,
+        "the model trained with `lanechange train --preset paper`, under the safety check",
+    ),
 }
+
+
+def _paper_model() -> Path:
+    from agent.model_io import PAPER_MODEL
+
+    return PAPER_MODEL
 
 
 def _dqn(model_path: Path | None) -> Policy:

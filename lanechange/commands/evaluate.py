@@ -18,14 +18,22 @@ Seeds: lap j of --seed E uses simulator seed 1000000 + 1000*E + j; training uses
 Writes --json (all figures and every lap), a Markdown table beside it (.md) and a chart (.png).
 """
 
-POLICY_CHOICES = ("keep-lane", "random", "rule-based", "dqn", "rule-based-dqn")
+POLICY_CHOICES = (
+    "keep-lane",
+    "random",
+    "rule-based",
+    "dqn",
+    "rule-based-dqn",
+    "paper-rule-based-dqn",  # the shipped model of `train --preset paper`, for the paper's row
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--policies",
         default="random,rule-based,dqn,rule-based-dqn",
-        help="comma-separated policies (default: random,rule-based,dqn,rule-based-dqn); also "
+        help="comma-separated policies (default: random,rule-based,dqn,rule-based-dqn); "
+        "paper-rule-based-dqn is the shipped model of `train --preset paper`; also "
         "package.module:Name (a class or object with act(scene) -> Action) or sb3:PATH.zip, "
         "both behind the safety check",
     )

@@ -91,7 +91,7 @@ def test_dueling_head_is_value_plus_centred_advantage() -> None:
     q = net(torch.zeros(4, *GRID_SHAPE), torch.zeros(4, 3))
     assert q.shape == (4, 3)
     grid, vector = torch.rand(2, *GRID_SHAPE), torch.rand(2, 3)
-    features = torch.cat([net.conv(grid.unsqueeze(1)), net.vector(vector)], dim=1)
+    features = torch.cat([net.conv(grid.reshape(-1, 1, 45, 3)), net.vector(vector)], dim=1)
     raw = net.head(features)
     assert torch.allclose(net(grid, vector).mean(dim=1), raw[:, 0], atol=1e-6)
 
