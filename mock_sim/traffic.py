@@ -8,6 +8,16 @@ ahead (traffic or ego) with the unit bug (leader's m/s taken as the desired MPH)
 blocked-car lane-change rule. Spawn/respawn cadence and placement as §8, seeded by an explicit
 numpy Generator.
 
+Physical under any load (issue 9; mock_sim.traffic_safety, checked by traffic_invariants):
+every car also keeps a braking rule against the nearest body sharing its lane band (it can
+always stop behind it), so boxes never overlap and a queue's head, having no leader, drives
+off. Departures from PROTOCOL.md §8, each only where the invariants need it: the block
+acceleration is capped by the rule (the follower law, unit bug included, still decides
+whenever it is stricter); a spawn spot is refused when the new car could not stop behind a
+body ahead, the ego included (§8 checks only 6 m to other cars), or a car behind could not
+stop for it; a lane change is refused on the same grounds, on top of §8's 20 m clear test;
+and a car changing lanes holds both lanes until it has settled.
+
 Invariant: arrays have one entry per reported car (ids 0..n-1); the hot path (`step`) has no
 per-car Python loop; parked cars (never spawned) keep fixed off-road positions.
 
@@ -27,6 +37,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from mock_sim import traffic_safety as safety
 from mock_sim.track import Track
 
 DT_S = 0.02
@@ -46,6 +57,8 @@ PARKED_LENGTH_M = 1e12
 SLACK_M = 8.0  # how far the ego may move before collision candidates are recomputed (about
 # one 10-tick plan at full speed: one broad phase per plan)
 LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
+EGO_HALF_WIDTH_M = HALF_WIDTH_M + 0.5  # the ego's lateral band (it may be yawed)
+SCALE_WINDOW = 4  # chords a stop can span: 26.8 m/s stops within 42 m, chords are >= 16 m
 
 # Parking area of the first frame (PROTOCOL.md §3.1): cars 0, 1 and 11 as observed; the others
 # on the line between car 1 and car 11.
@@ -127,6 +140,23 @@ def parking_positions(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(xs), np.array(ys)
 
 
+def _scale_tables(track: Track) -> tuple[np.ndarray, np.ndarray]:
+    """Per lane (rows 0..2) and waypoint: the largest and the smallest s per metre driven on
+    the lane chords from that waypoint's onwards (SCALE_WINDOW of them); the lane's chord
+    between lane centres bounds a car between them (it changes lanes linearly)."""
+    n = track.n
+    nxt = (np.arange(n) + 1) % n
+    rows_hi, rows_lo = [], []
+    for lat in (2.0, 6.0, 10.0):
+        dx = track.x[nxt] + track.nx[nxt] * lat - track.x - track.nx * lat
+        dy = track.y[nxt] + track.ny[nxt] * lat - track.y - track.ny * lat
+        per_m = track.seg_len / np.hypot(dx, dy)
+        window = np.stack([np.roll(per_m, -w) for w in range(SCALE_WINDOW)])
+        rows_hi.append(window.max(axis=0))
+        rows_lo.append(window.min(axis=0))
+    return np.stack(rows_hi), np.stack(rows_lo)
+
+
 class Traffic:
     """The traffic state; `step` advances one tick, `sense` refreshes decisions."""
 
@@ -136,6 +166,7 @@ class Traffic:
         self.rng = rng
         n = config.n_cars
         self.n = n
+        self.n_wp = track.n  # waypoint count (Track.n is a property; this is read per sense)
         self.active = np.zeros(n, dtype=bool)
         self.k = np.ones(n, dtype=np.int64)  # target waypoint (chord from k-1 to k)
         self.f = np.zeros(n)  # fraction along the chord
@@ -167,9 +198,12 @@ class Traffic:
         self._track_xy = np.stack((track.x, track.y))
         self._track_nxy = np.stack((track.nx, track.ny))
         self._rows = np.arange(n)
+        self._scale_hi, self._scale_lo = _scale_tables(track)
         self.changing = False
         self.next_check_tick = 0
         self._accel_gain = np.full(n, ACCEL_FULL_MPS2)
+        # The braking rule's cap on each car's block acceleration (traffic_safety); inf: free.
+        self.safe_accel = np.full(n, np.inf)
         self._cols = DT_S * np.arange(1, SENSE_TICKS + 1, dtype=np.float64)
         # The current plan: states after each tick from plan_start (see _plan). Before the
         # first plan, a one-column plan holding the start state (parked, at rest).
@@ -229,7 +263,7 @@ class Traffic:
     def _refresh_chords(self, idx: np.ndarray) -> None:
         # The same arithmetic as _chord, on stacked (2, len(idx)) arrays; the end of the current
         # chord is the start of the next one.
-        n_wp = self.track.n
+        n_wp = self.n_wp
         k = self.k[idx] % n_wp
         lat = self.lat[idx]
         txy, tnxy = self._track_xy, self._track_nxy
@@ -251,7 +285,7 @@ class Traffic:
     def _next_chords(self, idx: np.ndarray) -> None:
         """_refresh_chords after k += 1 for idx: the old next chord (computed from the same
         waypoints and lat) becomes the current one, so only the new next chord is computed."""
-        n_wp = self.track.n
+        n_wp = self.n_wp
         self._a[:, idx] = self._a2[:, idx]
         self._u[:, idx] = self._u2[:, idx]
         self.length[idx] = self.length2[idx]
@@ -266,10 +300,44 @@ class Traffic:
         self._u2[:, idx] = d2 / length2
         self.length2[idx] = length2
 
-    def _place(self, i: int, waypoint: int, lat: float, vmax_mph: float) -> None:
+    def current_s_lat(self) -> tuple[np.ndarray, np.ndarray]:
+        """Centreline s (m) and lateral offset (m) of every car at the current tick, read from
+        the plan without committing it (parked cars: meaningless values; mask with active)."""
+        t = self.track
+        if self.plan_len:
+            col = self._col
+            d = self._pd[:, col]
+            nxt = self._pnext[:, col]
+            chord = np.where(nxt, self.k, self.k - 1) % self.n_wp
+            frac = np.where(nxt, (d - self.length) / self.length2, d / self.length)
+            lat = self.lat
+            if self.changing and self._plat.shape[0] == self.n:
+                lat = lat + self._plat[:, col]
+        else:
+            chord = (self.k - 1) % self.n_wp
+            frac, lat = self.f, self.lat
+        return t.s_cum[chord] + frac * t.seg_len[chord], lat
+
+    def s_scales(self) -> tuple[np.ndarray, np.ndarray]:
+        """(as follower, as leader): bounds of s per metre driven over the chords each car may
+        cover while it stops (SCALE_WINDOW chords from its current one, in both of its lanes
+        while it changes lanes): the largest for its own travel, the smallest for a leader's.
+        s per metre is the centreline segment length over the lane chord's (traffic_safety)."""
+        chord = (self.k - 1) % self.n_wp
+        if self.plan_len:
+            chord = np.where(self._pnext[:, self._col], self.k, chord) % self.n_wp
+        lane_a = np.clip(np.rint((self.lat - 2.0) / 4.0), 0, 2).astype(np.int64)
+        lane_b = np.clip(np.rint((self.lat_target - 2.0) / 4.0), 0, 2).astype(np.int64)
+        hi, lo = self._scale_hi, self._scale_lo
+        follow = np.maximum(hi[lane_a, chord], hi[lane_b, chord])
+        lead = np.minimum(lo[lane_a, chord], lo[lane_b, chord])
+        return follow, lead
+
+    def _place(self, i: int, waypoint: int, lat: float, vmax_mph: float, frac: float = 0.0) -> None:
+        """Put car i on the chord waypoint -> waypoint + 1 (at fraction frac of it)."""
         self._interrupt_plan()
-        self.k[i] = (waypoint + 1) % self.track.n
-        self.f[i] = 0.0
+        self.k[i] = (waypoint + 1) % self.n_wp
+        self.f[i] = frac
         self.lat[i] = self.lat_target[i] = lat
         self.vmax_mph[i] = vmax_mph
         self.vmax[i] = vmax_mph / MPS_TO_MPH
@@ -280,24 +348,57 @@ class Traffic:
         self.active[i] = True
         self.flagged[i] = False
         self.clear_steps[i] = 0
+        self.safe_accel[i] = np.inf  # the spawn test made its first block safe at top speed
         self._refresh_chords(np.array([i]))
-        self.x[i], self.y[i] = self.ax[i], self.ay[i]
+        along = frac * self.length[i]
+        self.x[i] = self.ax[i] + self.ux[i] * along
+        self.y[i] = self.ay[i] + self.uy[i] * along
 
-    def scatter(self, ego_s_m: float) -> None:
-        """Put every car on the road, spread evenly round the loop (benchmarks, RL resets)."""
+    def scatter(self, ego_s_m: float, ego_d_m: float = 6.0) -> None:
+        """Put every car on the road, spread evenly round the loop (benchmarks, RL resets).
+
+        Each car sits at its own s (not snapped to a waypoint, so two cars never share a
+        spot), never in the ego's lane within two car lengths of it, and starts at 0.85 of
+        its top speed or slower, so that it can stop behind whatever is ahead of it (the
+        braking rule, with the body ahead taken as stopped)."""
         t = self.track
+        spacing = t.max_s / self.n
+        if spacing <= 2.0 * safety.CAR_LENGTH_M:
+            raise ValueError(f"{self.n} cars do not fit on a {t.max_s:.0f} m loop")
         order = self.rng.permutation(self.n)
         for rank, i in enumerate(order):
-            s = (ego_s_m + 60.0 + rank * t.max_s / self.n) % t.max_s
+            s = (ego_s_m + 60.0 + rank * spacing) % t.max_s
             wp = int(np.searchsorted(t.s_cum, s, side="right") - 1)
             lane = int(self.rng.integers(3))
-            self._place(int(i), wp, 2.0 + 4.0 * lane, 40.0 + 20.0 * float(self.rng.random()))
-            self.v[i] = self.vmax[i] * 0.85
+            ego_gap = abs((s - ego_s_m + t.max_s / 2.0) % t.max_s - t.max_s / 2.0)
+            if ego_gap < 2.0 * safety.CAR_LENGTH_M and abs(2.0 + 4.0 * lane - ego_d_m) < 4.0:
+                lane = (lane + 1) % 3
+            vmax_mph = 40.0 + 20.0 * float(self.rng.random())
+            frac = (s - t.s_cum[wp]) / t.seg_len[wp]
+            self._place(int(i), wp, 2.0 + 4.0 * lane, vmax_mph, frac)
+        s_all, lat = self.current_s_lat()
+        lo, hi = safety.corridor_lo_hi(np.append(lat, ego_d_m), np.append(lat, ego_d_m))
+        _, gap = safety.nearest_ahead(np.append(s_all, ego_s_m), lo, hi, self.n, t.max_s)
+        # Largest v with tau v + v^2 / 2B <= room (a stopped leader, no acceleration).
+        b, tau = safety.BRAKE_GUARANTEED_MPS2, SENSE_TICKS * DT_S
+        room = np.maximum(np.minimum(gap, 1e6) - safety.CAR_LENGTH_M - safety.MIN_GAP_M, 0.0)
+        v_stop = b * (np.sqrt(tau * tau + 2.0 * room / b) - tau)
+        self.v[:] = np.minimum(self.vmax * 0.85, v_stop)
 
     # -- spawning ---------------------------------------------------------------------------
 
-    def spawn_check(self, tick: int, ego_x: float, ego_y: float, ego_wp: int) -> None:
-        """CarTraffic.Update at its random cadence: flag far cars, respawn 1-3 of the queue."""
+    def spawn_check(
+        self,
+        tick: int,
+        ego_x: float,
+        ego_y: float,
+        ego_wp: int,
+        ego_s: float = math.nan,
+        ego_d: float = math.nan,
+        ego_v: float = 0.0,
+    ) -> None:
+        """CarTraffic.Update at its random cadence: flag far cars, respawn 1-3 of the queue.
+        The ego's Frenet position and speed (if given) let a spawn keep clear of it."""
         cfg = self.config
         far = np.hypot(self.x - ego_x, self.y - ego_y) > cfg.max_distance_m
         new_flags = np.flatnonzero(far & ~self.flagged)
@@ -308,13 +409,15 @@ class Traffic:
             if not self.queue:
                 break
             i = self.queue[0]
-            if self._spawn(i, ego_wp):
+            if self._spawn(i, ego_wp, (ego_s, ego_d, ego_v)):
                 self.queue.pop(0)
             else:
                 break
         self.next_check_tick = tick + int(self.rng.integers(*cfg.check_frames))
 
-    def _spawn(self, i: int, ego_wp: int) -> bool:
+    def _spawn(
+        self, i: int, ego_wp: int, ego: tuple[float, float, float] = (math.nan, math.nan, 0.0)
+    ) -> bool:
         cfg, t, rng = self.config, self.track, self.rng
         others = self.active.copy()
         others[i] = False
@@ -323,7 +426,7 @@ class Traffic:
         n_behind, n_ahead = len(behind), len(ahead)
         # Every spot a try can pick (offset x lane) is judged once, with the same arithmetic.
         offsets = (*behind, *ahead)
-        wps = np.array([(ego_wp + o) % t.n for o in offsets])
+        wps = np.array([(ego_wp + o) % self.n_wp for o in offsets])
         lats = np.array([2.0, 6.0, 10.0])
         sx = t.x[wps][:, None] + t.nx[wps][:, None] * lats[None, :]
         sy = t.y[wps][:, None] + t.ny[wps][:, None] * lats[None, :]
@@ -332,6 +435,14 @@ class Traffic:
             clear = (np.min(gap, axis=2) > cfg.spawn_clearance_m).tolist()
         else:
             clear = [[True] * 3 for _ in offsets]
+        # Departure from PROTOCOL.md §8 ("rejected if any other car is within 6 m; the ego is
+        # not checked"): a spot is also refused when the new car (at its top speed) could not
+        # stop behind a body ahead of it, ego included, or a car behind could not stop for it.
+        safe = self._spawn_spots_safe(others, wps, lats, n_behind, ego)
+        clear = [
+            [c and ok for c, ok in zip(row_c, row_ok, strict=True)]
+            for row_c, row_ok in zip(clear, safe, strict=True)
+        ]
         integers, random = rng.integers, rng.random
         # rng.choice(seq) draws exactly integers(0, len(seq)); the cheaper call keeps the stream.
         for _ in range(cfg.spawn_tries):
@@ -347,6 +458,63 @@ class Traffic:
             self._place(i, int(wps[row]), 2.0 + 4.0 * lane, vmax_mph)
             return True
         return False
+
+    def _spawn_spots_safe(
+        self,
+        others: np.ndarray,
+        wps: np.ndarray,
+        lats: np.ndarray,
+        n_behind: int,
+        ego: tuple[float, float, float],
+    ) -> list[list[bool]]:
+        """Per spot (offset row x lane): whether a car spawned there keeps the braking rule
+        with every body around it (traffic_safety), for any max speed its row can draw."""
+        t = self.track
+        s_all, lat_all = self.current_s_lat()
+        s_b = s_all[others]
+        lo_b, hi_b = safety.corridor_lo_hi(lat_all[others], self.lat_target[others])
+        v_b = self.v[others]
+        sc_b = self.s_scales()[1][others]
+        n_traffic = s_b.size
+        ego_s, ego_d, ego_v = ego
+        if math.isfinite(ego_s) and math.isfinite(ego_d):
+            s_b = np.append(s_b, ego_s)
+            lo_b = np.append(lo_b, ego_d - EGO_HALF_WIDTH_M)
+            hi_b = np.append(hi_b, ego_d + EGO_HALF_WIDTH_M)
+            v_b = np.append(v_b, ego_v)
+            sc_b = np.append(sc_b, 1.0)
+        is_traffic = np.arange(s_b.size) < n_traffic
+        # Spots as rows r * 3 + lane: every row's waypoint in each lane.
+        n_rows = wps.size
+        spot_wp = np.repeat(wps, 3)
+        spot_lane = np.tile(np.arange(3), n_rows)
+        spot_lat = lats[spot_lane]
+        spot_s = t.s_cum[spot_wp]
+        # Top speeds a row can draw (m/s): behind 50-60 MPH, ahead 40-50 MPH.
+        behind_row = np.repeat(np.arange(n_rows) < n_behind, 3)
+        v_fast = np.where(behind_row, 60.0, 50.0) / MPS_TO_MPH
+        v_slow = np.where(behind_row, 50.0, 40.0) / MPS_TO_MPH
+        m = safety.LATERAL_MARGIN_M
+        band = (lo_b[None, :] < spot_lat[:, None] + HALF_WIDTH_M + m) & (
+            spot_lat[:, None] - HALF_WIDTH_M < hi_b[None, :] + m
+        )
+        ok = safety.slots_safe(
+            safety.wrap_m(s_b[None, :] - spot_s[:, None], t.max_s),
+            safety.wrap_m(spot_s[:, None] - s_b[None, :], t.max_s),
+            band,
+            v_b,
+            is_traffic,
+            v_fast,
+            v_slow,
+            0.0,  # spawned at top speed: it cannot speed up
+            ACCEL_FULL_MPS2,
+            SENSE_TICKS,
+            sc_b,
+            self._scale_hi[spot_lane, spot_wp],
+            self._scale_lo[spot_lane, spot_wp],
+        )
+        rows: list[list[bool]] = ok.reshape(n_rows, 3).tolist()
+        return rows
 
     # -- per tick ---------------------------------------------------------------------------
 
@@ -371,6 +539,7 @@ class Traffic:
         accel = np.where(err > 0.0, np.minimum(err * 0.04, 1.0) * self._accel_gain, 0.0)
         accel += np.maximum(np.minimum(err, 0.0), -1.0) * BRAKE_FULL_MPS2
         accel -= DRAG_PER_S * v0
+        np.minimum(accel, self.safe_accel, out=accel)  # the braking rule (traffic_safety)
         cols = self._cols[:m]
         pv = v0[:, None] + accel[:, None] * cols[None, :]
         np.minimum(pv, self.vmax[:, None], out=pv)  # parked cars: vmax 0, so they stay
@@ -437,7 +606,7 @@ class Traffic:
         crossed = np.flatnonzero(self._pnext[:, j])
         if crossed.size:
             over = d[crossed] - self.length[crossed]
-            self.k[crossed] = (self.k[crossed] + 1) % self.track.n
+            self.k[crossed] = (self.k[crossed] + 1) % self.n_wp
             self._next_chords(crossed)
             self.f[crossed] = over / self.length[crossed]
         if self.changing:
@@ -511,14 +680,57 @@ class Traffic:
         else:
             self.desired_mph[act] = np.where(follow, lead_mph, vmax_mph)
             self._accel_gain[act] = gain
+        # The braking rule against the nearest body sharing each car's lane band (ego last),
+        # searched only for cars with some body near them in the plane (a superset: see
+        # traffic_safety.NEAR_PLANE_M); the others have nothing to keep the rule for.
+        near_plane = rx * rx + ry * ry < safety.NEAR_PLANE_M**2
+        near_plane[rows, rows] = False
+        searched = np.flatnonzero(near_plane.any(axis=1))
+        self.safe_accel = np.full(self.n, np.inf)
         blocked = follow | (~has_hit if cfg.spontaneous_lane_changes else False)
-        if blocked.any():
-            self._lane_decisions(tick, act, blocked, ego_s, ego_d)
+        any_blocked = bool(blocked.any())
+        if not (searched.size or any_blocked):
+            return
+        s_all, lat_all = self.current_s_lat()
+        scales: tuple[np.ndarray, np.ndarray] | None = None
+        if searched.size:
+            s_b = np.empty(na + 1)
+            s_b[:na] = s_all if every else s_all[act]
+            s_b[na] = ego_s
+            lo_b, hi_b = np.empty(na + 1), np.empty(na + 1)
+            lat_target = self.lat_target if every else self.lat_target[act]
+            lo_b[:na], hi_b[:na] = safety.corridor_lo_hi(
+                lat_all if every else lat_all[act], lat_target
+            )
+            lo_b[na], hi_b[na] = ego_d - EGO_HALF_WIDTH_M, ego_d + EGO_HALF_WIDTH_M
+            lead, gap = safety.nearest_ahead(s_b, lo_b, hi_b, searched, self.track.max_s)
+            has = lead >= 0
+            if has.any():
+                led, j_led, gap = searched[has], lead[has], gap[has]
+                scales = self.s_scales()
+                follow_scale, lead_scale = scales
+                scale = np.ones(na + 1)
+                scale[:na] = lead_scale if every else lead_scale[act]
+                room = np.asarray(
+                    safety.room_m(gap, bv[j_led], scale[j_led], follow_scale[act[led]])
+                )
+                self.safe_accel[act[led]] = safety.max_safe_accel(bv[led], room, SENSE_TICKS)
+        if any_blocked:
+            ego = (ego_s, ego_d, ego_v)
+            self._lane_decisions(tick, act, blocked, ego, s_all, lat_all, scales)
 
     def _lane_decisions(
-        self, tick: int, act: np.ndarray, blocked: np.ndarray, ego_s: float, ego_d: float
+        self,
+        tick: int,
+        act: np.ndarray,
+        blocked: np.ndarray,
+        ego: tuple[float, float, float],
+        s_all: np.ndarray,
+        lat_all: np.ndarray,
+        scales: tuple[np.ndarray, np.ndarray] | None,
     ) -> None:
         cfg, t = self.config, self.track
+        ego_s, ego_d, _ = ego
         to_wp = (1.0 - self.f[act]) * self.length[act]
         settled = np.abs(self.lat_target[act] - self.lat[act]) < 1e-9
         cand = (
@@ -530,8 +742,10 @@ class Traffic:
         )
         if not cand.any():
             return
+        if scales is None:
+            scales = self.s_scales()
         # Frenet of every active car, approximated on its chord (the lane test needs s and d).
-        j = (self.k - 1) % t.n
+        j = (self.k - 1) % self.n_wp
         car_s = t.s_cum[j] + self.f * t.seg_len[j]
         car_d = self.lat
         for i in act[cand]:
@@ -545,6 +759,10 @@ class Traffic:
                 clear = bool(np.all(np.abs(car_s[near] - car_s[i]) > cfg.lane_clear_gap_m))
                 if abs(ego_d - centre) <= 3.0 and abs(ego_s - car_s[i]) <= cfg.lane_clear_gap_m:
                     clear = False
+                if clear and not self._target_lane_safe(
+                    int(i), centre, ego, s_all, lat_all, scales
+                ):
+                    clear = False
                 if clear:
                     chosen = centre
                     break
@@ -557,6 +775,52 @@ class Traffic:
                 self.last_change_tick[i] = tick
                 self.clear_steps[i] = 0
                 self.changing = True
+
+    def _target_lane_safe(
+        self,
+        i: int,
+        centre: float,
+        ego: tuple[float, float, float],
+        s_all: np.ndarray,
+        lat_all: np.ndarray,
+        scales: tuple[np.ndarray, np.ndarray],
+    ) -> bool:
+        """Departure from PROTOCOL.md §8 (whose clear test is a fixed 20 m gap in s): the lane
+        is also refused when car i, moving in, could not stop behind a body ahead in it, or a
+        body behind in it, the ego included, could not stop for car i (traffic_safety): a car
+        never cuts in where the ego, braking fully, would hit it. Bands use lat_target, so a
+        car already changing lanes holds both of its lanes."""
+        others = self.active.copy()
+        others[i] = False
+        lo, hi = safety.corridor_lo_hi(lat_all[others], self.lat_target[others])
+        s_b, v_b = s_all[others], self.v[others]
+        follow_scale, lead_scale = scales
+        sc_b = np.append(lead_scale[others], 1.0)
+        ego_s, ego_d, ego_v = ego
+        lo = np.append(lo, ego_d - EGO_HALF_WIDTH_M)
+        hi = np.append(hi, ego_d + EGO_HALF_WIDTH_M)
+        s_b = np.append(s_b, ego_s)
+        v_b = np.append(v_b, ego_v)
+        # Traffic behind may speed up for the block; the ego is taken to hold its speed.
+        follower_accel = np.full(s_b.size, ACCEL_FULL_MPS2)
+        follower_accel[-1] = 0.0
+        m = safety.LATERAL_MARGIN_M
+        band = (lo < centre + HALF_WIDTH_M + m) & (centre - HALF_WIDTH_M < hi + m)
+        loop = self.track.max_s
+        v_i = float(self.v[i])
+        return safety.slot_safe(
+            safety.wrap_m(s_b[band] - s_all[i], loop),
+            safety.wrap_m(s_all[i] - s_b[band], loop),
+            v_b[band],
+            np.ones(int(band.sum()), dtype=bool),
+            v_i,
+            v_i,
+            ACCEL_FULL_MPS2,
+            follower_accel[band],
+            SENSE_TICKS,
+            sc_b[band],
+            (float(follow_scale[i]), float(lead_scale[i])),
+        )
 
     # -- reporting --------------------------------------------------------------------------
 

@@ -55,7 +55,7 @@ class World:
         self.s, self.d = frenet.frenet_from_waypoint(t, self.x, self.y, self.wp)
         self.traffic = Traffic(t, self.traffic_config, self.rng)
         if self.traffic_config.start == "scattered":
-            self.traffic.scatter(self.s)
+            self.traffic.scatter(self.s, self.d)
         self.monitor = EgoMonitor()
         self.progress_s = 0.0  # unwrapped s driven since the lap began
         self.distance_m = 0.0
@@ -107,7 +107,7 @@ class World:
         ticks = self.ticks
         x, y = self.x, self.y
         if ticks >= traffic.next_check_tick:
-            traffic.spawn_check(ticks, x, y, self.wp)
+            traffic.spawn_check(ticks, x, y, self.wp, self.s, self.d, self.speed_mps)
         # Ego: perfect_controller.FixedUpdate.
         path_x = self.path_x
         i = self.path_i
