@@ -87,6 +87,7 @@ def drive(
     safety_check: bool = True,
     blind: bool = False,
     free: tuple[np.ndarray, np.ndarray] | None = None,
+    max_sim_s: float = DEFAULT_MAX_SIM_S,
 ) -> LapTrace:
     """Drive one lap; `blind` empties the sensor fusion (the free-road lap); with `free`
     (distance, speed profile of the free lap) each frame's loss is bucketed."""
@@ -98,7 +99,7 @@ def drive(
     trace = LapTrace()
     last_veto_s = -1e9
     dt = ticks_per_cycle * DT_S
-    max_ticks = int(DEFAULT_MAX_SIM_S / DT_S)
+    max_ticks = int(max_sim_s / DT_S)
     while not sim.lap_completed and sim.ticks < max_ticks:
         raw = sim.telemetry()
         if blind:
