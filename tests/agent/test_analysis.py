@@ -30,10 +30,7 @@ def test_a_blind_lap_is_the_free_road_and_the_buckets_add_up() -> None:
     v_free = np.interp(x, profile[0], profile[1])
     v = np.asarray(lap.speed_mps)
     expected = float(np.sum((1.0 - v / v_free)[v_free > 1.0]) * 5 * 0.02)
-    assert (
-        sum(lap.lost_s.values()) == np.float64(expected).round(6)
-        or abs(sum(lap.lost_s.values()) - expected) < 1e-6
-    )
+    assert abs(sum(lap.lost_s.values()) - expected) < 1e-6
 
 
 def test_the_shipped_paper_model_loads_for_its_row() -> None:
