@@ -28,6 +28,14 @@ def env_name(command: str, dest: str) -> str:
     return f"LANECHANGE_{command.upper()}_{dest.upper()}"
 
 
+# Options whose value is a bool (`--x`, `--no-x`): read as bool from the environment or file.
+_FLAG_ACTIONS = (
+    argparse._StoreTrueAction,
+    argparse._StoreFalseAction,
+    argparse.BooleanOptionalAction,
+)
+
+
 def configurable_actions(parser: argparse.ArgumentParser) -> list[argparse.Action]:
     """The options a user can set: every optional argument except --help."""
     return [
@@ -54,7 +62,7 @@ def read_config_table(path: Path, command: str) -> dict[str, Any]:
 def _settings_model(command: str, actions: list[argparse.Action]) -> type[BaseSettings]:
     fields: dict[str, Any] = {}
     for action in actions:
-        flag = isinstance(action, argparse._StoreTrueAction | argparse._StoreFalseAction)
+        flag = isinstance(action, _FLAG_ACTIONS)
         # Field names are prefixed (an option called --json must not shadow BaseModel.json);
         # the alias is the environment variable's full name.
         alias = env_name(command, action.dest)
@@ -80,7 +88,7 @@ def _settings_model(command: str, actions: list[argparse.Action]) -> type[BaseSe
 
 def _convert(action: argparse.Action, value: Any, source: str) -> Any:
     option = action.option_strings[-1]
-    if isinstance(action, argparse._StoreTrueAction | argparse._StoreFalseAction):
+    if isinstance(action, _FLAG_ACTIONS):
         return value
     if isinstance(action, argparse._AppendAction):
         items = value if isinstance(value, list) else str(value).split(",")

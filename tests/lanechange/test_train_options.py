@@ -1,0 +1,27 @@
+"""`lanechange train` options: presets, levers, and their values from the environment."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from lanechange.cli import main, parse_args
+
+
+def test_lever_flags_default_to_the_presets_and_read_bools_from_the_env(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    args = parse_args(["train"])
+    assert args.preset == "default" and args.double is None and args.episodes is None
+    assert parse_args(["train", "--no-double", "--n-step", "2"]).double is False
+    monkeypatch.setenv("LANECHANGE_TRAIN_DOUBLE", "false")
+    assert parse_args(["train"]).double is False
+    monkeypatch.setenv("LANECHANGE_TRAIN_DUELING", "true")
+    assert parse_args(["train"]).dueling is True
+
+
+def test_an_unknown_preset_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["train", "--preset", "nope", "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "unknown preset 'nope'" in err
