@@ -29,7 +29,8 @@ def test_a_blind_lap_is_the_free_road_and_the_buckets_add_up() -> None:
     x = np.asarray(lap.distance_m)
     v_free = np.interp(x, profile[0], profile[1])
     v = np.asarray(lap.speed_mps)
-    expected = float(np.sum((1.0 - v / v_free)[v_free > 1.0]) * 5 * 0.02)
+    moving = v_free > 1.0
+    expected = float(np.sum(1.0 - v[moving] / v_free[moving]) * 5 * 0.02)
     assert abs(sum(lap.lost_s.values()) - expected) < 1e-6
 
 
