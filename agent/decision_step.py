@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agent.dqn import DQN
-from agent.replay import SplitReplayBuffer
+from agent.replay import NStepAccumulator, SplitReplayBuffer
 from agent.reward import DecisionOutcome, DecisionPeriod, RewardConfig, car_ahead
 from agent.reward import reward as paper_reward
 from planner.actions import Action
@@ -64,6 +64,7 @@ class Transition:
     next_obs: Observation
     terminated: bool
     outcome: DecisionOutcome | None = None  # None where the caller only has the reward
+    truncated: bool = False  # the episode was cut here (pending n-step sums are dropped)
 
 
 def close_decision(
@@ -92,16 +93,18 @@ def store_and_learn(
     rng: np.random.Generator,
     transition: Transition,
     learning: bool = True,
+    nstep: NStepAccumulator | None = None,
 ) -> float | None:
-    """Store the transition, count the step, and take one gradient step when due; returns the
-    loss (None: no step, or a skipped non-finite one). May raise TrainingDiverged."""
-    replay.add(
-        transition.obs,
-        transition.action,
-        transition.reward,
-        transition.next_obs,
-        transition.terminated,
-    )
+    """Store the transition (through `nstep`, which turns 1-step transitions into the n-step
+    ones the DQN's config asks for), count the step, and take one gradient step when due;
+    returns the loss (None: no step, or a skipped non-finite one). May raise TrainingDiverged."""
+    t = transition
+    if nstep is None:
+        ready = [(t.obs, t.action, t.reward, t.next_obs, t.terminated)]
+    else:
+        ready = nstep.add(t.obs, t.action, t.reward, t.next_obs, t.terminated, t.truncated)
+    for item in ready:
+        replay.add(*item)
     dqn.on_step()
     config = dqn.config
     if learning and len(replay) >= config.learning_starts and dqn.steps % config.train_every == 0:

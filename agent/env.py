@@ -4,8 +4,8 @@ One step is one decision period: the action goes to the controller as its decisi
 world advances (K ticks per telemetry cycle, the controller planning each frame) until the
 controller next wants a decision. One episode is one lap (terminated) or, if the lap takes too
 long, a time cap (truncated). Observations are the paper's state (agent/state.py) as a Dict of
-"grid" (1x45x3) and "vector" (3); actions are Discrete(3) (keep, left, right); rewards are the
-paper's (agent/reward.py), computed from telemetry only.
+"grid" (the 45x3 grid, flat: 135) and "vector" (3); actions are Discrete(3) (keep, left,
+right); rewards are the paper's (agent/reward.py), computed from telemetry only.
 
 Same code path as the bridge: each frame is the telemetry the wire would carry (built without
 the text round trip: agent/sim_telemetry.py), fed to the same `LaneChangeController`. Only the
@@ -33,7 +33,7 @@ from agent.decision_step import OpenDecision, close_decision
 from agent.reward import PAPER_REWARD, DecisionPeriod, RewardConfig
 from agent.rollout import load_track
 from agent.sim_telemetry import sim_telemetry
-from agent.state import GRID_SHAPE, VECTOR_SIZE, encode
+from agent.state import GRID_SHAPE, encode, vector_size
 from mock_sim.api import MockSim
 from planner.actions import Action
 from planner.config import PlannerConfig
@@ -49,7 +49,8 @@ class EnvConfig:
     """map_path: highway_map.csv (None: the generated track); traffic: mock traffic model;
     ticks_per_cycle: physics ticks between frames; safety_check: the rule-based constraint;
     max_steps: decisions per episode before truncation (None: a whole lap);
-    max_sim_s: simulated seconds per episode before truncation."""
+    max_sim_s: simulated seconds per episode before truncation;
+    state: "paper" (the paper's state) or "lookahead" (adds lane flow up to 200 m ahead)."""
 
     map_path: Path | None = None
     traffic: str = "udacity"
@@ -59,6 +60,7 @@ class EnvConfig:
     max_sim_s: float = MAX_LAP_SIM_S
     reward: RewardConfig = PAPER_REWARD
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    state: str = "paper"
 
 
 class _NoPolicy:
@@ -81,7 +83,9 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
         self.observation_space = spaces.Dict(
             {
                 "grid": spaces.Box(-1.0, 1.0, shape=GRID_SHAPE, dtype=np.float32),
-                "vector": spaces.Box(0.0, 1.0, shape=(VECTOR_SIZE,), dtype=np.float32),
+                "vector": spaces.Box(
+                    0.0, 1.0, shape=(vector_size(self.config.state),), dtype=np.float32
+                ),
             }
         )
         self.action_space = spaces.Discrete(3)
@@ -113,7 +117,7 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
         }
         self._scene = self._observe()
         self._drive_to_decision()
-        self._obs = encode(self._scene)
+        self._obs = encode(self._scene, self.config.state)
         return self._obs, {"sim_seed": sim_seed, "sim_time_s": self.sim.sim_time_s}
 
     def step(self, action: int) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
@@ -132,7 +136,7 @@ class LaneChangeEnv(gym.Env[dict[str, np.ndarray], int]):
         self._steps += 1
         if self.config.max_steps is not None and self._steps >= self.config.max_steps:
             truncated = True
-        self._obs = encode(self._scene)
+        self._obs = encode(self._scene, self.config.state)
         # The shared decision step (agent/decision_step.py): the caller stores and learns.
         transition = close_decision(opened, self._period, self._obs, terminated, self.config.reward)
         outcome = transition.outcome

@@ -31,7 +31,7 @@ import torch
 
 from agent.decision_step import Observation, Transition, store_and_learn
 from agent.dqn import DQN, TrainingDiverged
-from agent.replay import SplitReplayBuffer
+from agent.replay import NStepAccumulator, SplitReplayBuffer
 
 log = logging.getLogger("agent.online")
 
@@ -71,6 +71,7 @@ class InlineLearning:
         self.learning = True  # False after the DQN diverged: keep driving, stop updating
         self.report_error = report_error
         self.update_ms: list[float] = []
+        self.nstep = NStepAccumulator(dqn.config.n_step, dqn.config.gamma)
 
     @property
     def acting(self) -> Any:
@@ -106,7 +107,7 @@ class InlineLearning:
         started = time.perf_counter()
         try:
             loss = store_and_learn(
-                self.dqn, self.replay, self.sample_rng, transition, self.learning
+                self.dqn, self.replay, self.sample_rng, transition, self.learning, self.nstep
             )
         except TrainingDiverged as error:
             self.learning = False
@@ -123,6 +124,7 @@ class InlineLearning:
             losses.append(loss)
 
     def _run_job(self, job: Job) -> None:
+        self.nstep.clear()  # episode-end jobs: a lap cut short leaves no n-step sum pending
         try:
             job()
         except Exception as error:

@@ -14,7 +14,7 @@ import torch
 
 from agent import model_io
 from agent.network import QNetwork
-from agent.state import encode
+from agent.state import COLUMNS, ROWS, STATES, encode
 from planner.actions import Action
 from planner.observer import Publisher, Snapshot
 from planner.scene import Scene
@@ -30,6 +30,8 @@ class DQNPolicy:
     def __init__(self, network: QNetwork) -> None:
         self.network = network.eval()
         self.observers = Publisher()
+        sizes = {size: name for name, size in STATES.items()}
+        self.state = sizes[network.vector_size]  # the state variant the network was trained on
 
     @classmethod
     def from_file(cls, path: Path | None = None) -> DQNPolicy:
@@ -44,10 +46,10 @@ class DQNPolicy:
             )[0]
 
     def q_values(self, scene: Scene) -> torch.Tensor:
-        return self._q(encode(scene))
+        return self._q(encode(scene, self.state))
 
     def act(self, scene: Scene) -> Action:
-        obs = encode(scene)
+        obs = encode(scene, self.state)
         q = self._q(obs)
         action = Action(int(torch.argmax(q).item())) if bool(torch.isfinite(q).all()) else None
         self.observers.publish("q", lambda: _q_snapshot(q, obs, action))
@@ -60,5 +62,5 @@ def _q_snapshot(q: torch.Tensor, obs: dict[str, np.ndarray], action: Action | No
         "q": [round(v, 4) if math.isfinite(v) else None for v in values],
         "action": "KEEP" if action is None else action.name,
         "finite": action is not None,
-        "grid": np.round(obs["grid"][0], 3).tolist(),  # 45 rows (60 m ahead first) x 3 lanes
+        "grid": np.round(obs["grid"].reshape(ROWS, COLUMNS), 3).tolist(),  # 60 m ahead first
     }

@@ -14,6 +14,11 @@ the grid, handles fast cars behind).
 
 Vector: (normalised ego speed, 1 if a lane exists to the left of the ego's lane, 1 if one
 exists to the right). All arrays are float32.
+
+The "lookahead" state (ours, not the paper's) appends six numbers to the vector: for each lane
+0..2, the gap to its nearest car ahead over 200 m (the scene's range; 1 when there is none) and
+that car's normalised speed (0.5 when there is none: an empty lane flows at the limit). The grid
+stops at 60 m; these say which lane flows better beyond it, which the sensor fusion reports.
 """
 
 from __future__ import annotations
@@ -33,8 +38,20 @@ MPS_TO_MPH = 2.23693629
 SPEED_SCALE_MPH = 100.0
 MAX_NORMALISED_SPEED = 0.499
 
-GRID_SHAPE = (1, ROWS, COLUMNS)  # one channel for the CNN
-VECTOR_SIZE = 3
+# Flat (row-major: index = row * 3 + lane), so that Gymnasium tools take it as the vector it is
+# rather than as an image (SB3's env checker warns on 2-D and 3-D boxes); the network reshapes.
+GRID_SHAPE = (ROWS * COLUMNS,)
+VECTOR_SIZE = 3  # the paper's vector
+LOOKAHEAD_M = 200.0
+FREE_LANE_SPEED = 0.5
+STATES: dict[str, int] = {"paper": VECTOR_SIZE, "lookahead": VECTOR_SIZE + 2 * COLUMNS}
+
+
+def vector_size(state: str = "paper") -> int:
+    """Length of the vector input of a state variant ("paper" or "lookahead")."""
+    if state not in STATES:
+        raise ValueError(f"unknown state {state!r}; choose from {', '.join(STATES)}")
+    return STATES[state]
 
 
 def normalised_speed(speed_mps: float) -> float:
@@ -54,17 +71,17 @@ def car_rows(gap_m: float) -> range:
 
 
 def encode_grid(scene: Scene) -> np.ndarray:
-    """The 1x45x3 grid of `scene` (see the module docstring for the layout)."""
-    grid = np.full(GRID_SHAPE, EMPTY, dtype=np.float32)
+    """The 45x3 grid of `scene` (see the module docstring for the layout)."""
+    grid = np.full((ROWS, COLUMNS), EMPTY, dtype=np.float32)
     for car in scene.cars:
         if not 0 <= car.lane < COLUMNS:
             continue
         for row in car_rows(car.gap_m):
-            grid[0, row, car.lane] = -normalised_speed(car.speed_mps)
+            grid[row, car.lane] = -normalised_speed(car.speed_mps)
     if 0 <= scene.ego_lane < COLUMNS:
         for row in car_rows(0.0):
-            grid[0, row, scene.ego_lane] = normalised_speed(scene.ego_speed_mps)
-    return grid
+            grid[row, scene.ego_lane] = normalised_speed(scene.ego_speed_mps)
+    return grid.reshape(GRID_SHAPE)
 
 
 def encode_vector(scene: Scene) -> np.ndarray:
@@ -79,6 +96,24 @@ def encode_vector(scene: Scene) -> np.ndarray:
     )
 
 
-def encode(scene: Scene) -> dict[str, np.ndarray]:
-    """The observation the env emits and the network takes: {"grid": 1x45x3, "vector": 3}."""
-    return {"grid": encode_grid(scene), "vector": encode_vector(scene)}
+def encode_lookahead(scene: Scene) -> np.ndarray:
+    """Per lane: (gap to the car ahead / 200 m, its normalised speed); (1, 0.5) when free."""
+    values: list[float] = []
+    for lane in range(COLUMNS):
+        leader = scene.leader(lane)
+        if leader is None or leader.gap_m > LOOKAHEAD_M:
+            values += [1.0, FREE_LANE_SPEED]
+        else:
+            values += [leader.gap_m / LOOKAHEAD_M, normalised_speed(leader.speed_mps)]
+    return np.array(values, dtype=np.float32)
+
+
+def encode(scene: Scene, state: str = "paper") -> dict[str, np.ndarray]:
+    """The observation the env emits and the network takes: {"grid": 135 (45x3 flat), "vector": 3}
+    ("vector": 9 for the lookahead state)."""
+    vector = encode_vector(scene)
+    if state == "lookahead":
+        vector = np.concatenate([vector, encode_lookahead(scene)])
+    elif state != "paper":
+        raise ValueError(f"unknown state {state!r}; choose from {', '.join(STATES)}")
+    return {"grid": encode_grid(scene), "vector": vector}

@@ -25,14 +25,25 @@ starts a local Ray on this machine's CPUs; `auto` or `ray://HOST:PORT` joins a c
 figures are the local run's (same laps, same JSON apart from wall times).
 """
 
-POLICY_CHOICES = ("keep-lane", "random", "adversarial", "rule-based", "dqn", "rule-based-dqn")
+POLICY_CHOICES = (
+    "keep-lane",
+    "random",
+    "adversarial",
+    "rule-based",
+    "dqn",
+    "rule-based-dqn",
+    "paper-rule-based-dqn",  # the shipped model of `train --preset paper`, for the paper's row
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--policies",
         default="random,rule-based,dqn,rule-based-dqn",
-        help="comma-separated policies (default: random,rule-based,dqn,rule-based-dqn)",
+        help="comma-separated policies (default: random,rule-based,dqn,rule-based-dqn); "
+        "paper-rule-based-dqn is the shipped model of `train --preset paper`; also "
+        "package.module:Name (a class or object with act(scene) -> Action) or sb3:PATH.zip, "
+        "both behind the safety check",
     )
     parser.add_argument("--episodes", type=int, default=10, help="laps per policy (default: 10)")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed, 0..999 (default: 0)")
@@ -78,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     from planner.errors import MapError
 
     names = [n.strip() for n in args.policies.split(",") if n.strip()]
-    unknown = [n for n in names if n not in POLICY_CHOICES]
+    unknown = [n for n in names if n not in POLICY_CHOICES and ":" not in n]
     if not names or unknown:
         raise CliError(
             f"unknown policy {unknown[0] if unknown else '(none)'}; "
@@ -101,10 +112,22 @@ def run(args: argparse.Namespace) -> int:
     if not getattr(args, "verbose", False):
         logging.getLogger("planner").setLevel(logging.WARNING)
     from lanechange.outputs import check_writable
+    from lanechange.policies import external_spec
 
     check_writable(args.json.parent, "--json")
+    external = {}
+    for name in names:
+        if ":" in name:
+            spec = external_spec(name)  # CliError in one line for a bad path or class
+            external[name] = (lambda spec=spec: spec.build(None, 0), spec.safety_check)
     if args.ray is None:
-        runner = make_lap_runner(args.map, args.traffic, args.ticks_per_cycle, args.model)
+        runner = make_lap_runner(
+            args.map, args.traffic, args.ticks_per_cycle, args.model, external=external
+        )
+    elif external:
+        raise CliError(
+            "--ray runs the built-in policies only; drop --ray for " + ", ".join(external)
+        )
     else:
         from lanechange.ray_cli import ray_eval_runner
 
