@@ -25,11 +25,12 @@ from planner.observer import Publisher
 from tests.bridge.helpers import FixedController
 
 
-class AlwaysLeft:
-    """Asks for a left change at every decision: the safety check runs each time."""
+class AlwaysChange:
+    """Asks for a legal lane change at every decision (left, or right from the left lane): the
+    safety check runs each time the car is settled in a lane."""
 
     def act(self, scene: Any) -> Action:
-        return Action.LEFT
+        return Action.LEFT if scene.ego_lane > 0 else Action.RIGHT
 
 
 def drive(controller: Any, sim: MockSim, frames: int, ticks: int = 5) -> None:
@@ -73,14 +74,14 @@ def test_a_failing_observer_is_dropped_and_never_reaches_the_planner() -> None:
 def test_controller_publishes_decisions_and_safety_only_while_watched() -> None:
     track = load_track(None)
     sim = MockSim(seed=3, traffic="dense", start="scattered")
-    controller = LaneChangeController(track, AlwaysLeft())
+    controller = LaneChangeController(track, AlwaysChange())
     drive(controller, sim, 100)  # nobody watches: nothing is built
     assert controller.stats.decisions > 0
     seen: dict[str, list[dict[str, Any]]] = {"decision": [], "safety": []}
     controller.observers.subscribe(lambda topic, snap: seen[topic].append(snap))
     drive(controller, sim, 150)
     assert seen["decision"], "no decision published"
-    assert {d["asked"] for d in seen["decision"]} == {"LEFT"}
+    assert {d["asked"] for d in seen["decision"]} <= {"LEFT", "RIGHT"}
     assert seen["safety"], "a lane change was asked but no safety check was published"
     check = seen["safety"][0]
     assert check["ego"] and all(len(p) == 2 for p in check["ego"])
