@@ -14,6 +14,7 @@ from agent.distributed.actor import RolloutWorker, actor_epsilon, transitions
 from agent.distributed.cluster import RayMissing, materialise, require_ray, ship
 from agent.distributed.sweep_spec import SweepError, leaderboard, markdown, parse_spec
 from agent.env import EnvConfig
+from agent.state import GRID_SHAPE
 from lanechange.cli import main
 
 
@@ -115,7 +116,7 @@ def test_rollout_worker_returns_chunks_and_the_lap_summary() -> None:
     worker.set_weights(QNetwork().state_dict(), 3)
     first = worker.collect(lap_seed=11, max_steps=4, epsilon=0.0)
     assert len(first["action"]) == 4 and first["episode"] is None
-    assert first["weights_version"] == 3 and first["grid"].shape == (4, 1, 45, 3)
+    assert first["weights_version"] == 3 and first["grid"].shape == (4, *GRID_SHAPE)
     rest = worker.collect(lap_seed=11, max_steps=4, epsilon=1.0)
     assert len(rest["action"]) == 3 and rest["episode"] is not None  # the lap went on
     assert np.array_equal(rest["grid"][0], first["next_grid"][-1])
