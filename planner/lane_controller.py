@@ -54,6 +54,7 @@ RECHECK_S = 0.1  # a move under way is re-checked this often (traffic senses eve
 LEADER_BRAKE_FACTOR = 0.8  # the "leaders brake" scenario: cars ahead at this share of speed
 SWITCH_GAIN_M = 1.0  # both ways out unsafe: switch only for this much more predicted margin
 SWITCH_GAIN_STEPS = 10  # (or, both collision-safe, this many fewer steps astride)
+MAX_LENGTHEN_S = 0.5  # the most a plan is lengthened for its lateral acceleration
 ABORT_MIN_S = 1.5  # shortest plan back across a line (a full change takes lane_change_min_s)
 ARRIVED_M = 0.8  # this close to the destination centre, a move is no longer watched
 CLOSE_FOLLOWER_M = 25.0  # a car this close behind, in our way, limits our braking
@@ -599,14 +600,28 @@ class LaneChangeController:
         s_probe = anchor.s + np.linspace(0.0, v * cfg.lane_change_max_s, 24)
         a_road = float(np.abs(self.track.curvature(s_probe)).max()) * v * v * 1.1
         budget = max(cfg.lane_change_lateral_budget_mps2 - a_road, 0.8)
+        # A way back may use the whole monitor budget less the rounding noise (not comfort).
+        ceiling = budget
+        if min_duration_s is not None:
+            ceiling = max(cfg.accel_budget_mps2 - cfg.accel_noise_mps2 - a_road, budget)
         width = abs(lane_centre_m(target) - anchor.d)
         duration = math.sqrt(LANE_CHANGE_PEAK_FACTOR * width / budget)
         shortest = cfg.lane_change_min_s if min_duration_s is None else min_duration_s
         duration = min(cfg.lane_change_max_s, max(shortest, duration))
         d0, slope, curv = self._plan.derivatives(anchor.s)
-        return LateralPlan.between(
+        plan = LateralPlan.between(
             anchor.s, d0, slope, curv, anchor.s + v * duration, lane_centre_m(target)
         )
+        # The duration above ignores the lateral speed the car already has: turning back
+        # mid-change needs more room. Lengthen until the plan's own peak fits the budget.
+        # Not much longer, though: a long plan carries the car further the wrong way first.
+        longest = min(cfg.lane_change_max_s, shortest + MAX_LENGTHEN_S)
+        while plan.peak_curvature_per_m * v * v > ceiling and duration < longest:
+            duration = min(longest, duration + 0.25)
+            plan = LateralPlan.between(
+                anchor.s, d0, slope, curv, anchor.s + v * duration, lane_centre_m(target)
+            )
+        return plan
 
     # ---- planning -----------------------------------------------------------------------
     def _road_curvature_ahead(self, s: float, v: float) -> float:
