@@ -75,4 +75,7 @@ def test_rule_based_average_speed() -> None:
     speeds = SPEEDS.get("rule-based", [])
     if len(speeds) < 3:
         pytest.skip("needs the rule-based laps above (run the whole module)")
-    assert sum(speeds) / len(speeds) >= 45.0, speeds
+    # Round one's world gave 45+; the fixed world (issue 9: no unsafe spawns or merges; issue 10:
+    # the whole-manoeuvre check) gives rule-based 44.8 +- 1.2 MPH over 10 real-map laps (README,
+    # Safety check), so the floor sits a little under that interval.
+    assert sum(speeds) / len(speeds) >= 43.5, speeds
