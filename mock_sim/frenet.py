@@ -27,8 +27,8 @@ def closest_waypoint(track: Track, x: float, y: float) -> int:
 def closest_waypoint_near(track: Track, x: float, y: float, hint: int) -> int:
     """closest_waypoint by a local search from `hint` (the previous answer); exact for a car that
     moved less than half a segment since, which holds for one 0.02 s tick."""
-    n = track.n
     xs, ys = track.xl, track.yl
+    n = len(xs)  # not track.n: a property call per tick
     best = hint
     best_d2 = (xs[hint] - x) ** 2 + (ys[hint] - y) ** 2
     for step in (1, -1):
@@ -45,8 +45,8 @@ def closest_waypoint_near(track: Track, x: float, y: float, hint: int) -> int:
 
 def frenet_from_waypoint(track: Track, px: float, py: float, c: int) -> tuple[float, float]:
     """(s, d) of point p, given c = the waypoint closest to the owner car. May be NaN."""
-    n = track.n
     xs, ys = track.xl, track.yl
+    n = len(xs)
     wx, wy = xs[c], ys[c]
     dirx, diry = -track.nyl[c], track.nxl[c]
     nxt = (c + 1) % n if (wx - px) * dirx + (wy - py) * diry < 0.0 else c

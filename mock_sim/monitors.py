@@ -56,10 +56,32 @@ def triplet_curvature(p1: Point, p2: Point, p3: Point) -> float:
 
 
 def mean_curvature(points: Sequence[Point]) -> float:
-    """Mean over the consecutive triplets (8 for a 10-sample window)."""
+    """Mean over the consecutive triplets (8 for a 10-sample window).
+
+    triplet_curvature inlined (the monitors run every tick): the same operations in the same
+    order, so the same bits (tests/mock_sim/test_monitors.py compares the two)."""
     count = len(points) - 2
-    total = sum(triplet_curvature(points[i], points[i + 1], points[i + 2]) for i in range(count))
-    return total / count
+    values = []
+    hypot, acos, sin, pi = math.hypot, math.acos, math.sin, math.pi
+    (x1, y1), (x2, y2) = points[0], points[1]
+    ax, ay = x2 - x1, y2 - y1
+    la = hypot(ax, ay)
+    for i in range(2, count + 2):
+        x3, y3 = points[i]
+        bx, by = x3 - x2, y3 - y2
+        lb = hypot(bx, by)
+        if la == 0.0 or lb == 0.0:
+            values.append(0.0)
+        else:
+            chord = hypot(x3 - x1, y3 - y1)
+            theta = acos(max(-1.0, min(1.0, (ax * bx + ay * by) / (la * lb))))
+            if chord == 0.0 or theta >= pi:
+                values.append(DEGENERATE_CURVATURE)
+            else:
+                values.append(2.0 * sin(theta) / chord)
+        # The next triplet's first edge is this one's second.
+        x1, y1, x2, y2, ax, ay, la = x2, y2, x3, y3, bx, by, lb
+    return sum(values) / count
 
 
 def total_acceleration(

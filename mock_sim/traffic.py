@@ -158,6 +158,12 @@ def _scale_tables(track: Track) -> tuple[np.ndarray, np.ndarray]:
     return np.stack(rows_hi), np.stack(rows_lo)
 
 
+def _append1(values: np.ndarray, last: float | bool) -> np.ndarray:
+    """np.append(values, last) for a 1-D array (the same result, without np.append's
+    Python-level overhead)."""
+    return np.concatenate((values, (last,)))
+
+
 class Traffic:
     """The traffic state; `step` advances one tick, `sense` refreshes decisions."""
 
@@ -327,8 +333,10 @@ class Traffic:
         chord = (self.k - 1) % self.n_wp
         if self.plan_len:
             chord = np.where(self._pnext[:, self._col], self.k, chord) % self.n_wp
-        lane_a = np.clip(np.rint((self.lat - 2.0) / 4.0), 0, 2).astype(np.int64)
-        lane_b = np.clip(np.rint((self.lat_target - 2.0) / 4.0), 0, 2).astype(np.int64)
+        # np.clip(x, 0, 2), spelt as minimum(maximum()) (the same values, without clip's overhead).
+        lane_a = np.minimum(np.maximum(np.rint((self.lat - 2.0) / 4.0), 0), 2).astype(np.int64)
+        lane_b = np.minimum(np.maximum(np.rint((self.lat_target - 2.0) / 4.0), 0), 2)
+        lane_b = lane_b.astype(np.int64)
         hi, lo = self._scale_hi, self._scale_lo
         follow = np.maximum(hi[lane_a, chord], hi[lane_b, chord])
         lead = np.minimum(lo[lane_a, chord], lo[lane_b, chord])
@@ -378,8 +386,8 @@ class Traffic:
             frac = (s - t.s_cum[wp]) / t.seg_len[wp]
             self._place(int(i), wp, 2.0 + 4.0 * lane, vmax_mph, frac)
         s_all, lat = self.current_s_lat()
-        lo, hi = safety.corridor_lo_hi(np.append(lat, ego_d_m), np.append(lat, ego_d_m))
-        _, gap = safety.nearest_ahead(np.append(s_all, ego_s_m), lo, hi, self.n, t.max_s)
+        lo, hi = safety.corridor_lo_hi(_append1(lat, ego_d_m), _append1(lat, ego_d_m))
+        _, gap = safety.nearest_ahead(_append1(s_all, ego_s_m), lo, hi, self.n, t.max_s)
         # Largest v with tau v + v^2 / 2B <= room (a stopped leader, no acceleration).
         b, tau = safety.BRAKE_GUARANTEED_MPS2, SENSE_TICKS * DT_S
         room = np.maximum(np.minimum(gap, 1e6) - safety.CAR_LENGTH_M - safety.MIN_GAP_M, 0.0)
@@ -402,7 +410,7 @@ class Traffic:
         The ego's Frenet position and speed (if given) let a spawn keep clear of it."""
         cfg = self.config
         far = np.hypot(self.x - ego_x, self.y - ego_y) > cfg.max_distance_m
-        new_flags = np.flatnonzero(far & ~self.flagged)
+        new_flags = (far & ~self.flagged).nonzero()[0]
         self.flagged[new_flags] = True
         self.queue.extend(int(i) for i in new_flags)
         count = int(self.rng.integers(*cfg.respawn_count))
@@ -433,7 +441,7 @@ class Traffic:
         sy = t.y[wps][:, None] + t.ny[wps][:, None] * lats[None, :]
         if ox.size:
             gap = np.hypot(ox[None, None, :] - sx[:, :, None], oy[None, None, :] - sy[:, :, None])
-            clear = (np.min(gap, axis=2) > cfg.spawn_clearance_m).tolist()
+            clear = (gap.min(axis=2) > cfg.spawn_clearance_m).tolist()
         else:
             clear = [[True] * 3 for _ in offsets]
         # Departure from PROTOCOL.md §8 ("rejected if any other car is within 6 m; the ego is
@@ -479,11 +487,11 @@ class Traffic:
         n_traffic = s_b.size
         ego_s, ego_d, ego_v = ego
         if math.isfinite(ego_s) and math.isfinite(ego_d):
-            s_b = np.append(s_b, ego_s)
-            lo_b = np.append(lo_b, ego_d - EGO_HALF_WIDTH_M)
-            hi_b = np.append(hi_b, ego_d + EGO_HALF_WIDTH_M)
-            v_b = np.append(v_b, ego_v)
-            sc_b = np.append(sc_b, 1.0)
+            s_b = _append1(s_b, ego_s)
+            lo_b = _append1(lo_b, ego_d - EGO_HALF_WIDTH_M)
+            hi_b = _append1(hi_b, ego_d + EGO_HALF_WIDTH_M)
+            v_b = _append1(v_b, ego_v)
+            sc_b = _append1(sc_b, 1.0)
         is_traffic = np.arange(s_b.size) < n_traffic
         # Spots as rows r * 3 + lane: every row's waypoint in each lane.
         n_rows = wps.size
@@ -556,7 +564,7 @@ class Traffic:
         if self.changing:
             gap = self.lat_target - self.lat
             reach = LANE_CHANGE_RATE_MPS * cols
-            plat = np.clip(gap[:, None], -reach[None, :], reach[None, :])
+            plat = np.minimum(np.maximum(gap[:, None], -reach[None, :]), reach[None, :])  # clip
             # Shift right of the chord direction (ux, uy) -> (uy, -ux).
             pxy[0] += plat * self.uy[:, None]
             pxy[1] -= plat * self.ux[:, None]
@@ -574,8 +582,8 @@ class Traffic:
             r = radius_m + SLACK_M
             dx = self._px - x
             dy = self._py - y
-            near = np.min(dx * dx + dy * dy, axis=1) <= r * r
-            self.candidates = np.flatnonzero(near & self.active)
+            near = (dx * dx + dy * dy).min(axis=1) <= r * r
+            self.candidates = (near & self.active).nonzero()[0]
             self.candidate_list = self.candidates.tolist()
             # Each candidate's planned positions as plain floats, for cars_within.
             self._candidate_rows = [
@@ -604,7 +612,7 @@ class Traffic:
         """Make the plan's column j the car state (f, k, lat, v) and drop the plan."""
         d = self._pd[:, j]
         self.f = d / self.length
-        crossed = np.flatnonzero(self._pnext[:, j])
+        crossed = self._pnext[:, j].nonzero()[0]
         if crossed.size:
             over = d[crossed] - self.length[crossed]
             self.k[crossed] = (self.k[crossed] + 1) % self.n_wp
@@ -612,13 +620,13 @@ class Traffic:
             self.f[crossed] = over / self.length[crossed]
         if self.changing:
             shift = self._plat[:, j] if self._plat.shape[0] == self.n else np.zeros(self.n)
-            moving = np.flatnonzero(np.abs(shift) > 0.0)
+            moving = (np.abs(shift) > 0.0).nonzero()[0]
             if moving.size:
                 dist = self.f[moving] * self.length[moving]
                 self.lat[moving] += shift[moving]
                 self._refresh_chords(moving)
                 self.f[moving] = np.minimum(dist / self.length[moving], 0.999999)
-            if np.all(np.abs(self.lat_target - self.lat) < 1e-9):
+            if (np.abs(self.lat_target - self.lat) < 1e-9).all():
                 self.changing = False
         # v, x, y stay the views of column j (see the properties); j_next reads all False.
         self._col = j
@@ -637,7 +645,7 @@ class Traffic:
         self, tick: int, ego_x: float, ego_y: float, ego_v: float, ego_s: float, ego_d: float
     ) -> None:
         """Forward raycast to the nearest body ahead, desired speeds and lane-change decisions."""
-        act = np.flatnonzero(self.active)
+        act = self.active.nonzero()[0]
         na = act.size
         if na == 0:
             return
@@ -664,7 +672,7 @@ class Traffic:
         rows = self._rows[:na]
         hit[rows, rows] = False
         dist = np.where(hit, np.maximum(lon - HALF_LENGTH_M, 0.0), np.inf)
-        j = np.argmin(dist, axis=1)
+        j = dist.argmin(axis=1)
         hit_dist = dist[rows, j]
         has_hit = hit_dist < np.inf
         lead_v = bv[j]
@@ -784,12 +792,12 @@ class Traffic:
         follower_accel = np.full(self.n + 1, ACCEL_FULL_MPS2)
         follower_accel[-1] = 0.0
         return (
-            np.append(self.active, True),
-            np.append(lo, ego_d - EGO_HALF_WIDTH_M),
-            np.append(hi, ego_d + EGO_HALF_WIDTH_M),
-            np.append(s_all, ego_s),
-            np.append(self.v, ego_v),
-            np.append(lead_scale, 1.0),
+            _append1(self.active, True),
+            _append1(lo, ego_d - EGO_HALF_WIDTH_M),
+            _append1(hi, ego_d + EGO_HALF_WIDTH_M),
+            _append1(s_all, ego_s),
+            _append1(self.v, ego_v),
+            _append1(lead_scale, 1.0),
             follower_accel,
         )
 

@@ -117,7 +117,7 @@ def nearest_ahead(
     )
     ahead = shared & (ds > 0.0) & (ds < range_m)
     gap = np.where(ahead, ds, np.inf)
-    j = np.argmin(gap, axis=1)
+    j = gap.argmin(axis=1)
     best = gap[np.arange(rows.size), j]
     return np.where(best < np.inf, j, -1), best
 

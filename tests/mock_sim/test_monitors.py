@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from mock_sim import monitors
@@ -97,3 +98,19 @@ def test_incidents_count_rising_edges() -> None:
     for i, hit in enumerate(hits):
         mon.update(i * 0.4, 0.0, 20.0, 6.0, hit)
     assert mon.counts["collision"] == 2
+
+
+def test_mean_curvature_matches_triplet_reference_bit_for_bit() -> None:
+    # mean_curvature inlines triplet_curvature for speed; it must give the same bits,
+    # degenerate windows (repeated points, reversals) included.
+    rng = np.random.default_rng(3)
+    for trial in range(300):
+        pts = [(float(x), float(y)) for x, y in rng.normal(0.0, 3.0, size=(10, 2))]
+        if trial % 3 == 0:
+            pts[4] = pts[3]  # a zero-length step
+        if trial % 5 == 0:
+            pts[7] = pts[5]  # a reversal: chord 0
+        if trial % 7 == 0:
+            pts = [(float(round(x)), 0.0) for x, _ in pts]  # collinear, some theta = pi
+        ref = sum(triplet_curvature(pts[i], pts[i + 1], pts[i + 2]) for i in range(8)) / 8
+        assert monitors.mean_curvature(pts) == ref
