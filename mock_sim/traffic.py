@@ -38,6 +38,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mock_sim import traffic_safety as safety
+from mock_sim.rng_skip import skip_failed_tries
 from mock_sim.track import Track
 
 DT_S = 0.02
@@ -453,6 +454,11 @@ class Traffic:
             for row_c, row_ok in zip(clear, safe, strict=True)
         ]
         integers, random = rng.integers, rng.random
+        # No spot free: every try fails, so only the draws' effect on the stream matters
+        # (skipped in one step where that is exact: two offsets each side, mock_sim.rng_skip).
+        none_free = not any(any(row) for row in clear)
+        if none_free and n_behind == n_ahead == 2 and skip_failed_tries(rng, cfg.spawn_tries):
+            return False
         # rng.choice(seq) draws exactly integers(0, len(seq)); the cheaper call keeps the stream.
         for _ in range(cfg.spawn_tries):
             lane = int(integers(3))
