@@ -754,17 +754,22 @@ class Traffic:
         car_s = t.s_cum[j] + self.f * t.seg_len[j]
         car_d = self.lat
         bodies = self._bodies(ego, s_all, lat_all, scales[1])
+        # The cars in each lane, once: no car's lat changes in this loop (only lat_target).
+        in_lane = {c: self.active & (np.abs(car_d - c) <= 2.0) for c in (2.0, 6.0, 10.0)}
+        gap_m = cfg.lane_clear_gap_m
         for i in act[cand]:
             lane = round(float(self.lat[i] - 2.0) / 4.0)
             options = (1,) if lane in (0, 2) else (0, 2)
             chosen = None
+            s_i = car_s[i]
             for target in options:
                 centre = 2.0 + 4.0 * target
-                near = self.active & (np.abs(car_d - centre) <= 2.0)
+                # The ego's 20 m test first: it is the cheap one (the result is their "and").
+                if abs(ego_d - centre) <= 3.0 and abs(ego_s - s_i) <= gap_m:
+                    continue
+                near = in_lane[centre].copy()
                 near[i] = False
-                clear = bool(np.all(np.abs(car_s[near] - car_s[i]) > cfg.lane_clear_gap_m))
-                if abs(ego_d - centre) <= 3.0 and abs(ego_s - car_s[i]) <= cfg.lane_clear_gap_m:
-                    clear = False
+                clear = bool((np.abs(car_s[near] - s_i) > gap_m).all())
                 if clear and not self._target_lane_safe(int(i), centre, bodies, scales):
                     clear = False
                 if clear:
