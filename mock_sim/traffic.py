@@ -37,6 +37,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from mock_sim import raycast
 from mock_sim import traffic_safety as safety
 from mock_sim.rng_skip import skip_failed_tries
 from mock_sim.track import Track
@@ -45,9 +46,9 @@ DT_S = 0.02
 MPS_TO_MPH = 2.23693629
 SENSE_TICKS = 10  # sensing/throttle cadence (0.2 s): a modelling choice for speed; the
 # simulator senses every tick
-SENSOR_AHEAD_M = 2.03
-RAY_LENGTH_M = 50.0  # [UNCONF] the scene's ray length is not readable
-HALF_LENGTH_M = 4.47 / 2.0
+SENSOR_AHEAD_M = raycast.SENSOR_AHEAD_M
+RAY_LENGTH_M = raycast.RAY_LENGTH_M
+HALF_LENGTH_M = raycast.HALF_LENGTH_M
 HALF_WIDTH_M = 2.43 / 2.0
 # Throttle 1 ~ this acceleration, brake 1 ~ this deceleration (WheelCollider, 2000 N m, 1000 kg:
 # [UNCONF] values; with drag 0.1 they settle near 0.88 * MaxSpeed when unobstructed).
@@ -669,17 +670,10 @@ class Traffic:
         bv[:na] = self.v if every else self.v[act]
         bv[na] = ego_v
         sensor = xy + u * SENSOR_AHEAD_M
-        rel = body[:, None, :] - sensor[:, :, None]
-        rx, ry = rel
-        ux, uy = u[0][:, None], u[1][:, None]
-        lon = rx * ux + ry * uy
-        side = np.abs(rx * uy - ry * ux)
-        hit = (side < HALF_WIDTH_M + 0.3) & (lon > -HALF_LENGTH_M) & (lon < RAY_LENGTH_M)
+        # Many cars: only the pairs close in x are compared (the same result, bit for bit).
+        ray = raycast.nearest_hit_sorted if na >= SORTED_SEARCH_CARS else raycast.nearest_hit
+        j, hit_dist = ray(sensor, u, body)
         rows = self._rows[:na]
-        hit[rows, rows] = False
-        dist = np.where(hit, np.maximum(lon - HALF_LENGTH_M, 0.0), np.inf)
-        j = dist.argmin(axis=1)
-        hit_dist = dist[rows, j]
         has_hit = hit_dist < np.inf
         lead_v = bv[j]
         vmax_mph = self.vmax_mph if every else self.vmax_mph[act]
