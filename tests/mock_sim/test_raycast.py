@@ -22,7 +22,7 @@ def _scene(rng: np.random.Generator, n: int, spread_m: float) -> tuple[np.ndarra
 def test_sorted_raycast_matches_all_pairs() -> None:
     rng = np.random.default_rng(5)
     hits = 0
-    for trial in range(200):
+    for _ in range(200):
         n = int(rng.integers(1, 120))
         spread = float(rng.choice([30.0, 200.0, 2000.0]))
         sensor, u, body = _scene(rng, n, spread)
