@@ -560,7 +560,7 @@ class Traffic:
         pv = v0[:, None] + accel[:, None] * cols[None, :]
         np.minimum(pv, self.vmax[:, None], out=pv)  # parked cars: vmax 0, so they stay
         np.maximum(pv, 0.0, out=pv)
-        pd = (self.f * self.length)[:, None] + np.cumsum(pv, axis=1) * DT_S
+        pd = (self.f * self.length)[:, None] + pv.cumsum(axis=1) * DT_S
         over = pd - self.length[:, None]
         on_next = over >= 0.0
         # Positions as (2, n, m): x and y in one pass.

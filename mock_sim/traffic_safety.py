@@ -122,6 +122,14 @@ def nearest_ahead(
     return np.where(best < np.inf, j, -1), best
 
 
+def _per_body(value: np.ndarray | float, shape: tuple[int, ...]) -> np.ndarray:
+    """np.broadcast_to(value, shape), skipped for an array of that shape already (the usual
+    case: broadcast_to costs more than the rest of a small slot_safe)."""
+    if isinstance(value, np.ndarray) and value.shape == shape:
+        return value
+    return np.broadcast_to(value, shape)
+
+
 def slot_safe(
     ahead_m: np.ndarray,
     behind_m: np.ndarray,
@@ -146,7 +154,7 @@ def slot_safe(
     near = np.minimum(ahead_m, behind_m)
     if near.size and float(near.min()) <= CAR_LENGTH_M + MIN_GAP_M:
         return False
-    scale = np.broadcast_to(scale, ahead_m.shape)
+    scale = _per_body(scale, ahead_m.shape)
     front = ahead_m < SAFE_RANGE_M
     if front.any():
         room = room_m(ahead_m[front], v_mps[front], scale[front], new_scales[0])
@@ -155,7 +163,7 @@ def slot_safe(
     back = (behind_m < SAFE_RANGE_M) & can_follow
     if not back.any():
         return True
-    accel = np.broadcast_to(follower_accel_mps2, back.shape)[back]
+    accel = _per_body(follower_accel_mps2, back.shape)[back]
     # A follower's own scale is not known here; the body's leader-side bound is the smallest,
     # so dividing by the new car's follower-side bound (the largest) would be wrong: use the
     # follower bound of the spot, which its followers are about to drive through.
