@@ -160,6 +160,13 @@ def _scale_tables(track: Track) -> tuple[np.ndarray, np.ndarray]:
     return np.stack(rows_hi), np.stack(rows_lo)
 
 
+def lane_index(lat_m: np.ndarray) -> np.ndarray:
+    """Lane 0..2 nearest to each lateral offset: np.clip(np.rint((lat - 2) / 4), 0, 2) as ints,
+    by two comparisons: (lat - 2) / 4 is exact near the boundaries, and rint rounds halves to
+    even, so lat = 4 is lane 0 and lat = 8 lane 2 (tests/mock_sim/test_traffic.py compares)."""
+    return (lat_m > 4.0).astype(np.int64) + (lat_m >= 8.0)
+
+
 def _append1(values: np.ndarray, last: float | bool) -> np.ndarray:
     """np.append(values, last) for a 1-D array (the same result, without np.append's
     Python-level overhead)."""
@@ -208,6 +215,7 @@ class Traffic:
         self._track_nxy = np.stack((track.nx, track.ny))
         self._rows = np.arange(n)
         self._scale_hi, self._scale_lo = _scale_tables(track)
+        self._scale_hi_flat, self._scale_lo_flat = self._scale_hi.ravel(), self._scale_lo.ravel()
         self.changing = False
         self.next_check_tick = 0
         self._accel_gain = np.full(n, ACCEL_FULL_MPS2)
@@ -332,16 +340,16 @@ class Traffic:
         cover while it stops (SCALE_WINDOW chords from its current one, in both of its lanes
         while it changes lanes): the largest for its own travel, the smallest for a leader's.
         s per metre is the centreline segment length over the lane chord's (traffic_safety)."""
-        chord = (self.k - 1) % self.n_wp
+        n_wp = self.n_wp
+        chord = (self.k - 1) % n_wp
         if self.plan_len:
-            chord = np.where(self._pnext[:, self._col], self.k, chord) % self.n_wp
-        # np.clip(x, 0, 2), spelt as minimum(maximum()) (the same values, without clip's overhead).
-        lane_a = np.minimum(np.maximum(np.rint((self.lat - 2.0) / 4.0), 0), 2).astype(np.int64)
-        lane_b = np.minimum(np.maximum(np.rint((self.lat_target - 2.0) / 4.0), 0), 2)
-        lane_b = lane_b.astype(np.int64)
-        hi, lo = self._scale_hi, self._scale_lo
-        follow = np.maximum(hi[lane_a, chord], hi[lane_b, chord])
-        lead = np.minimum(lo[lane_a, chord], lo[lane_b, chord])
+            chord = np.where(self._pnext[:, self._col], self.k, chord) % n_wp
+        # Rows of the flattened (3, n_wp) tables.
+        at_a = lane_index(self.lat) * n_wp + chord
+        at_b = lane_index(self.lat_target) * n_wp + chord
+        hi, lo = self._scale_hi_flat, self._scale_lo_flat
+        follow = np.maximum(hi[at_a], hi[at_b])
+        lead = np.minimum(lo[at_a], lo[at_b])
         return follow, lead
 
     def _place(self, i: int, waypoint: int, lat: float, vmax_mph: float, frac: float = 0.0) -> None:

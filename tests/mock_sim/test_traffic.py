@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mock_sim.api import MockSim
-from mock_sim.traffic import MPS_TO_MPH, TRAFFIC_PROFILES, Traffic, TrafficConfig
+from mock_sim.traffic import MPS_TO_MPH, TRAFFIC_PROFILES, Traffic, TrafficConfig, lane_index
 
 
 def hold_still(sim: MockSim, ticks: int) -> None:
@@ -100,3 +100,18 @@ def test_unknown_profile_is_a_clear_error() -> None:
     with pytest.raises(ValueError, match="unknown traffic profile"):
         MockSim(traffic="rush")
     assert pytest.approx(2.23693629) == MPS_TO_MPH
+
+
+def test_lane_index_matches_the_rint_clip_form() -> None:
+    rng = np.random.default_rng(2)
+    edges = np.array([-2.0, 0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 1e9])
+    lat = np.concatenate(
+        (
+            rng.uniform(-5.0, 20.0, 20000),
+            edges,
+            np.nextafter(edges, -np.inf),
+            np.nextafter(edges, np.inf),
+        )
+    )
+    reference = np.clip(np.rint((lat - 2.0) / 4.0), 0, 2).astype(np.int64)
+    assert np.array_equal(lane_index(lat), reference)
