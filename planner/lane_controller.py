@@ -57,6 +57,8 @@ LEADER_BRAKE_FACTOR = 0.8  # the "leaders brake" scenario: cars ahead at this sh
 SWITCH_GAIN_M = 1.0  # both ways out unsafe: switch only for this much more predicted margin
 SWITCH_GAIN_STEPS = 10  # (or, both collision-safe, this many fewer steps astride)
 MAX_LENGTHEN_S = 0.5  # the most a plan is lengthened for its lateral acceleration
+CUT_IN_MIN_LATERAL_MPS = 0.4  # a car in the next lane moving sideways faster than this
+CUT_IN_LOOKAHEAD_S = 2.0  # and heading into our corridor within this time is followed
 ABORT_MIN_S = 1.5  # shortest plan back across a line (a full change takes lane_change_min_s)
 ARRIVED_M = 0.8  # this close to the destination centre, a move is no longer watched
 CLOSE_FOLLOWER_M = 25.0  # a car this close behind, in our way, limits our braking
@@ -667,11 +669,25 @@ class LaneChangeController:
             if c.gap_m <= 0.0:
                 continue
             near_us = abs(c.d_m - self._car.d) < cfg.follow_corridor_m
-            if not near_us and min(abs(c.d_m - x) for x in centres) >= cfg.follow_corridor_m:
+            if (
+                not near_us
+                and min(abs(c.d_m - x) for x in centres) >= cfg.follow_corridor_m
+                and not self._cutting_in(c.id, c.d_m)
+            ):
                 continue
             out.append((c.gap_m + c.speed_mps * t_anchor_s + ahead, c.speed_mps))
         out.sort()
         return out[:3]
+
+    def _cutting_in(self, car_id: int, d_m: float) -> bool:
+        """A car moving sideways toward our corridor (a cut-in from the next lane): follow it
+        from the moment its lateral speed shows, not once it is already in our way (a car
+        merging a few metres ahead is too close to stop for by then)."""
+        vd = self._lateral_speed.get(car_id, 0.0)
+        if abs(vd) < CUT_IN_MIN_LATERAL_MPS:
+            return False
+        d_pred = d_m + vd * CUT_IN_LOOKAHEAD_S
+        return abs(d_pred - self._car.d) < self.config.follow_corridor_m
 
     def _extend(self) -> Control:
         cfg = self.config
