@@ -29,12 +29,6 @@ class PlannerConfig:
     # Rate limit when braking harder than comfort. The simulator's jerk is the change of
     # 1 s mean |a|, so a fast ramp to a bounded deceleration stays under its 10 m/s³.
     emergency_jerk_mps3: float = 25.0
-    # Braking rule: keep a gap to each leader from which we can still stop (at the
-    # deceleration we allow ourselves, after the kept points' latency and the jerk ramp) if it
-    # brakes this hard now. Traffic brakes fully (PROTOCOL §8: brake gain 1, 10 m/s^2 plus
-    # drag) when the unit bug or a cut-in makes it, so a time gap alone is not enough.
-    leader_brake_mps2: float = 12.0
-    brake_latency_s: float = 0.12  # keep_points x 0.02 s: our new points start this late
     accel_budget_mps2: float = 9.0  # |a_T, a_N| the planner allows itself (monitor limit 10)
     accel_noise_mps2: float = 3.0  # a_N the 7-digit rounding of our points adds (PROTOCOL §10)
     time_gap_s: float = 0.6  # desired time headway to a leader

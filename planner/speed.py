@@ -23,7 +23,6 @@ DT_S = 0.02
 STOP_SNAP_STEPS = 3  # braking that would stop within this many steps stops now
 NEEDED_GAP_M = 1.0  # with a close follower: brake to stop this short of a leader, not IDM's s0
 NEEDED_MARGIN = 1.3  # and this much harder than that kinematic need
-RULE_TIME_S = 0.3  # above the braking rule's speed, shed the excess within this time
 FloatArray = NDArray[np.float64]
 
 
@@ -64,15 +63,6 @@ def follow_accel(
     )
     ratio = s_star / max(gap_net_m, 0.1)
     return a_max * (1.0 - ratio * ratio)
-
-
-def braking_rule_speed(room_m: float, decel_mps2: float, reaction_s: float) -> float:
-    """The largest speed v with v * reaction_s + v^2 / (2 decel) <= room_m (0 if no room):
-    from it, braking at decel after reaction_s, we stop within room_m."""
-    if room_m <= 0.0:
-        return 0.0
-    bt = decel_mps2 * reaction_s
-    return -bt + math.sqrt(bt * bt + 2.0 * decel_mps2 * room_m)
 
 
 def speed_profile(
@@ -116,15 +106,9 @@ def speed_profile(
     jerk_normal = config.max_jerk_mps3 * dt
     jerk_emergency = config.emergency_jerk_mps3 * dt
     a_needed = 0.0
-    b_ego = -a_min
-    inv_2b_lead = 1.0 / (2.0 * config.leader_brake_mps2)
-    jerk_e = config.emergency_jerk_mps3
     for i in range(n):
         t = i * dt
         a_cmd = min(a_max, max(-comfort, k * (v_cap - v)))
-        # Braking rule: the fastest speed from which we still stop behind a leader that
-        # brakes fully now (see braking_rule_speed); steer toward it within RULE_TIME_S.
-        t_react = config.brake_latency_s + max(0.0, b_ego + a) / jerk_e
         for gap0, v_l in leaders:
             # IDM interaction term (see follow_accel), inlined: this loop is the hot path.
             gap_net = gap0 + v_l * t - travelled - length
@@ -133,11 +117,6 @@ def speed_profile(
             a_follow = a_max * (1.0 - ratio * ratio)
             if a_follow < a_cmd:
                 a_cmd = a_follow
-            room = gap_net - NEEDED_GAP_M + v_l * v_l * inv_2b_lead
-            v_rule = braking_rule_speed(room, b_ego, t_react)
-            a_rule = (v_rule - v) / RULE_TIME_S
-            if a_rule < a_cmd:
-                a_cmd = a_rule
             if close_follower and v > v_l:
                 room = gap_net - NEEDED_GAP_M
                 need = (v - v_l) * (v - v_l) / (2.0 * room) if room > 0.1 else math.inf

@@ -1,0 +1,110 @@
+"""Regressions for the dense-traffic collisions of the soundness sweep (issue 10), as hand-made
+scenes: the ego keeps its lane (keep-lane policy) and one scripted car does what the mock's
+dense traffic did.
+
+Root cause: a car merging from the next lane was followed only once its d was within 3 m of
+ours, by then a few metres ahead and far slower (sweep lap rule-based #2, seed 3000002,
+t = 341-343 s: car 22 merged 14 m ahead braking from 20 to 6 MPH, the ego at 29-34 MPH). The
+same in every other reproduced dense collision: the car that was hit, or the one whose stop
+made the ego's leader stop dead, had merged into its lane just ahead. The dense profile allows
+such merges from 10 m (PROTOCOL.md §8: 20 m) whenever the ego, braking fully at once, could stop.
+The full-brake scenes are guards (they also pass without the fix): a leader that brakes fully
+from steady following is stopped for.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from planner.config import PlannerConfig
+from planner.lane_controller import LaneChangeController
+from planner.limits import DT_S
+from planner.policies import KeepLanePolicy
+from planner.track import Track
+from tests.planner.harness import Car, EgoSim
+
+CAR_LENGTH_M = 4.47
+CAR_WIDTH_M = 2.43
+
+Script = Callable[[Car, float, float], None]  # (car, t in s, ego s in m)
+
+
+def _run(
+    track: Track, ego_s_m: float, ego_d_m: float, ego_mps: float, car: Car, script: Script
+) -> tuple[float, float]:
+    """Closed loop, one tick per frame, for 8 s: the smallest bumper gap (m) to the car while
+    the two overlap laterally (negative: the boxes overlapped), and the ego's lowest speed.
+    (A straight-box approximation: both cars are taken to point along the road.)"""
+    sim = EgoSim.at(track, ego_s_m, ego_d_m, [car])
+    controller = LaneChangeController(track, KeepLanePolicy(), PlannerConfig())
+    first = True
+    worst = np.inf
+    slowest = np.inf
+    while sim.ticks < 8.0 / DT_S:
+        control = controller.on_telemetry(sim.telemetry(ego_mps if first else None))
+        first = False
+        sim.apply(control.next_x, control.next_y)
+        sim.advance(1)
+        s, d = track.to_frenet(sim.x, sim.y)
+        script(car, sim.ticks * DT_S, float(s[0]))
+        if abs(car.d_m - float(d[0])) < CAR_WIDTH_M:
+            worst = min(worst, abs(car.s_m - float(s[0])) - CAR_LENGTH_M)
+        slowest = min(slowest, sim.speed_mps)
+    return float(worst), float(slowest)
+
+
+def _cut_in(within_m: float, to_d_m: float, slow_to_mps: float, decel_mps2: float) -> Script:
+    """Once within_m ahead of the ego (centre to centre): sideways at 1.6 m/s (the mock's rate)
+    to to_d_m, braking at decel_mps2 to slow_to_mps (a car leaving a stopped queue)."""
+    started = [False]
+
+    def script(car: Car, t: float, ego_s_m: float) -> None:
+        started[0] = started[0] or car.s_m - ego_s_m <= within_m
+        if not started[0]:
+            return
+        step = 1.6 * DT_S
+        car.d_m = max(to_d_m, car.d_m - step) if car.d_m > to_d_m else min(to_d_m, car.d_m + step)
+        car.speed_mps = max(slow_to_mps, car.speed_mps - decel_mps2 * DT_S)
+
+    return script
+
+
+def _full_brake(start_s: float) -> Script:
+    def script(car: Car, t: float, ego_s_m: float) -> None:
+        if t >= start_s:
+            car.speed_mps = max(0.0, car.speed_mps - 10.0 * DT_S)
+
+    return script
+
+
+@pytest.mark.parametrize(("from_d", "ego_d"), [(6.0, 2.0), (2.0, 6.0), (10.0, 6.0)])
+def test_a_car_merging_ahead_is_followed_from_its_first_sideways_move(
+    generated_track: Track, from_d: float, ego_d: float
+) -> None:
+    # Lap rule-based #2's scene: the ego at about 13 m/s (29 MPH), a car in the next lane at
+    # 9 m/s (20 MPH) that, 18.8 m ahead, merges into our lane braking at 6 m/s^2 to 2.5 m/s.
+    car = Car(7, 324.0, from_d, 9.0)
+    gap, _ = _run(generated_track, 300.0, ego_d, 13.0, car, _cut_in(18.8, ego_d, 2.5, 6.0))
+    assert gap > 0.5
+
+
+def test_a_car_leaving_for_the_far_lane_is_no_cut_in(generated_track: Track) -> None:
+    # Ego in lane 0; the car 25 m ahead in lane 1, slower, moves over to lane 2 (away from us):
+    # no reason to brake.
+    car = Car(7, 325.0, 6.0, 12.0)
+    gap, slowest = _run(generated_track, 300.0, 2.0, 15.0, car, _cut_in(20.0, 10.0, 12.0, 0.0))
+    assert gap == np.inf
+    assert slowest > 14.0
+
+
+@pytest.mark.parametrize("ego_mps", [15.6, 21.0])
+def test_the_ego_stops_behind_a_leader_that_brakes_fully(
+    generated_track: Track, ego_mps: float
+) -> None:
+    # Following in our lane at the same speed, 20 m ahead; after 4 s it brakes at 10 m/s^2 to 0.
+    car = Car(5, 320.0, 6.0, ego_mps)
+    gap, _ = _run(generated_track, 300.0, 6.0, ego_mps, car, _full_brake(4.0))
+    assert gap > 0.5
