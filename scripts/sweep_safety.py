@@ -170,6 +170,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=None,
         help="laps per policy (default: 100 for random and adversarial, 24 for the others)",
     )
+    parser.add_argument(
+        "--indices",
+        default=None,
+        help="comma-separated lap indices instead of 0..laps-1 (2,3,6,7: the dense cells)",
+    )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default: 1)")
     parser.add_argument("--real-map", type=Path, default=REAL_MAP, help="highway_map.csv")
     parser.add_argument("--out", type=Path, default=Path("runs/sweep_safety/laps.jsonl"))
@@ -180,12 +185,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     policies = [p.strip() for p in args.policies.split(",") if p.strip()]
     counts = {p: args.laps if args.laps is not None else DEFAULT_LAPS.get(p, 24) for p in policies}
     # Interleaved (lap 0 of every policy, then lap 1, ...): a sweep cut short stays balanced.
-    specs = [
-        lap_spec(p, i, real)
-        for i in range(max(counts.values(), default=0))
-        for p in policies
-        if i < counts[p]
-    ]
+    if args.indices:
+        try:
+            chosen = [int(x) for x in args.indices.split(",") if x.strip()]
+        except ValueError:
+            print(f"sweep: --indices must be integers, got {args.indices!r}", file=sys.stderr)
+            return 2
+        specs = [lap_spec(p, i, real) for i in chosen for p in policies]
+    else:
+        specs = [
+            lap_spec(p, i, real)
+            for i in range(max(counts.values(), default=0))
+            for p in policies
+            if i < counts[p]
+        ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     laps: list[dict[str, Any]] = []
     started = time.perf_counter()
