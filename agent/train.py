@@ -112,6 +112,42 @@ def _describe(args: TrainArgs) -> dict[str, Any]:
     return described
 
 
+def metric_row(
+    episode: int,
+    sim_seed: int,
+    steps: int,
+    dqn: DQN,
+    reward_sum: float,
+    summary: dict[str, Any],
+    losses: list[float],
+    wall_s: float,
+    epsilon: float | None = None,
+) -> dict[str, Any]:
+    """One row of metrics.csv (METRIC_FIELDS) for a finished episode; `epsilon` defaults to
+    the learner's own (an Ape-X actor explores at its own rate)."""
+    return {
+        "episode": episode,
+        "sim_seed": sim_seed,
+        "steps": steps,
+        "total_steps": dqn.steps,
+        "epsilon": round(dqn.epsilon if epsilon is None else epsilon, 6),
+        "reward_sum": round(reward_sum, 4),
+        "avg_speed_mph": round(float(summary["avg_speed_mph"]), 3),
+        "lane_changes": int(summary["lane_changes"]),
+        "asked_changes": int(summary["asked_changes"]),
+        "illegal_changes": int(summary["illegal_changes"]),
+        "vetoes": int(summary["vetoes"]),
+        "collision_decisions": int(summary["collision_decisions"]),
+        "monitor_collisions": int(summary["monitor_collisions"]),
+        "monitor_incidents": int(summary["monitor_incidents"]),
+        "completed_lap": bool(summary["completed_lap"]),
+        "sim_time_s": round(float(summary["sim_time_s"]), 2),
+        "loss_mean": round(float(np.mean(losses)), 6) if losses else "",
+        "nonfinite_skipped": dqn.nonfinite_skipped,
+        "wall_s": round(wall_s, 3),
+    }
+
+
 def train(
     args: TrainArgs,
     progress: bool = True,
@@ -184,27 +220,16 @@ def train(
                 obs = next_obs
                 done = terminated or truncated
             summary = info["episode"]
-            row = {
-                "episode": episode,
-                "sim_seed": sim_seed,
-                "steps": steps,
-                "total_steps": dqn.steps,
-                "epsilon": round(dqn.epsilon, 6),
-                "reward_sum": round(reward_sum, 4),
-                "avg_speed_mph": round(float(summary["avg_speed_mph"]), 3),
-                "lane_changes": int(summary["lane_changes"]),
-                "asked_changes": int(summary["asked_changes"]),
-                "illegal_changes": int(summary["illegal_changes"]),
-                "vetoes": int(summary["vetoes"]),
-                "collision_decisions": int(summary["collision_decisions"]),
-                "monitor_collisions": int(summary["monitor_collisions"]),
-                "monitor_incidents": int(summary["monitor_incidents"]),
-                "completed_lap": bool(summary["completed_lap"]),
-                "sim_time_s": round(float(summary["sim_time_s"]), 2),
-                "loss_mean": round(float(np.mean(losses)), 6) if losses else "",
-                "nonfinite_skipped": dqn.nonfinite_skipped,
-                "wall_s": round(time.perf_counter() - episode_started, 3),
-            }
+            row = metric_row(
+                episode,
+                sim_seed,
+                steps,
+                dqn,
+                reward_sum,
+                summary,
+                losses,
+                time.perf_counter() - episode_started,
+            )
             rows.append(row)
             wall_s = wall_before + time.perf_counter() - started
             trainer = {

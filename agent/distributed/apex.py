@@ -45,6 +45,7 @@ from agent.train import (
     TrainArgs,
     TrainError,
     TrainResult,
+    metric_row,
 )
 
 log = logging.getLogger(__name__)
@@ -273,29 +274,18 @@ class ApexTrainer:
         if summary is None:
             return None
         self.laps[index] = None
-        row = {
-            "episode": len(self.rows),
-            "sim_seed": lap.sim_seed,
-            "steps": lap.steps,
-            "total_steps": dqn.steps,
-            "epsilon": round(lap.epsilon, 6),
-            "reward_sum": round(lap.reward_sum, 4),
-            "avg_speed_mph": round(float(summary["avg_speed_mph"]), 3),
-            "lane_changes": int(summary["lane_changes"]),
-            "asked_changes": int(summary["asked_changes"]),
-            "illegal_changes": int(summary["illegal_changes"]),
-            "vetoes": int(summary["vetoes"]),
-            "collision_decisions": int(summary["collision_decisions"]),
-            "monitor_collisions": int(summary["monitor_collisions"]),
-            "monitor_incidents": int(summary["monitor_incidents"]),
-            "completed_lap": bool(summary["completed_lap"]),
-            "sim_time_s": round(float(summary["sim_time_s"]), 2),
-            "loss_mean": round(float(np.mean(lap.losses)), 6) if lap.losses else "",
-            "nonfinite_skipped": dqn.nonfinite_skipped,
-            "wall_s": round(time.perf_counter() - lap.started, 3),
-            "actor": index,
-            "lap": lap.lap,
-        }
+        row = metric_row(
+            len(self.rows),
+            lap.sim_seed,
+            lap.steps,
+            dqn,
+            lap.reward_sum,
+            summary,
+            lap.losses,
+            time.perf_counter() - lap.started,
+            epsilon=lap.epsilon,
+        )
+        row.update(actor=index, lap=lap.lap)
         self.rows.append(row)
         self._save(started)
         return row

@@ -59,7 +59,8 @@ DEFAULT_POLICY = "rule-based-dqn"
 TRAIN_POLICY = "rule-based-dqn"
 
 
-def _port(text: str) -> int:
+def port_number(text: str) -> int:
+    """argparse type: a TCP port, 0..65535 (0: any free port)."""
     try:
         value = int(text)
     except ValueError:
@@ -86,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="address to listen on (default 127.0.0.1; 0.0.0.0 only inside a container)",
     )
     parser.add_argument(
-        "--port", type=_port, default=4567, help="port (default 4567, the simulator's)"
+        "--port", type=port_number, default=4567, help="port (default 4567, the simulator's)"
     )
     parser.add_argument(
         "--map",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lanechange.commands.serve import port_number
 from lanechange.errors import CliError
 
 HELP = "replay a `lanechange sim --trace` recording in the browser (play, pause, scrub)"
@@ -28,23 +29,13 @@ Examples:
 """
 
 
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"port must be 0..65535, got {value}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("trace", type=Path, metavar="TRACE.jsonl", help="a `sim --trace` file")
     parser.add_argument(
         "--map", type=Path, metavar="PATH", help="highway_map.csv of the run (default: the trace's)"
     )
     parser.add_argument("--host", default="127.0.0.1", help="address (default 127.0.0.1)")
-    parser.add_argument("--port", type=_port, default=4568, help="port (default 4568)")
+    parser.add_argument("--port", type=port_number, default=4568, help="port (default 4568)")
 
 
 def _map_path(args: argparse.Namespace, recorded: object) -> Path | None:
