@@ -61,9 +61,12 @@ def test_killing_an_actor_mid_lap_does_not_end_the_run(ray_local: Any, tmp_path:
     killed: list[int] = []
 
     def kill_once(trainer: ApexTrainer, index: int) -> None:
-        lap = trainer.laps[index]
-        if not killed and index == 1 and lap is not None and lap.steps > 0:
-            ray_local.kill(trainer.actors[1])  # mid-lap: its next chunk is in flight
+        # On the first chunk back, from either actor: actor 1 always holds a lap then, with a
+        # chunk of it in flight. (Waiting for actor 1's own chunk raced: under load actor 0
+        # could finish every lap before actor 1's first chunk came back.)
+        lap = trainer.laps[1]
+        if not killed and lap is not None:
+            ray_local.kill(trainer.actors[1])
             killed.append(lap.lap)
 
     apex = ApexArgs(actors=2, chunk_steps=4, push_every=4)
