@@ -130,6 +130,9 @@ def _per_body(value: np.ndarray | float, shape: tuple[int, ...]) -> np.ndarray:
     return np.broadcast_to(value, shape)
 
 
+SMALL_SLOT_BODIES = 48  # up to this many bodies slot_safe loops over plain floats (cheaper)
+
+
 def slot_safe(
     ahead_m: np.ndarray,
     behind_m: np.ndarray,
@@ -150,7 +153,98 @@ def slot_safe(
     new_accel for the block (as a follower) and at least v_new_slow (as a leader); the cars
     behind may accelerate at follower_accel for the block (they learn of it at the next one).
     `scale` (per body, as leaders) and `new_scales` (the new car as follower, as leader) are
-    s per metre driven (see room_m)."""
+    s per metre driven (see room_m).
+
+    The answer of slot_safe_numpy, bit for bit; few bodies (the usual lane-change test) are
+    judged over plain floats, which costs a fraction of the numpy calls."""
+    args = (v_new_fast_mps, v_new_slow_mps, new_accel_mps2, follower_accel_mps2, ticks)
+    if ahead_m.size > SMALL_SLOT_BODIES:
+        return slot_safe_numpy(ahead_m, behind_m, v_mps, can_follow, *args, scale, new_scales)
+    return _slot_safe_floats(ahead_m, behind_m, v_mps, can_follow, *args, scale, new_scales)
+
+
+def _as_floats(value: np.ndarray | float, size: int) -> list[float]:
+    """One float per body: the array's values, or a scalar repeated (as broadcast_to)."""
+    if isinstance(value, np.ndarray) and value.shape == (size,):
+        values: list[float] = value.tolist()
+        return values
+    broadcast: list[float] = np.broadcast_to(value, (size,)).tolist()
+    return broadcast
+
+
+def _slot_safe_floats(
+    ahead_m: np.ndarray,
+    behind_m: np.ndarray,
+    v_mps: np.ndarray,
+    can_follow: np.ndarray,
+    v_new_fast_mps: float,
+    v_new_slow_mps: float,
+    new_accel_mps2: float,
+    follower_accel_mps2: float | np.ndarray,
+    ticks: int,
+    scale: np.ndarray | float,
+    new_scales: tuple[float, float],
+) -> bool:
+    """slot_safe_numpy over plain floats: the same operations in the same order per body (so
+    the same bits), NaN handled as numpy's minimum/maximum do (max(x, 0.0) returns a NaN x)."""
+    ahead, behind = ahead_m.tolist(), behind_m.tolist()
+    size = len(ahead)
+    if not size:
+        return True
+    limit = CAR_LENGTH_M + MIN_GAP_M
+    # np.minimum(...).min() is NaN when any value is: then nothing is refused here.
+    close = has_nan = False
+    for a, b in zip(ahead, behind, strict=True):
+        if a != a or b != b:
+            has_nan = True
+        elif a <= limit or b <= limit:
+            close = True
+    if close and not has_nan:
+        return False
+    v = v_mps.tolist()
+    lead_scale = _as_floats(scale, size)
+    follow_new, lead_new = float(new_scales[0]), float(new_scales[1])
+    t = ticks * DT_S
+    two_b = 2.0 * BRAKE_GUARANTEED_MPS2
+    # The new car as follower: keeps_rule(v_new_fast, new_accel, room): its side is fixed.
+    v_end = max(v_new_fast_mps + new_accel_mps2 * t, 0.0)
+    travel = DT_S * (ticks * v_new_fast_mps + new_accel_mps2 * DT_S * ticks * (ticks + 1) / 2.0)
+    need = max(travel, 0.0) + v_end * v_end / two_b
+    for a, vb, sc in zip(ahead, v, lead_scale, strict=True):
+        if a < SAFE_RANGE_M:
+            stop = max(vb * vb / (2.0 * LEADER_BRAKE_MPS2) - vb * DT_S, 0.0)
+            room = (a - CAR_LENGTH_M - MIN_GAP_M + sc * stop) / follow_new
+            if not need <= room:
+                return False
+    # The new car as leader at v_new_slow: its stop distance is the same for every follower.
+    vs = v_new_slow_mps
+    lead_travel = lead_new * max(vs * vs / (2.0 * LEADER_BRAKE_MPS2) - vs * DT_S, 0.0)
+    follows = can_follow.tolist()
+    accels = _as_floats(follower_accel_mps2, size)
+    for b, vb, ok_follow, acc in zip(behind, v, follows, accels, strict=True):
+        if b < SAFE_RANGE_M and ok_follow:
+            room = (b - CAR_LENGTH_M - MIN_GAP_M + lead_travel) / follow_new
+            v_end = max(vb + acc * t, 0.0)
+            travel = DT_S * (ticks * vb + acc * DT_S * ticks * (ticks + 1) / 2.0)
+            if not max(travel, 0.0) + v_end * v_end / two_b <= room:
+                return False
+    return True
+
+
+def slot_safe_numpy(
+    ahead_m: np.ndarray,
+    behind_m: np.ndarray,
+    v_mps: np.ndarray,
+    can_follow: np.ndarray,
+    v_new_fast_mps: float,
+    v_new_slow_mps: float,
+    new_accel_mps2: float,
+    follower_accel_mps2: float | np.ndarray,
+    ticks: int,
+    scale: np.ndarray | float = 1.0,
+    new_scales: tuple[float, float] = (1.0, 1.0),
+) -> bool:
+    """slot_safe in numpy: the reference form (and the cheaper one for many bodies)."""
     near = np.minimum(ahead_m, behind_m)
     if near.size and float(near.min()) <= CAR_LENGTH_M + MIN_GAP_M:
         return False

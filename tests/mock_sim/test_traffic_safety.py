@@ -101,3 +101,32 @@ def test_sorted_nearest_ahead_equals_the_pairwise_one(
     fast = sf.nearest_ahead_sorted(s, lo, hi, followers, 6945.5)
     assert np.array_equal(ref[0], fast[0])
     assert np.array_equal(ref[1], fast[1])
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    seed=st.integers(0, 10**6),
+    n=st.integers(0, 12),
+    nan_at=st.integers(-1, 30),
+    scalar_scale=st.booleans(),
+    accel=st.sampled_from([0.0, 8.0, -3.0]),
+)
+def test_slot_safe_over_floats_equals_the_numpy_one(
+    seed: int, n: int, nan_at: int, scalar_scale: bool, accel: float
+) -> None:
+    rng = np.random.default_rng(seed)
+    # Distances near the thresholds too (the close test, the safe range), and NaN anywhere.
+    values = rng.choice([0.0, 5.47, 59.99, 60.0, 300.0], 2 * n) * (rng.random(2 * n) < 0.2)
+    values = np.where(values == 0.0, rng.uniform(0.0, 90.0, 2 * n), values)
+    ahead, behind = values[:n], values[n:]
+    v = rng.uniform(0.0, 27.0, n)
+    for arr in (ahead, behind, v):
+        if 0 <= nan_at < arr.size and rng.random() < 0.5:
+            arr[nan_at] = np.nan
+    can_follow = rng.random(n) < 0.8
+    scale: np.ndarray | float = 1.02 if scalar_scale else rng.uniform(0.95, 1.05, n)
+    follower_accel = np.where(rng.random(n) < 0.5, 8.0, 0.0)
+    v_fast = float(rng.uniform(0.0, 27.0))
+    args = (ahead, behind, v, can_follow, v_fast, v_fast - 2.0, accel, follower_accel, 10, scale)
+    scales = (float(rng.uniform(1.0, 1.06)), float(rng.uniform(0.94, 1.0)))
+    assert sf.slot_safe(*args, scales) == sf.slot_safe_numpy(*args, scales)
