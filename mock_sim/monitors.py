@@ -135,16 +135,32 @@ def car_corners(x: float, y: float, heading_rad: float) -> tuple[float, ...]:
 
 
 def corners_overlap(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
-    """boxes_overlap on car_corners tuples, in plain float arithmetic."""
-    for poly in (a, b):
-        for i in range(0, 8, 2):
-            j = (i + 2) % 8
-            # Axis (-ey, ex) of edge i -> i+1.
-            px, py = poly[i + 1] - poly[j + 1], poly[j] - poly[i]
-            pa = [a[k] * px + a[k + 1] * py for k in (0, 2, 4, 6)]
-            pb = [b[k] * px + b[k + 1] * py for k in (0, 2, 4, 6)]
-            if max(pa) < min(pb) or max(pb) < min(pa):
-                return False
+    """boxes_overlap on car_corners tuples, in plain float arithmetic.
+
+    Unrolled (it runs every tick a car is near the ego): per edge i -> i+1 of each box the
+    axis (-ey, ex), the same products and sums as a loop over the corners would form, so the
+    same bits (tests/mock_sim/test_monitors.py compares it with boxes_overlap)."""
+    ax0, ay0, ax1, ay1, ax2, ay2, ax3, ay3 = a
+    bx0, by0, bx1, by1, bx2, by2, bx3, by3 = b
+    axes = (
+        (ay0 - ay1, ax1 - ax0),
+        (ay1 - ay2, ax2 - ax1),
+        (ay2 - ay3, ax3 - ax2),
+        (ay3 - ay0, ax0 - ax3),
+        (by0 - by1, bx1 - bx0),
+        (by1 - by2, bx2 - bx1),
+        (by2 - by3, bx3 - bx2),
+        (by3 - by0, bx0 - bx3),
+    )
+    for px, py in axes:
+        pa0, pa1 = ax0 * px + ay0 * py, ax1 * px + ay1 * py
+        pa2, pa3 = ax2 * px + ay2 * py, ax3 * px + ay3 * py
+        pb0, pb1 = bx0 * px + by0 * py, bx1 * px + by1 * py
+        pb2, pb3 = bx2 * px + by2 * py, bx3 * px + by3 * py
+        if max(pa0, pa1, pa2, pa3) < min(pb0, pb1, pb2, pb3) or max(pb0, pb1, pb2, pb3) < min(
+            pa0, pa1, pa2, pa3
+        ):
+            return False
     return True
 
 

@@ -6,9 +6,19 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mock_sim import monitors
-from mock_sim.monitors import cars_collide, monitor_path, triplet_curvature
+from mock_sim.monitors import (
+    boxes_overlap,
+    car_box,
+    car_corners,
+    cars_collide,
+    corners_overlap,
+    monitor_path,
+    triplet_curvature,
+)
 
 DT = 0.02
 
@@ -114,3 +124,36 @@ def test_mean_curvature_matches_triplet_reference_bit_for_bit() -> None:
             pts = [(float(round(x)), 0.0) for x, _ in pts]  # collinear, some theta = pi
         ref = sum(triplet_curvature(pts[i], pts[i + 1], pts[i + 2]) for i in range(8)) / 8
         assert monitors.mean_curvature(pts) == ref
+
+
+def _corners_overlap_loop(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """The straightforward loop form of corners_overlap (the unrolled one must equal it)."""
+    for poly in (a, b):
+        for i in range(0, 8, 2):
+            j = (i + 2) % 8
+            px, py = poly[i + 1] - poly[j + 1], poly[j] - poly[i]
+            pa = [a[k] * px + a[k + 1] * py for k in (0, 2, 4, 6)]
+            pb = [b[k] * px + b[k + 1] * py for k in (0, 2, 4, 6)]
+            if max(pa) < min(pb) or max(pb) < min(pa):
+                return False
+    return True
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    x=st.floats(-6.0, 6.0),
+    y=st.floats(-4.0, 4.0),
+    h1=st.floats(-4.0, 4.0),
+    h2=st.floats(-4.0, 4.0),
+    snap=st.booleans(),
+)
+def test_unrolled_corners_overlap_equals_the_loop_and_boxes_overlap(
+    x: float, y: float, h1: float, h2: float, snap: bool
+) -> None:
+    if snap:  # touching boxes: axis-aligned, exactly a car length or width apart
+        x, y, h1, h2 = round(x / 4.47) * 4.47, round(y / 2.43) * 2.43, 0.0, 0.0
+    a = car_corners(1000.0, 2000.0, h1)
+    b = car_corners(1000.0 + x, 2000.0 + y, h2)
+    fast = corners_overlap(a, b)
+    assert fast == _corners_overlap_loop(a, b)
+    assert fast == boxes_overlap(car_box(1000.0, 2000.0, h1), car_box(1000.0 + x, 2000.0 + y, h2))
