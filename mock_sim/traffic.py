@@ -61,6 +61,7 @@ SLACK_M = 8.0  # how far the ego may move before collision candidates are recomp
 LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
 EGO_HALF_WIDTH_M = HALF_WIDTH_M + 0.5  # the ego's lateral band (it may be yawed)
 SORTED_SEARCH_CARS = 80  # from this many active cars the sorted band search is the cheaper one
+SMALL_LED_CARS = 16  # up to this many capped followers the caps are computed over plain floats
 SCALE_WINDOW = 4  # chords a stop can span: 26.8 m/s stops within 42 m, chords are >= 16 m
 
 # Parking area of the first frame (PROTOCOL.md §3.1): cars 0, 1 and 11 as observed; the others
@@ -681,7 +682,6 @@ class Traffic:
         # Many cars: only the pairs close in x are compared (the same result, bit for bit).
         ray = raycast.nearest_hit_sorted if na >= SORTED_SEARCH_CARS else raycast.nearest_hit
         j, hit_dist = ray(sensor, u, body)
-        rows = self._rows[:na]
         has_hit = hit_dist < np.inf
         lead_v = bv[j]
         vmax_mph = self.vmax_mph if every else self.vmax_mph[act]
@@ -710,21 +710,55 @@ class Traffic:
         # Many cars: compare only the pairs within range in s (the same result, bit for bit).
         search = safety.nearest_ahead_sorted if na >= SORTED_SEARCH_CARS else safety.nearest_ahead
         lead, gap = search(s_b, lo_b, hi_b, na, self.track.max_s)
-        has = lead >= 0
+        led = (lead >= 0).nonzero()[0]
         scales: tuple[np.ndarray, np.ndarray] | None = None
-        if has.any():
-            led, j_led, gap = rows[has], lead[has], gap[has]
+        if led.size:
             scales = self.s_scales()
-            follow_scale, lead_scale = scales
-            scale = np.ones(na + 1)
-            scale[:na] = lead_scale if every else lead_scale[act]
-            room = np.asarray(safety.room_m(gap, bv[j_led], scale[j_led], follow_scale[act[led]]))
-            self.safe_accel[act[led]] = safety.max_safe_accel(bv[led], room, SENSE_TICKS)
+            self._brake_caps(act, every, led, lead[led], gap[led], bv, scales)
         blocked = follow | (~has_hit if cfg.spontaneous_lane_changes else False)
         any_blocked = bool(blocked.any())
         if any_blocked:
             ego = (ego_s, ego_d, ego_v)
             self._lane_decisions(tick, act, blocked, ego, s_all, lat_all, scales)
+
+    def _brake_caps(
+        self,
+        act: np.ndarray,
+        every: bool,
+        led: np.ndarray,
+        j_led: np.ndarray,
+        gap: np.ndarray,
+        bv: np.ndarray,
+        scales: tuple[np.ndarray, np.ndarray],
+    ) -> None:
+        """safe_accel of the active cars `led` (rows of act) that have a body j_led ahead in
+        their band, gap ahead in s; bv: speeds of the active cars then the ego."""
+        na = act.size
+        follow_scale, lead_scale = scales
+        if led.size > SMALL_LED_CARS:
+            scale = np.ones(na + 1)
+            scale[:na] = lead_scale if every else lead_scale[act]
+            room = np.asarray(safety.room_m(gap, bv[j_led], scale[j_led], follow_scale[act[led]]))
+            self.safe_accel[act[led]] = safety.max_safe_accel(bv[led], room, SENSE_TICKS)
+            return
+        # Few followers (the usual case): the same arithmetic over plain floats.
+        cars = act[led].tolist()
+        leaders = j_led.tolist()
+        v_b = bv.tolist()
+        lead_s = lead_scale.tolist() if every else lead_scale[act].tolist()
+        lead_s.append(1.0)  # the ego
+        follow_s = follow_scale.tolist()
+        caps = safety.safe_accels_floats(
+            [v_b[r] for r in led.tolist()],
+            gap.tolist(),
+            [v_b[j] for j in leaders],
+            [lead_s[j] for j in leaders],
+            [follow_s[c] for c in cars],
+            SENSE_TICKS,
+        )
+        safe = self.safe_accel
+        for c, cap in zip(cars, caps, strict=True):
+            safe[c] = cap
 
     def _lane_decisions(
         self,

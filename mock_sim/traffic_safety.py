@@ -19,6 +19,8 @@ centreline's), lateral positions are the lane offset d (m).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 DT_S = 0.02
@@ -60,6 +62,39 @@ def max_safe_accel(v_mps: np.ndarray, room_m: np.ndarray, ticks: int) -> np.ndar
     disc = qb * qb - 4.0 * qa * qc
     root = (np.sqrt(np.maximum(disc, 0.0)) - qb) / (2.0 * qa)
     return np.where(disc >= 0.0, np.maximum(root, -b), -b)
+
+
+def safe_accels_floats(
+    v_mps: list[float],
+    gap_s_m: list[float],
+    lead_v_mps: list[float],
+    lead_scale: list[float],
+    follower_scale: list[float],
+    ticks: int,
+) -> list[float]:
+    """max_safe_accel(v, room_m(gap, lead_v, lead_scale, follower_scale), ticks) over plain
+    floats, bit for bit: the same operations in the same order per follower (IEEE +, -, *, /
+    and sqrt round alike in numpy and Python; max(x, c) returns a NaN x as np.maximum does).
+    For the few followers with a leader in range, where numpy's per-call cost dominates."""
+    b = BRAKE_GUARANTEED_MPS2
+    t = ticks * DT_S
+    qa = t * t / (2.0 * b)
+    qb0 = DT_S * DT_S * ticks * (ticks + 1) / 2.0
+    two_b, four_qa, two_qa = 2.0 * b, 4.0 * qa, 2.0 * qa
+    dt_ticks = DT_S * ticks
+    two_leader = 2.0 * LEADER_BRAKE_MPS2
+    sqrt = math.sqrt
+    out = []
+    rows = zip(v_mps, gap_s_m, lead_v_mps, lead_scale, follower_scale, strict=True)
+    for v, gap, lv, ls, fs in rows:
+        stop = max(lv * lv / two_leader - lv * DT_S, 0.0)
+        room = (gap - CAR_LENGTH_M - MIN_GAP_M + ls * stop) / fs
+        qb = qb0 + v * t / b
+        qc = v * v / two_b + dt_ticks * v - room
+        disc = qb * qb - four_qa * qc
+        root = (sqrt(max(disc, 0.0)) - qb) / two_qa
+        out.append(max(root, -b) if disc >= 0.0 else -b)
+    return out
 
 
 def room_m(

@@ -130,3 +130,22 @@ def test_slot_safe_over_floats_equals_the_numpy_one(
     args = (ahead, behind, v, can_follow, v_fast, v_fast - 2.0, accel, follower_accel, 10, scale)
     scales = (float(rng.uniform(1.0, 1.06)), float(rng.uniform(0.94, 1.0)))
     assert sf.slot_safe(*args, scales) == sf.slot_safe_numpy(*args, scales)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 10**6), n=st.integers(0, 20), nan_at=st.integers(-1, 20))
+def test_safe_accels_over_floats_equal_the_numpy_caps(seed: int, n: int, nan_at: int) -> None:
+    rng = np.random.default_rng(seed)
+    v = rng.uniform(0.0, 27.0, n)
+    gap = rng.uniform(0.0, 70.0, n)  # from touching (no root: full brake) to free
+    lead_v = np.where(rng.random(n) < 0.3, 0.0, rng.uniform(0.0, 27.0, n))
+    lead_scale = rng.uniform(0.94, 1.0, n)
+    follow_scale = rng.uniform(1.0, 1.06, n)
+    if 0 <= nan_at < n:
+        v[nan_at] = np.nan
+    room = sf.room_m(gap, lead_v, lead_scale, follow_scale)
+    ref = sf.max_safe_accel(v, np.asarray(room), 10)
+    fast = sf.safe_accels_floats(
+        v.tolist(), gap.tolist(), lead_v.tolist(), lead_scale.tolist(), follow_scale.tolist(), 10
+    )
+    assert np.array_equal(np.array(fast, dtype=np.float64), ref, equal_nan=True)
