@@ -347,8 +347,12 @@ class Traffic:
             chord = np.where(self._pnext[:, self._col], self.k, chord) % n_wp
         # Rows of the flattened (3, n_wp) tables.
         at_a = lane_index(self.lat) * n_wp + chord
-        at_b = lane_index(self.lat_target) * n_wp + chord
         hi, lo = self._scale_hi_flat, self._scale_lo_flat
+        if not self.changing:
+            # Every car is settled (|lat - lat_target| < 1e-9, next to a lane centre, far from
+            # the lane boundaries 4 and 8): both lanes are the same, max(x, x) is x.
+            return hi[at_a], lo[at_a]
+        at_b = lane_index(self.lat_target) * n_wp + chord
         follow = np.maximum(hi[at_a], hi[at_b])
         lead = np.minimum(lo[at_a], lo[at_b])
         return follow, lead
