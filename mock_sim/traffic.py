@@ -240,6 +240,7 @@ class Traffic:
         self.candidate_list: list[int] = []  # the same, as Python ints
         self._candidate_rows: list[tuple[int, list[float], list[float]]] = []
         self.candidates_ref: tuple[float, float] | None = None
+        self._spot_cache: dict[tuple[int, int, tuple[float, ...]], tuple[np.ndarray, ...]] = {}
 
     # -- the current tick's state: views of the plan's current column --------------------------
 
@@ -516,17 +517,10 @@ class Traffic:
         # Spots as rows r * 3 + lane: every row's waypoint in each lane.
         n_rows = wps.size
         spot_wp = np.repeat(wps, 3)
-        spot_lane = np.tile(np.arange(3), n_rows)
-        spot_lat = lats[spot_lane]
+        spot_lane, spot_hi, spot_lo, v_fast, v_slow = self._spot_constants(n_rows, n_behind, lats)
         spot_s = t.s_cum[spot_wp]
-        # Top speeds a row can draw (m/s): behind 50-60 MPH, ahead 40-50 MPH.
-        behind_row = np.repeat(np.arange(n_rows) < n_behind, 3)
-        v_fast = np.where(behind_row, 60.0, 50.0) / MPS_TO_MPH
-        v_slow = np.where(behind_row, 50.0, 40.0) / MPS_TO_MPH
         m = safety.LATERAL_MARGIN_M
-        band = (lo_b[None, :] < spot_lat[:, None] + HALF_WIDTH_M + m) & (
-            spot_lat[:, None] - HALF_WIDTH_M < hi_b[None, :] + m
-        )
+        band = (lo_b[None, :] < spot_hi) & (spot_lo < hi_b[None, :] + m)
         ok = safety.slots_safe(
             safety.wrap_m(s_b[None, :] - spot_s[:, None], t.max_s),
             safety.wrap_m(spot_s[:, None] - s_b[None, :], t.max_s),
@@ -544,6 +538,29 @@ class Traffic:
         )
         rows: list[list[bool]] = ok.reshape(n_rows, 3).tolist()
         return rows
+
+    def _spot_constants(
+        self, n_rows: int, n_behind: int, lats: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """What _spawn_spots_safe needs of the spot layout alone, computed once per layout:
+        each spot's lane, its band's edges as columns (spot_lat + HALF_WIDTH_M + margin,
+        spot_lat - HALF_WIDTH_M), and the top speeds its row can draw (m/s): behind 50-60 MPH,
+        ahead 40-50 MPH."""
+        key = (n_rows, n_behind, tuple(lats.tolist()))
+        found = self._spot_cache.get(key)
+        if found is None:
+            spot_lane = np.tile(np.arange(3), n_rows)
+            spot_lat = lats[spot_lane]
+            behind_row = np.repeat(np.arange(n_rows) < n_behind, 3)
+            found = (
+                spot_lane,
+                spot_lat[:, None] + HALF_WIDTH_M + safety.LATERAL_MARGIN_M,
+                spot_lat[:, None] - HALF_WIDTH_M,
+                np.where(behind_row, 60.0, 50.0) / MPS_TO_MPH,
+                np.where(behind_row, 50.0, 40.0) / MPS_TO_MPH,
+            )
+            self._spot_cache[key] = found
+        return found
 
     # -- per tick ---------------------------------------------------------------------------
 
