@@ -215,6 +215,9 @@ class Traffic:
         self._track_xy = np.stack((track.x, track.y))
         self._track_nxy = np.stack((track.nx, track.ny))
         self._rows = np.arange(n)
+        # Each waypoint's neighbours on the loop ((i - 1) % n_wp, (i + 1) % n_wp) for lookups.
+        self._prev_wp = np.roll(np.arange(track.n), 1)
+        self._next_wp = np.roll(np.arange(track.n), -1)
         self._scale_hi, self._scale_lo = _scale_tables(track)
         self._scale_hi_flat, self._scale_lo_flat = self._scale_hi.ravel(), self._scale_lo.ravel()
         self.changing = False
@@ -281,39 +284,36 @@ class Traffic:
 
     def _refresh_chords(self, idx: np.ndarray) -> None:
         # The same arithmetic as _chord, on stacked (2, len(idx)) arrays; the end of the current
-        # chord is the start of the next one.
-        n_wp = self.n_wp
-        k = self.k[idx] % n_wp
+        # chord is the start of the next one. The three waypoints of every car are gathered in
+        # one pass (k is always in 0..n_wp-1).
+        m = idx.size
+        k = self.k[idx]
         lat = self.lat[idx]
-        txy, tnxy = self._track_xy, self._track_nxy
-        prev_k, next_k = (k - 1) % n_wp, (k + 1) % n_wp
-        p0 = txy[:, prev_k] + tnxy[:, prev_k] * lat
-        p1 = txy[:, k] + tnxy[:, k] * lat
-        p2 = txy[:, next_k] + tnxy[:, next_k] * lat
-        d1 = p1 - p0
-        d2 = p2 - p1
-        length = np.hypot(d1[0], d1[1])
-        length2 = np.hypot(d2[0], d2[1])
-        self._a[:, idx] = p0
-        self._u[:, idx] = d1 / length
-        self.length[idx] = length
-        self._a2[:, idx] = p1
-        self._u2[:, idx] = d2 / length2
-        self.length2[idx] = length2
+        wps = np.concatenate((self._prev_wp[k], k, self._next_wp[k]))
+        p = self._track_xy[:, wps] + self._track_nxy[:, wps] * np.concatenate((lat, lat, lat))
+        d = p[:, m:] - p[:, : 2 * m]  # (p1 - p0, p2 - p1)
+        length = np.hypot(d[0], d[1])
+        u = d / length
+        self._a[:, idx] = p[:, :m]
+        self._u[:, idx] = u[:, :m]
+        self.length[idx] = length[:m]
+        self._a2[:, idx] = p[:, m : 2 * m]
+        self._u2[:, idx] = u[:, m:]
+        self.length2[idx] = length[m:]
 
     def _next_chords(self, idx: np.ndarray) -> None:
         """_refresh_chords after k += 1 for idx: the old next chord (computed from the same
         waypoints and lat) becomes the current one, so only the new next chord is computed."""
-        n_wp = self.n_wp
         self._a[:, idx] = self._a2[:, idx]
         self._u[:, idx] = self._u2[:, idx]
         self.length[idx] = self.length2[idx]
-        k = self.k[idx] % n_wp
-        next_k = (k + 1) % n_wp
+        m = idx.size
+        k = self.k[idx]
         lat = self.lat[idx]
-        txy, tnxy = self._track_xy, self._track_nxy
-        p1 = txy[:, k] + tnxy[:, k] * lat
-        d2 = txy[:, next_k] + tnxy[:, next_k] * lat - p1
+        wps = np.concatenate((k, self._next_wp[k]))
+        p = self._track_xy[:, wps] + self._track_nxy[:, wps] * np.concatenate((lat, lat))
+        p1 = p[:, :m]
+        d2 = p[:, m:] - p1
         length2 = np.hypot(d2[0], d2[1])
         self._a2[:, idx] = p1
         self._u2[:, idx] = d2 / length2
@@ -652,7 +652,7 @@ class Traffic:
         crossed = self._pnext[:, j].nonzero()[0]
         if crossed.size:
             over = d[crossed] - self.length[crossed]
-            self.k[crossed] = (self.k[crossed] + 1) % self.n_wp
+            self.k[crossed] = self._next_wp[self.k[crossed]]
             self._next_chords(crossed)
             self.f[crossed] = over / self.length[crossed]
         if self.changing:
