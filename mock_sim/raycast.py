@@ -7,6 +7,8 @@ sorting), which is the cheaper form for many cars (tests/mock_sim/test_raycast.p
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
 SENSOR_AHEAD_M = 2.03
@@ -30,11 +32,18 @@ def nearest_hit(sensor: np.ndarray, u: np.ndarray, body: np.ndarray) -> tuple[np
     lon = rx * ux + ry * uy
     side = np.abs(rx * uy - ry * ux)
     hit = (side < RAY_HALF_WIDTH_M) & (lon > -HALF_LENGTH_M) & (lon < RAY_LENGTH_M)
-    rows = np.arange(n)
-    hit[rows, rows] = False
+    hit &= _off_diagonal(n, body.shape[1])
     dist = np.where(hit, np.maximum(lon - HALF_LENGTH_M, 0.0), np.inf)
     j = dist.argmin(axis=1)
-    return j, dist[rows, j]
+    return j, dist.min(axis=1)  # the value at j (hits are finite, misses inf: no NaN)
+
+
+@cache
+def _off_diagonal(n: int, m: int) -> np.ndarray:
+    """(n, m) mask, False where a car would see itself (read-only: shared between calls)."""
+    mask = ~np.eye(n, m, dtype=bool)
+    mask.setflags(write=False)
+    return mask
 
 
 def nearest_hit_sorted(

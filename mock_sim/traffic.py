@@ -327,13 +327,13 @@ class Traffic:
             col = self._col
             d = self._pd[:, col]
             nxt = self._pnext[:, col]
-            chord = np.where(nxt, self.k, self.k - 1) % self.n_wp
+            chord = np.where(nxt, self.k, self._prev_wp[self.k])
             frac = np.where(nxt, (d - self.length) / self.length2, d / self.length)
             lat = self.lat
             if self.changing and self._plat.shape[0] == self.n:
                 lat = lat + self._plat[:, col]
         else:
-            chord = (self.k - 1) % self.n_wp
+            chord = self._prev_wp[self.k]
             frac, lat = self.f, self.lat
         return t.s_cum[chord] + frac * t.seg_len[chord], lat
 
@@ -343,9 +343,9 @@ class Traffic:
         while it changes lanes): the largest for its own travel, the smallest for a leader's.
         s per metre is the centreline segment length over the lane chord's (traffic_safety)."""
         n_wp = self.n_wp
-        chord = (self.k - 1) % n_wp
+        chord = self._prev_wp[self.k]
         if self.plan_len:
-            chord = np.where(self._pnext[:, self._col], self.k, chord) % n_wp
+            chord = np.where(self._pnext[:, self._col], self.k, chord)
         # Rows of the flattened (3, n_wp) tables.
         at_a = lane_index(self.lat) * n_wp + chord
         hi, lo = self._scale_hi_flat, self._scale_lo_flat

@@ -145,15 +145,15 @@ def nearest_ahead(
     body ahead along the loop whose lateral band overlaps its own: (index, centre gap in s),
     index -1 and gap inf if none is within range_m. Bodies at the same s are ignored (only
     overlapping cars can be there)."""
-    rows = np.arange(followers) if isinstance(followers, int) else followers
+    # The first `followers` bodies as slices (views), not fancy-indexed copies.
+    rows = slice(followers) if isinstance(followers, int) else followers
     ds = wrap_m(s_m[None, :] - s_m[rows, None], loop_m)
-    shared = (lo_m[None, :] < hi_m[rows, None] + LATERAL_MARGIN_M) & (
-        lo_m[rows, None] < hi_m[None, :] + LATERAL_MARGIN_M
-    )
+    hi_margin = hi_m + LATERAL_MARGIN_M
+    shared = (lo_m[None, :] < hi_margin[rows, None]) & (lo_m[rows, None] < hi_margin[None, :])
     ahead = shared & (ds > 0.0) & (ds < range_m)
     gap = np.where(ahead, ds, np.inf)
     j = gap.argmin(axis=1)
-    best = gap[np.arange(rows.size), j]
+    best = gap.min(axis=1)  # the value at j (no NaN can be here: gaps are finite or inf)
     return np.where(best < np.inf, j, -1), best
 
 
