@@ -632,7 +632,9 @@ class Traffic:
     def cars_within(self, x: float, y: float, radius_m: float) -> list[tuple[int, float, float]]:
         """(id, x, y) at the current tick of the active cars within radius_m of (x, y), which
         must stay within SLACK_M of the first point asked for during the current plan."""
-        self.near_candidates(x, y, radius_m)
+        ref = self.candidates_ref
+        if ref is None or (ref[0] - x) ** 2 + (ref[1] - y) ** 2 > SLACK_M * SLACK_M:
+            self.near_candidates(x, y, radius_m)
         rows = self._candidate_rows
         if not rows:
             return []
