@@ -44,21 +44,19 @@ def closest_waypoint_near(track: Track, x: float, y: float, hint: int) -> int:
 
 
 def frenet_from_waypoint(track: Track, px: float, py: float, c: int) -> tuple[float, float]:
-    """(s, d) of point p, given c = the waypoint closest to the owner car. May be NaN."""
-    xs, ys = track.xl, track.yl
-    n = len(xs)
-    wx, wy = xs[c], ys[c]
-    dirx, diry = -track.nyl[c], track.nxl[c]
-    nxt = (c + 1) % n if (wx - px) * dirx + (wy - py) * diry < 0.0 else c
-    prv = (nxt - 1) % n
-    ax, ay = xs[prv], ys[prv]
-    vx, vy = xs[nxt] - ax, ys[nxt] - ay
+    """(s, d) of point p, given c = the waypoint closest to the owner car. May be NaN.
+
+    The per-waypoint and per-segment constants come from the track's tables (Track.wp_dir_l,
+    Track.seg_l), computed once with the same arithmetic."""
+    wx, wy, dirx, diry = track.wp_dir_l[c]
+    # The segment ends at c + 1 when p is ahead of waypoint c, else at c: it starts at prv.
+    prv = c if (wx - px) * dirx + (wy - py) * diry < 0.0 else (c - 1) % len(track.seg_l)
+    ax, ay, vx, vy, vv, s0 = track.seg_l[prv]
     qx, qy = px - ax, py - ay
-    vv = vx * vx + vy * vy
     t = (qx * vx + qy * vy) / vv if vv > 0.0 else math.nan
     projx, projy = t * vx, t * vy
     d = math.hypot(qx - projx, qy - projy)
-    s = track.s_cum_l[prv] + math.hypot(projx, projy)
+    s = s0 + math.hypot(projx, projy)
     cx, cy = MAP_CENTRE_XY
     if math.hypot(cx - px, cy - py) <= math.hypot(cx - ax - projx, cy - ay - projy):
         d = -d

@@ -28,6 +28,10 @@ def default_map_path() -> Path:
     return Path(__file__).resolve().parent / "data" / "generated_highway_map.csv"
 
 
+WaypointDir = tuple[float, float, float, float]
+Segment = tuple[float, float, float, float, float, float]
+
+
 @dataclass(frozen=True)
 class Track:
     """Waypoints of a closed loop plus precomputed segment geometry (all float64, metres)."""
@@ -49,6 +53,10 @@ class Track:
     nxl: tuple[float, ...] = ()
     nyl: tuple[float, ...] = ()
     s_cum_l: tuple[float, ...] = ()
+    # Per waypoint c: (x, y, travel direction x, y) = (x, y, -ny, nx); per segment i -> i+1:
+    # (x_i, y_i, dx, dy, dx * dx + dy * dy, s_cum_i), for the per-tick Frenet routine.
+    wp_dir_l: tuple[WaypointDir, ...] = ()
+    seg_l: tuple[Segment, ...] = ()
 
     @property
     def n(self) -> int:
@@ -104,7 +112,23 @@ def _load_cached(path: Path) -> Track:
         tuple(nx.tolist()),
         tuple(ny.tolist()),
         tuple(s_cum.tolist()),
+        *_frenet_tables(x.tolist(), y.tolist(), nx.tolist(), ny.tolist(), s_cum.tolist()),
     )
+
+
+def _frenet_tables(
+    xs: list[float], ys: list[float], nxs: list[float], nys: list[float], s_cum: list[float]
+) -> tuple[tuple[WaypointDir, ...], tuple[Segment, ...]]:
+    """Track.wp_dir_l and Track.seg_l, with the arithmetic frenet_from_waypoint used to do
+    per call (the same operations, so the same bits)."""
+    n = len(xs)
+    wp_dir = tuple((xs[c], ys[c], -nys[c], nxs[c]) for c in range(n))
+    segs: list[Segment] = []
+    for i in range(n):
+        j = (i + 1) % n
+        vx, vy = xs[j] - xs[i], ys[j] - ys[i]
+        segs.append((xs[i], ys[i], vx, vy, vx * vx + vy * vy, s_cum[i]))
+    return wp_dir, tuple(segs)
 
 
 def frenet_to_xy_on_segments(

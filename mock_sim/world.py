@@ -30,6 +30,9 @@ MPS_TO_MPH = 2.23693629
 # Centres closer than this may touch (2 x half-diagonal of the box plus both 0.157 m offsets).
 _BROAD_PHASE_M = 2.0 * math.hypot(CAR_LENGTH_M / 2.0, 2.43 / 2.0) + 0.4
 
+# The settled band of each lane (World._lane_of).
+_LANE_BANDS = ((0.8, 3.2), (4.8, 7.2), (8.8, 11.2))
+
 
 class World:
     """Ego + traffic + monitors on one track."""
@@ -142,7 +145,9 @@ class World:
             self.s, self.d = s, d
         else:
             s, d = self.s, self.d
-        self._track_lane(d)
+        lo_d, hi_d = _LANE_BANDS[self.lane]
+        if not lo_d <= d <= hi_d:  # inside its own lane's band nothing can change
+            self._track_lane(d)
         # Traffic: CarAIControl.FixedUpdate of every car.
         if ticks % SENSE_TICKS == 0:
             traffic.sense(ticks, x, y, speed, s, d)
