@@ -1,0 +1,228 @@
+"""Spawning (PROTOCOL.md §8) and placing traffic cars: the respawn cadence, the spot search
+with the braking rule's refusals (mock_sim.traffic_safety), and the scattered start."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mock_sim import traffic_safety as safety
+from mock_sim.rng_skip import skip_failed_tries
+from mock_sim.traffic_config import (
+    ACCEL_FULL_MPS2,
+    DT_S,
+    EGO_HALF_WIDTH_M,
+    HALF_WIDTH_M,
+    MPS_TO_MPH,
+    SENSE_TICKS,
+)
+from mock_sim.traffic_state import TrafficState, append1
+
+
+class TrafficSpawning(TrafficState):
+    """TrafficState plus putting cars on the road."""
+
+    def _place(self, i: int, waypoint: int, lat: float, vmax_mph: float, frac: float = 0.0) -> None:
+        """Put car i on the chord waypoint -> waypoint + 1 (at fraction frac of it)."""
+        self._interrupt_plan()
+        self.k[i] = (waypoint + 1) % self.n_wp
+        self.f[i] = frac
+        self.lat[i] = self.lat_target[i] = lat
+        self.vmax_mph[i] = vmax_mph
+        self.vmax[i] = vmax_mph / MPS_TO_MPH
+        # Initial velocity forward * MaxSpeed (MPH as m/s), clamped to MaxSpeed by the next step.
+        self.v[i] = self.vmax[i]
+        self.desired_mph[i] = vmax_mph
+        self.noise_phase[i] = self.rng.random() * 2.0 * math.pi
+        self.active[i] = True
+        self.flagged[i] = False
+        self.clear_steps[i] = 0
+        self.safe_accel[i] = np.inf  # the spawn test made its first block safe at top speed
+        self._refresh_chords(np.array([i]))
+        along = frac * self.length[i]
+        self.x[i] = self.ax[i] + self.ux[i] * along
+        self.y[i] = self.ay[i] + self.uy[i] * along
+
+    def scatter(self, ego_s_m: float, ego_d_m: float = 6.0) -> None:
+        """Put every car on the road, spread evenly round the loop (benchmarks, RL resets).
+
+        Each car sits at its own s (not snapped to a waypoint, so two cars never share a
+        spot), never in the ego's lane within two car lengths of it, and starts at 0.85 of
+        its top speed or slower, so that it can stop behind whatever is ahead of it (the
+        braking rule, with the body ahead taken as stopped)."""
+        t = self.track
+        spacing = t.max_s / self.n
+        if spacing <= 2.0 * safety.CAR_LENGTH_M:
+            raise ValueError(f"{self.n} cars do not fit on a {t.max_s:.0f} m loop")
+        order = self.rng.permutation(self.n)
+        for rank, i in enumerate(order):
+            s = (ego_s_m + 60.0 + rank * spacing) % t.max_s
+            wp = int(np.searchsorted(t.s_cum, s, side="right") - 1)
+            lane = int(self.rng.integers(3))
+            ego_gap = abs((s - ego_s_m + t.max_s / 2.0) % t.max_s - t.max_s / 2.0)
+            if ego_gap < 2.0 * safety.CAR_LENGTH_M and abs(2.0 + 4.0 * lane - ego_d_m) < 4.0:
+                lane = (lane + 1) % 3
+            vmax_mph = 40.0 + 20.0 * float(self.rng.random())
+            frac = (s - t.s_cum[wp]) / t.seg_len[wp]
+            self._place(int(i), wp, 2.0 + 4.0 * lane, vmax_mph, frac)
+        s_all, lat = self.current_s_lat()
+        lo, hi = safety.corridor_lo_hi(append1(lat, ego_d_m), append1(lat, ego_d_m))
+        _, gap = safety.nearest_ahead(append1(s_all, ego_s_m), lo, hi, self.n, t.max_s)
+        # Largest v with tau v + v^2 / 2B <= room (a stopped leader, no acceleration).
+        b, tau = safety.BRAKE_GUARANTEED_MPS2, SENSE_TICKS * DT_S
+        room = np.maximum(np.minimum(gap, 1e6) - safety.CAR_LENGTH_M - safety.MIN_GAP_M, 0.0)
+        v_stop = b * (np.sqrt(tau * tau + 2.0 * room / b) - tau)
+        self.v[:] = np.minimum(self.vmax * 0.85, v_stop)
+
+    # -- spawning ---------------------------------------------------------------------------
+
+    def spawn_check(
+        self,
+        tick: int,
+        ego_x: float,
+        ego_y: float,
+        ego_wp: int,
+        ego_s: float = math.nan,
+        ego_d: float = math.nan,
+        ego_v: float = 0.0,
+    ) -> None:
+        """CarTraffic.Update at its random cadence: flag far cars, respawn 1-3 of the queue.
+        The ego's Frenet position and speed (if given) let a spawn keep clear of it."""
+        cfg = self.config
+        far = np.hypot(self.x - ego_x, self.y - ego_y) > cfg.max_distance_m
+        new_flags = (far & ~self.flagged).nonzero()[0]
+        self.flagged[new_flags] = True
+        self.queue.extend(int(i) for i in new_flags)
+        count = int(self.rng.integers(*cfg.respawn_count))
+        for _ in range(count):
+            if not self.queue:
+                break
+            i = self.queue[0]
+            if self._spawn(i, ego_wp, (ego_s, ego_d, ego_v)):
+                self.queue.pop(0)
+            else:
+                break
+        self.next_check_tick = tick + int(self.rng.integers(*cfg.check_frames))
+
+    def _spawn(
+        self, i: int, ego_wp: int, ego: tuple[float, float, float] = (math.nan, math.nan, 0.0)
+    ) -> bool:
+        cfg, t, rng = self.config, self.track, self.rng
+        others = self.active.copy()
+        others[i] = False
+        ox, oy = self.x[others], self.y[others]
+        behind, ahead = cfg.behind_offsets, cfg.ahead_offsets
+        n_behind, n_ahead = len(behind), len(ahead)
+        # Every spot a try can pick (offset x lane) is judged once, with the same arithmetic.
+        offsets = (*behind, *ahead)
+        wps = np.array([(ego_wp + o) % self.n_wp for o in offsets])
+        lats = np.array([2.0, 6.0, 10.0])
+        sx = t.x[wps][:, None] + t.nx[wps][:, None] * lats[None, :]
+        sy = t.y[wps][:, None] + t.ny[wps][:, None] * lats[None, :]
+        if ox.size:
+            gap = np.hypot(ox[None, None, :] - sx[:, :, None], oy[None, None, :] - sy[:, :, None])
+            clear = (gap.min(axis=2) > cfg.spawn_clearance_m).tolist()
+        else:
+            clear = [[True] * 3 for _ in offsets]
+        # Departure from PROTOCOL.md §8 ("rejected if any other car is within 6 m; the ego is
+        # not checked"): a spot is also refused when the new car (at its top speed) could not
+        # stop behind a body ahead of it, ego included, or a car behind could not stop for it.
+        safe = self._spawn_spots_safe(others, wps, lats, n_behind, ego)
+        clear = [
+            [c and ok for c, ok in zip(row_c, row_ok, strict=True)]
+            for row_c, row_ok in zip(clear, safe, strict=True)
+        ]
+        integers, random = rng.integers, rng.random
+        # No spot free: every try fails, so only the draws' effect on the stream matters
+        # (skipped in one step where that is exact: two offsets each side, mock_sim.rng_skip).
+        none_free = not any(any(row) for row in clear)
+        if none_free and n_behind == n_ahead == 2 and skip_failed_tries(rng, cfg.spawn_tries):
+            return False
+        # rng.choice(seq) draws exactly integers(0, len(seq)); the cheaper call keeps the stream.
+        for _ in range(cfg.spawn_tries):
+            lane = int(integers(3))
+            if random() < 0.5:
+                row = int(integers(0, n_behind))
+                vmax_mph = 50.0 + 10.0 * float(random())
+            else:
+                row = n_behind + int(integers(0, n_ahead))
+                vmax_mph = 50.0 - 10.0 * float(random())
+            if not clear[row][lane]:
+                continue
+            self._place(i, int(wps[row]), 2.0 + 4.0 * lane, vmax_mph)
+            return True
+        return False
+
+    def _spawn_spots_safe(
+        self,
+        others: np.ndarray,
+        wps: np.ndarray,
+        lats: np.ndarray,
+        n_behind: int,
+        ego: tuple[float, float, float],
+    ) -> list[list[bool]]:
+        """Per spot (offset row x lane): whether a car spawned there keeps the braking rule
+        with every body around it (traffic_safety), for any max speed its row can draw."""
+        t = self.track
+        s_all, lat_all = self.current_s_lat()
+        s_b = s_all[others]
+        lo_b, hi_b = safety.corridor_lo_hi(lat_all[others], self.lat_target[others])
+        v_b = self.v[others]
+        sc_b = self.s_scales()[1][others]
+        n_traffic = s_b.size
+        ego_s, ego_d, ego_v = ego
+        if math.isfinite(ego_s) and math.isfinite(ego_d):
+            s_b = append1(s_b, ego_s)
+            lo_b = append1(lo_b, ego_d - EGO_HALF_WIDTH_M)
+            hi_b = append1(hi_b, ego_d + EGO_HALF_WIDTH_M)
+            v_b = append1(v_b, ego_v)
+            sc_b = append1(sc_b, 1.0)
+        is_traffic = np.arange(s_b.size) < n_traffic
+        # Spots as rows r * 3 + lane: every row's waypoint in each lane.
+        n_rows = wps.size
+        spot_wp = np.repeat(wps, 3)
+        spot_lane, spot_hi, spot_lo, v_fast, v_slow = self._spot_constants(n_rows, n_behind, lats)
+        spot_s = t.s_cum[spot_wp]
+        m = safety.LATERAL_MARGIN_M
+        band = (lo_b[None, :] < spot_hi) & (spot_lo < hi_b[None, :] + m)
+        ok = safety.slots_safe(
+            safety.wrap_m(s_b[None, :] - spot_s[:, None], t.max_s),
+            safety.wrap_m(spot_s[:, None] - s_b[None, :], t.max_s),
+            band,
+            v_b,
+            is_traffic,
+            v_fast,
+            v_slow,
+            0.0,  # spawned at top speed: it cannot speed up
+            ACCEL_FULL_MPS2,
+            SENSE_TICKS,
+            sc_b,
+            self._scale_hi[spot_lane, spot_wp],
+            self._scale_lo[spot_lane, spot_wp],
+        )
+        rows: list[list[bool]] = ok.reshape(n_rows, 3).tolist()
+        return rows
+
+    def _spot_constants(
+        self, n_rows: int, n_behind: int, lats: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """What _spawn_spots_safe needs of the spot layout alone, computed once per layout:
+        each spot's lane, its band's edges as columns (spot_lat + HALF_WIDTH_M + margin,
+        spot_lat - HALF_WIDTH_M), and the top speeds its row can draw (m/s): behind 50-60 MPH,
+        ahead 40-50 MPH."""
+        key = (n_rows, n_behind, tuple(lats.tolist()))
+        found = self._spot_cache.get(key)
+        if found is None:
+            spot_lane = np.tile(np.arange(3), n_rows)
+            spot_lat = lats[spot_lane]
+            behind_row = np.repeat(np.arange(n_rows) < n_behind, 3)
+            found = (
+                spot_lane,
+                spot_lat[:, None] + HALF_WIDTH_M + safety.LATERAL_MARGIN_M,
+                spot_lat[:, None] - HALF_WIDTH_M,
+                np.where(behind_row, 60.0, 50.0) / MPS_TO_MPH,
+                np.where(behind_row, 50.0, 40.0) / MPS_TO_MPH,
+            )
+            self._spot_cache[key] = found
+        return found
