@@ -35,7 +35,8 @@ def nearest_hit(sensor: np.ndarray, u: np.ndarray, body: np.ndarray) -> tuple[np
     hit &= _off_diagonal(n, body.shape[1])
     dist = np.where(hit, np.maximum(lon - HALF_LENGTH_M, 0.0), np.inf)
     j = dist.argmin(axis=1)
-    return j, dist.min(axis=1)  # the value at j (hits are finite, misses inf: no NaN)
+    # The value at j (hits are finite, misses inf: no NaN); minimum.reduce is what .min calls.
+    return j, np.minimum.reduce(dist, axis=1)
 
 
 @cache

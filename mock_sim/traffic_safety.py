@@ -153,7 +153,8 @@ def nearest_ahead(
     ahead = shared & (ds > 0.0) & (ds < range_m)
     gap = np.where(ahead, ds, np.inf)
     j = gap.argmin(axis=1)
-    best = gap.min(axis=1)  # the value at j (no NaN can be here: gaps are finite or inf)
+    # The value at j (gaps are finite or inf, no NaN); minimum.reduce is what .min calls.
+    best = np.minimum.reduce(gap, axis=1)
     return np.where(best < np.inf, j, -1), best
 
 

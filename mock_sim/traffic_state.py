@@ -55,9 +55,17 @@ def lane_index(lat_m: np.ndarray) -> np.ndarray:
 
 
 def append1(values: np.ndarray, last: float | bool) -> np.ndarray:
-    """np.append(values, last) for a 1-D array (the same result, without np.append's
-    Python-level overhead)."""
+    """np.append(values, last) for a 1-D float64 or bool array (the same result, without the
+    Python-level overhead of np.append or of turning `last` into an array)."""
+    if values.dtype == np.float64 or (values.dtype == np.bool_ and isinstance(last, bool)):
+        out = np.empty(values.size + 1, dtype=values.dtype)
+        out[:-1] = values
+        out[-1] = last
+        return out
     return np.concatenate((values, (last,)))
+
+
+_min_rows = np.minimum.reduce  # what ndarray.min(axis=...) calls, without its Python wrapper
 
 
 class TrafficState:
@@ -301,7 +309,7 @@ class TrafficState:
             r = radius_m + SLACK_M
             dx = self._px - x
             dy = self._py - y
-            near = (dx * dx + dy * dy).min(axis=1) <= r * r
+            near = _min_rows(dx * dx + dy * dy, axis=1) <= r * r
             self.candidates = (near & self.active).nonzero()[0]
             self.candidate_list = self.candidates.tolist()
             # Each candidate's planned positions as plain floats, for cars_within.
