@@ -19,6 +19,7 @@ from mock_sim.traffic_config import (
     BRAKE_FULL_MPS2,
     DRAG_PER_S,
     DT_S,
+    FEW_CROSSINGS,
     LANE_CHANGE_RATE_MPS,
     MPS_TO_MPH,
     PARKED_LENGTH_M,
@@ -112,6 +113,7 @@ class TrafficState:
         # Each waypoint's neighbours on the loop ((i - 1) % n_wp, (i + 1) % n_wp) for lookups.
         self._prev_wp = np.roll(np.arange(track.n), 1)
         self._next_wp = np.roll(np.arange(track.n), -1)
+        self._next_wp_l: list[int] = self._next_wp.tolist()
         self._scale_hi, self._scale_lo = _scale_tables(track)
         self._scale_hi_flat, self._scale_lo_flat = self._scale_hi.ravel(), self._scale_lo.ravel()
         self.changing = False
@@ -342,7 +344,9 @@ class TrafficState:
         d = self._pd[:, j]
         self.f = d / self.length
         crossed = self._pnext[:, j].nonzero()[0]
-        if crossed.size:
+        if 0 < crossed.size <= FEW_CROSSINGS:
+            self._cross_few(crossed.tolist(), d)
+        elif crossed.size:
             over = d[crossed] - self.length[crossed]
             self.k[crossed] = self._next_wp[self.k[crossed]]
             self._next_chords(crossed)
@@ -361,6 +365,36 @@ class TrafficState:
         self._col = j
         self.plan_len = 0
         self.plan_j = -1
+
+    def _cross_few(self, cars: list[int], d: np.ndarray) -> None:
+        """The crossing branch of _commit (k += 1, _next_chords, f from the overshoot) for a
+        few cars, element by element: the same operations in the same order; np.hypot on two
+        floats runs the loop it runs on arrays (tests/mock_sim/test_traffic_state.py)."""
+        a, a2, u, u2 = self._a, self._a2, self._u, self._u2
+        length, length2, k_all, f, lat_all = self.length, self.length2, self.k, self.f, self.lat
+        t = self.track
+        tx, ty, tnx, tny = t.xl, t.yl, t.nxl, t.nyl
+        nxt = self._next_wp_l
+        hypot = np.hypot
+        for i in cars:
+            over = float(d[i]) - float(length[i])
+            k = nxt[int(k_all[i])]
+            k_all[i] = k
+            # The old next chord becomes the current one.
+            a[0, i], a[1, i] = a2[0, i], a2[1, i]
+            u[0, i], u[1, i] = u2[0, i], u2[1, i]
+            new_length = float(length2[i])
+            length[i] = new_length
+            # The new next chord, k -> k + 1, at the car's lane offset.
+            lat = float(lat_all[i])
+            k2 = nxt[k]
+            p1x, p1y = tx[k] + tnx[k] * lat, ty[k] + tny[k] * lat
+            dx, dy = tx[k2] + tnx[k2] * lat - p1x, ty[k2] + tny[k2] * lat - p1y
+            chord = float(hypot(dx, dy))
+            a2[0, i], a2[1, i] = p1x, p1y
+            u2[0, i], u2[1, i] = dx / chord, dy / chord
+            length2[i] = chord
+            f[i] = over / new_length
 
     def _interrupt_plan(self) -> None:
         """Before a car is changed mid-block: commit the last tick taken from the plan."""
