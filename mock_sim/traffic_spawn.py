@@ -39,7 +39,7 @@ class TrafficSpawning(TrafficState):
         self.flagged[i] = False
         self.clear_steps[i] = 0
         self.safe_accel[i] = np.inf  # the spawn test made its first block safe at top speed
-        self._refresh_chords(np.array([i]))
+        self._refresh_chord_one(i)
         along = frac * self.length[i]
         self.x[i] = self.ax[i] + self.ux[i] * along
         self.y[i] = self.ay[i] + self.uy[i] * along

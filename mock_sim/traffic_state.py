@@ -114,6 +114,7 @@ class TrafficState:
         self._prev_wp = np.roll(np.arange(track.n), 1)
         self._next_wp = np.roll(np.arange(track.n), -1)
         self._next_wp_l: list[int] = self._next_wp.tolist()
+        self._prev_wp_l: list[int] = self._prev_wp.tolist()
         self._scale_hi, self._scale_lo = _scale_tables(track)
         self._scale_hi_flat, self._scale_lo_flat = self._scale_hi.ravel(), self._scale_lo.ravel()
         self.changing = False
@@ -196,6 +197,29 @@ class TrafficState:
         self._a2[:, idx] = p[:, m : 2 * m]
         self._u2[:, idx] = u[:, m:]
         self.length2[idx] = length[m:]
+
+    def _refresh_chord_one(self, i: int) -> None:
+        """_refresh_chords for the single car i over plain floats: the same operations in the
+        same order (np.hypot on two floats runs the loop it runs on arrays)."""
+        t = self.track
+        tx, ty, tnx, tny = t.xl, t.yl, t.nxl, t.nyl
+        k = int(self.k[i])
+        pk, nk = self._prev_wp_l[k], self._next_wp_l[k]
+        lat = float(self.lat[i])
+        p0x, p0y = tx[pk] + tnx[pk] * lat, ty[pk] + tny[pk] * lat
+        p1x, p1y = tx[k] + tnx[k] * lat, ty[k] + tny[k] * lat
+        p2x, p2y = tx[nk] + tnx[nk] * lat, ty[nk] + tny[nk] * lat
+        d1x, d1y = p1x - p0x, p1y - p0y
+        d2x, d2y = p2x - p1x, p2y - p1y
+        length = float(np.hypot(d1x, d1y))
+        length2 = float(np.hypot(d2x, d2y))
+        a, u, a2, u2 = self._a, self._u, self._a2, self._u2
+        a[0, i], a[1, i] = p0x, p0y
+        u[0, i], u[1, i] = d1x / length, d1y / length
+        self.length[i] = length
+        a2[0, i], a2[1, i] = p1x, p1y
+        u2[0, i], u2[1, i] = d2x / length2, d2y / length2
+        self.length2[i] = length2
 
     def _next_chords(self, idx: np.ndarray) -> None:
         """_refresh_chords after k += 1 for idx: the old next chord (computed from the same
@@ -354,7 +378,14 @@ class TrafficState:
         if self.changing:
             shift = self._plat[:, j] if self._plat.shape[0] == self.n else np.zeros(self.n)
             moving = (np.abs(shift) > 0.0).nonzero()[0]
-            if moving.size:
+            if 0 < moving.size <= FEW_CROSSINGS:
+                f, length, lat = self.f, self.length, self.lat
+                for i in moving.tolist():  # the branch below, car by car (same arithmetic)
+                    dist = float(f[i]) * float(length[i])
+                    lat[i] = float(lat[i]) + float(shift[i])
+                    self._refresh_chord_one(i)
+                    f[i] = min(dist / float(length[i]), 0.999999)
+            elif moving.size:
                 dist = self.f[moving] * self.length[moving]
                 self.lat[moving] += shift[moving]
                 self._refresh_chords(moving)

@@ -56,6 +56,11 @@ def _state_digest(monkeypatch: pytest.MonkeyPatch, vector_only: bool, profile: s
         monkeypatch.setattr(traffic_state, "FEW_CROSSINGS", 0)
         monkeypatch.setattr(traffic, "SMALL_LED_CARS", -1)
         monkeypatch.setattr(traffic_safety, "SMALL_SLOT_BODIES", -1)
+        monkeypatch.setattr(
+            traffic_state.TrafficState,
+            "_refresh_chord_one",
+            lambda self, i: self._refresh_chords(np.array([i])),
+        )
     sim = MockSim(None, profile, 3, start="scattered")
     keeper = LaneKeeper(sim.track, laps=0.05)
     tr = sim.world.traffic
