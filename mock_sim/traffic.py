@@ -29,6 +29,8 @@ TRAFFIC_PROFILES and traffic_config are imported from here.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from mock_sim import raycast
@@ -39,6 +41,7 @@ from mock_sim.traffic_config import (
     DRAG_PER_S,
     DT_S,
     EGO_HALF_WIDTH_M,
+    FLOAT_SEARCH_CARS,
     HALF_LENGTH_M,
     HALF_WIDTH_M,
     LANE_CHANGE_RATE_MPS,
@@ -134,34 +137,69 @@ class Traffic(TrafficSpawning):
         # The braking rule against the nearest body sharing each car's lane band (ego last).
         self.safe_accel = np.full(self.n, np.inf)
         s_all, lat_all = self.current_s_lat()
-        s_b = np.empty(na + 1)
-        s_b[:na] = s_all if every else s_all[act]
-        s_b[na] = ego_s
-        lo_b, hi_b = np.empty(na + 1), np.empty(na + 1)
-        lat_target = self.lat_target if every else self.lat_target[act]
-        lo_b[:na], hi_b[:na] = safety.corridor_lo_hi(lat_all if every else lat_all[act], lat_target)
-        lo_b[na], hi_b[na] = ego_d - EGO_HALF_WIDTH_M, ego_d + EGO_HALF_WIDTH_M
-        # Many cars: compare only the pairs within range in s (the same result, bit for bit).
-        search = safety.nearest_ahead_sorted if na >= SORTED_SEARCH_CARS else safety.nearest_ahead
-        lead, gap = search(s_b, lo_b, hi_b, na, self.track.max_s)
-        led = (lead >= 0).nonzero()[0]
-        scales: tuple[np.ndarray, np.ndarray] | None = None
-        if led.size:
-            scales = self.s_scales()
-            self._brake_caps(act, every, led, lead[led], gap[led], bv, scales)
+        scales = self._brake_rule(act, every, s_all, lat_all, bv, ego_s, ego_d)
         blocked = follow | (~has_hit if cfg.spontaneous_lane_changes else False)
         any_blocked = bool(blocked.any())
         if any_blocked:
             ego = (ego_s, ego_d, ego_v)
             self._lane_decisions(tick, act, blocked, ego, s_all, lat_all, scales)
 
+    def _brake_rule(
+        self,
+        act: np.ndarray,
+        every: bool,
+        s_all: np.ndarray,
+        lat_all: np.ndarray,
+        bv: np.ndarray,
+        ego_s: float,
+        ego_d: float,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """safe_accel of every active car with a body ahead in its lane band (the ego last in
+        the bodies); returns the s scales when it needed them (None: no car has a leader)."""
+        na = act.size
+        lat_target = self.lat_target if every else self.lat_target[act]
+        lo, hi = safety.corridor_lo_hi(lat_all if every else lat_all[act], lat_target)
+        s_act = s_all if every else s_all[act]
+        ego_lo, ego_hi = ego_d - EGO_HALF_WIDTH_M, ego_d + EGO_HALF_WIDTH_M
+        s_list: list[float] = s_act.tolist()
+        s_list.append(ego_s)
+        # Few cars: the search over plain floats (it sorts by s, so no NaN may be there).
+        if na < FLOAT_SEARCH_CARS and not math.isnan(sum(s_list)):
+            lo_list, hi_list = lo.tolist(), hi.tolist()
+            lo_list.append(ego_lo)
+            hi_list.append(ego_hi)
+            leads, gaps = safety.nearest_ahead_floats(
+                s_list, lo_list, hi_list, na, self.track.max_s
+            )
+            led = [r for r, j in enumerate(leads) if j >= 0]
+            j_led = [leads[r] for r in led]
+            gap = [gaps[r] for r in led]
+        else:
+            # Many cars: compare only the pairs within range in s (the same result, bit for bit).
+            sorted_search = na >= SORTED_SEARCH_CARS
+            search = safety.nearest_ahead_sorted if sorted_search else safety.nearest_ahead
+            lead, gaps_a = search(
+                _append1(s_act, ego_s),
+                _append1(lo, ego_lo),
+                _append1(hi, ego_hi),
+                na,
+                self.track.max_s,
+            )
+            led_a = (lead >= 0).nonzero()[0]
+            led, j_led, gap = led_a.tolist(), lead[led_a].tolist(), gaps_a[led_a].tolist()
+        if not led:
+            return None
+        scales = self.s_scales()
+        self._brake_caps(act, every, led, j_led, gap, bv, scales)
+        return scales
+
     def _brake_caps(
         self,
         act: np.ndarray,
         every: bool,
-        led: np.ndarray,
-        j_led: np.ndarray,
-        gap: np.ndarray,
+        led: list[int],
+        j_led: list[int],
+        gap: list[float],
         bv: np.ndarray,
         scales: tuple[np.ndarray, np.ndarray],
     ) -> None:
@@ -169,24 +207,26 @@ class Traffic(TrafficSpawning):
         their band, gap ahead in s; bv: speeds of the active cars then the ego."""
         na = act.size
         follow_scale, lead_scale = scales
-        if led.size > SMALL_LED_CARS:
+        cars = act[led].tolist()
+        if len(led) > SMALL_LED_CARS:
+            rows, leaders = np.array(led), np.array(j_led)
             scale = np.ones(na + 1)
             scale[:na] = lead_scale if every else lead_scale[act]
-            room = np.asarray(safety.room_m(gap, bv[j_led], scale[j_led], follow_scale[act[led]]))
-            self.safe_accel[act[led]] = safety.max_safe_accel(bv[led], room, SENSE_TICKS)
+            room = np.asarray(
+                safety.room_m(np.array(gap), bv[leaders], scale[leaders], follow_scale[cars])
+            )
+            self.safe_accel[cars] = safety.max_safe_accel(bv[rows], room, SENSE_TICKS)
             return
         # Few followers (the usual case): the same arithmetic over plain floats.
-        cars = act[led].tolist()
-        leaders = j_led.tolist()
         v_b = bv.tolist()
         lead_s = lead_scale.tolist() if every else lead_scale[act].tolist()
         lead_s.append(1.0)  # the ego
         follow_s = follow_scale.tolist()
         caps = safety.safe_accels_floats(
-            [v_b[r] for r in led.tolist()],
-            gap.tolist(),
-            [v_b[j] for j in leaders],
-            [lead_s[j] for j in leaders],
+            [v_b[r] for r in led],
+            gap,
+            [v_b[j] for j in j_led],
+            [lead_s[j] for j in j_led],
             [follow_s[c] for c in cars],
             SENSE_TICKS,
         )

@@ -158,6 +158,54 @@ def nearest_ahead(
     return np.where(best < np.inf, j, -1), best
 
 
+def nearest_ahead_floats(
+    s_m: list[float],
+    lo_m: list[float],
+    hi_m: list[float],
+    followers: int,
+    loop_m: float,
+    range_m: float = SAFE_RANGE_M,
+) -> tuple[list[int], list[float]]:
+    """nearest_ahead for the first `followers` bodies over plain floats, bit for bit (no NaN
+    in s_m: the caller checks). The bodies are sorted by s once; each follower walks the
+    bodies after it (s - s_f, which grows along the walk) and then, across the loop's seam,
+    those before it (s - s_f + loop, growing too), each walk stopping at range_m: the same
+    gaps as wrap_m gives, the same ties (the lowest body index)."""
+    margin = LATERAL_MARGIN_M
+    n = len(s_m)
+    order = sorted(range(n), key=s_m.__getitem__)
+    where = [0] * n
+    for p, b in enumerate(order):
+        where[b] = p
+    hi_margin = [h + margin for h in hi_m]
+    inf = math.inf
+    leads: list[int] = []
+    gaps: list[float] = []
+    for f in range(followers):
+        s_f, lo_f, hi_f = s_m[f], lo_m[f], hi_margin[f]
+        best, lead = inf, -1
+        p = where[f]
+        for b in order[p + 1 :]:
+            ds = s_m[b] - s_f
+            if not ds < range_m:
+                break
+            shared = lo_m[b] < hi_f and lo_f < hi_margin[b]
+            if ds > 0.0 and shared and (ds < best or (ds == best and b < lead)):
+                best, lead = ds, b
+        for b in order[:p]:
+            ds = s_m[b] - s_f
+            if ds < 0.0:
+                ds += loop_m
+            if not ds < range_m:
+                break
+            shared = lo_m[b] < hi_f and lo_f < hi_margin[b]
+            if ds > 0.0 and shared and (ds < best or (ds == best and b < lead)):
+                best, lead = ds, b
+        leads.append(lead)
+        gaps.append(best)
+    return leads, gaps
+
+
 def _per_body(value: np.ndarray | float, shape: tuple[int, ...]) -> np.ndarray:
     """np.broadcast_to(value, shape), skipped for an array of that shape already (the usual
     case: broadcast_to costs more than the rest of a small slot_safe)."""

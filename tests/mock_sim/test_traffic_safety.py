@@ -149,3 +149,31 @@ def test_safe_accels_over_floats_equal_the_numpy_caps(seed: int, n: int, nan_at:
         v.tolist(), gap.tolist(), lead_v.tolist(), lead_scale.tolist(), follow_scale.tolist(), 10
     )
     assert np.array_equal(np.array(fast, dtype=np.float64), ref, equal_nan=True)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 10**6),
+    n=st.integers(1, 60),
+    spread=st.sampled_from([6945.5, 600.0, 60.0, 5.0]),
+    coarse=st.booleans(),
+    edge=st.booleans(),
+)
+def test_nearest_ahead_over_floats_equals_the_pairwise_one(
+    seed: int, n: int, spread: float, coarse: bool, edge: bool
+) -> None:
+    rng = np.random.default_rng(seed)
+    s = (rng.uniform(6900.0, 6900.0 + spread, n)) % 6945.5
+    if coarse:  # many equal s values (and gaps of exactly the range): ties must match
+        s = np.round(s / 5.0) * 5.0 % 6945.5
+    if edge:  # values on and past the loop's ends (an ego s may sit there)
+        s[0] = 6945.5
+        s[-1] = -0.5 if n > 1 else s[-1]
+    lat = rng.choice([2.0, 6.0, 10.0], n)
+    target = np.where(rng.random(n) < 0.2, rng.choice([2.0, 6.0, 10.0], n), lat)
+    lo, hi = sf.corridor_lo_hi(lat, target)
+    followers = max(n - 1, 1)
+    ref = sf.nearest_ahead(s, lo, hi, followers, 6945.5)
+    leads, gaps = sf.nearest_ahead_floats(s.tolist(), lo.tolist(), hi.tolist(), followers, 6945.5)
+    assert np.array_equal(ref[0], np.array(leads))
+    assert np.array_equal(ref[1], np.array(gaps))

@@ -55,6 +55,7 @@ def _state_digest(monkeypatch: pytest.MonkeyPatch, vector_only: bool, profile: s
     if vector_only:  # every fast path off: the numpy forms throughout
         monkeypatch.setattr(traffic_state, "FEW_CROSSINGS", 0)
         monkeypatch.setattr(traffic, "SMALL_LED_CARS", -1)
+        monkeypatch.setattr(traffic, "FLOAT_SEARCH_CARS", 0)
         monkeypatch.setattr(traffic_safety, "SMALL_SLOT_BODIES", -1)
         monkeypatch.setattr(
             traffic_state.TrafficState,
