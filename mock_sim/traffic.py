@@ -135,7 +135,8 @@ class Traffic(TrafficSpawning):
             self.desired_mph[act] = np.where(follow, lead_mph, vmax_mph)
             self._accel_gain[act] = gain
         # The braking rule against the nearest body sharing each car's lane band (ego last).
-        self.safe_accel = np.full(self.n, np.inf)
+        self.safe_accel = safe = np.empty(self.n)  # np.full without its Python-level wrapper
+        safe.fill(np.inf)
         s_all, lat_all = self.current_s_lat()
         scales = self._brake_rule(act, every, s_all, lat_all, bv, ego_s, ego_d)
         blocked = follow | (~has_hit if cfg.spontaneous_lane_changes else False)
