@@ -7,8 +7,6 @@ sorting), which is the cheaper form for many cars (tests/mock_sim/test_raycast.p
 
 from __future__ import annotations
 
-import math
-from bisect import bisect_left, bisect_right
 from functools import cache
 
 import numpy as np
@@ -87,38 +85,3 @@ def nearest_hit_sorted(
     lead[rows[first]] = cols[first]
     best[rows[first]] = dist[first]
     return lead, best
-
-
-def nearest_hit_floats(
-    sensor: np.ndarray, u: np.ndarray, body: np.ndarray
-) -> tuple[list[int], list[float]]:
-    """nearest_hit over plain floats, bit for bit, for few cars: the bodies sorted by x once,
-    each car comparing only those within _X_WINDOW_M in x (as nearest_hit_sorted), with the
-    same per-pair arithmetic and ties (the lowest body index; 0 and inf when nothing is hit).
-    A NaN in body's x (sorting needs an order) sends it to nearest_hit."""
-    bx, by = body[0].tolist(), body[1].tolist()
-    if math.isnan(sum(bx)):
-        lead_a, dist_a = nearest_hit(sensor, u, body)
-        return lead_a.tolist(), dist_a.tolist()
-    sx, sy = sensor[0].tolist(), sensor[1].tolist()
-    ux, uy = u[0].tolist(), u[1].tolist()
-    order = sorted(range(len(bx)), key=bx.__getitem__)
-    xs = [bx[o] for o in order]
-    width, half, length, window = RAY_HALF_WIDTH_M, HALF_LENGTH_M, RAY_LENGTH_M, _X_WINDOW_M
-    leads: list[int] = []
-    dists: list[float] = []
-    for c in range(len(sx)):
-        scx, scy, cux, cuy = sx[c], sy[c], ux[c], uy[c]
-        best, lead = math.inf, 0
-        for o in order[bisect_left(xs, scx - window) : bisect_right(xs, scx + window)]:
-            if o == c:
-                continue
-            rx, ry = bx[o] - scx, by[o] - scy
-            lon = rx * cux + ry * cuy
-            if abs(rx * cuy - ry * cux) < width and lon > -half and lon < length:
-                dist = max(lon - half, 0.0)
-                if dist < best or (dist == best and o < lead):
-                    best, lead = dist, o
-        leads.append(lead)
-        dists.append(best)
-    return leads, dists

@@ -116,14 +116,9 @@ class Traffic(TrafficSpawning):
         bv[:na] = self.v if every else self.v[act]
         bv[na] = ego_v
         sensor = xy + u * SENSOR_AHEAD_M
-        # Many cars: only the pairs close in x are compared (nearest_hit_sorted, the same result).
-        if na < FLOAT_SEARCH_CARS:  # few cars: over plain floats (the same result, bit for bit)
-            j_list, dist_list = raycast.nearest_hit_floats(sensor, u, body)
-            j, hit_dist = np.array(j_list), np.array(dist_list)
-        else:
-            sorted_ray = na >= SORTED_SEARCH_CARS
-            ray = raycast.nearest_hit_sorted if sorted_ray else raycast.nearest_hit
-            j, hit_dist = ray(sensor, u, body)
+        # Many cars: only the pairs close in x are compared (the same result, bit for bit).
+        ray = raycast.nearest_hit_sorted if na >= SORTED_SEARCH_CARS else raycast.nearest_hit
+        j, hit_dist = ray(sensor, u, body)
         has_hit = hit_dist < np.inf
         lead_v = bv[j]
         vmax_mph = self.vmax_mph if every else self.vmax_mph[act]

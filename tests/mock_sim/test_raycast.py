@@ -33,18 +33,3 @@ def test_sorted_raycast_matches_all_pairs() -> None:
         assert np.array_equal(j, j_ref)  # 0 where nothing is hit
         hits += int(found.sum())
     assert hits > 100  # the scenes do have hits, and ties at distance 0
-
-
-def test_raycast_over_floats_matches_all_pairs() -> None:
-    rng = np.random.default_rng(6)
-    hits = 0
-    for _ in range(300):
-        n = int(rng.integers(1, 40))
-        spread = float(rng.choice([30.0, 200.0, 2000.0]))
-        sensor, u, body = _scene(rng, n, spread)
-        j_ref, d_ref = raycast.nearest_hit(sensor, u, body)
-        j, d = raycast.nearest_hit_floats(sensor, u, body)
-        assert np.array_equal(np.array(d), d_ref)
-        assert np.array_equal(np.array(j), j_ref)
-        hits += int((d_ref < np.inf).sum())
-    assert hits > 100
