@@ -26,7 +26,7 @@ SLACK_M = 8.0  # how far the ego may move before collision candidates are recomp
 # one 10-tick plan at full speed: one broad phase per plan)
 LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
 EGO_HALF_WIDTH_M = HALF_WIDTH_M + 0.5  # the ego's lateral band (it may be yawed)
-FLOAT_SEARCH_CARS = 40  # below this many active cars the braking-rule search runs over floats
+FLOAT_SEARCH_CARS = 20  # below this many active cars the braking-rule search runs over floats
 SORTED_SEARCH_CARS = 80  # from this many active cars the sorted band search is the cheaper one
 SMALL_LED_CARS = 16  # up to this many capped followers the caps are computed over plain floats
 FEW_CROSSINGS = 4  # up to this many cars reaching a waypoint in a block are moved one by one
