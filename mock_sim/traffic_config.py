@@ -28,7 +28,7 @@ LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
 EGO_HALF_WIDTH_M = HALF_WIDTH_M + 0.5  # the ego's lateral band (it may be yawed)
 FLOAT_SEARCH_CARS = 20  # below this many active cars the braking-rule search runs over floats
 SORTED_SEARCH_CARS = 80  # from this many active cars the sorted band search is the cheaper one
-SMALL_LED_CARS = 16  # up to this many capped followers the caps are computed over plain floats
+SMALL_LED_CARS = 32  # up to this many capped followers the caps are computed over plain floats
 FEW_CROSSINGS = 4  # up to this many cars reaching a waypoint in a block are moved one by one
 SCALE_WINDOW = 4  # chords a stop can span: 26.8 m/s stops within 42 m, chords are >= 16 m
 
