@@ -19,7 +19,10 @@ stop for it; a lane change is refused on the same grounds, on top of §8's 20 m 
 and a car changing lanes holds both lanes until it has settled.
 
 Invariant: arrays have one entry per reported car (ids 0..n-1); the hot path (`step`) has no
-per-car Python loop; parked cars (never spawned) keep fixed off-road positions.
+per-car Python loop (a block's end moves the few cars that reach a waypoint or drift across
+lanes one by one); parked cars (never spawned) keep fixed off-road positions. Wherever few
+cars make numpy's per-call cost dominate, a plain-float form does the same arithmetic in the
+same order (the same bits: tests/mock_sim/test_traffic_state.py runs both forms).
 
 The state and its per-tick plan live in mock_sim.traffic_state, spawning in
 mock_sim.traffic_spawn, the profiles in mock_sim.traffic_config; this module senses and decides
