@@ -61,7 +61,6 @@ SLACK_M = 8.0  # how far the ego may move before collision candidates are recomp
 LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
 EGO_HALF_WIDTH_M = HALF_WIDTH_M + 0.5  # the ego's lateral band (it may be yawed)
 SORTED_SEARCH_CARS = 80  # from this many active cars the sorted band search is the cheaper one
-SCALE_WINDOW = 4  # chords a stop can span: 26.8 m/s stops within 42 m, chords are >= 16 m
 
 # Parking area of the first frame (PROTOCOL.md §3.1): cars 0, 1 and 11 as observed; the others
 # on the line between car 1 and car 11.
@@ -82,7 +81,8 @@ class TrafficConfig:
     ahead_offsets: tuple[int, ...] = (4, 5)
     spawn_clearance_m: float = 6.0
     spawn_tries: int = 500
-    lane_clear_gap_m: float = 20.0
+    lane_clear_gap_m: float = 20.0  # s gap to other cars for a lane to count as clear
+    ego_clear_gap_m: float = 20.0  # s gap to the ego (its own test, d within 3 m)
     lane_clear_steps: int = 50
     lane_change_min_steps: int = 100
     waypoint_zone_m: float = 15.0
@@ -143,21 +143,24 @@ def parking_positions(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(xs), np.array(ys)
 
 
-def _scale_tables(track: Track) -> tuple[np.ndarray, np.ndarray]:
-    """Per lane (rows 0..2) and waypoint: the largest and the smallest s per metre driven on
-    the lane chords from that waypoint's onwards (SCALE_WINDOW of them); the lane's chord
-    between lane centres bounds a car between them (it changes lanes linearly)."""
+def _scale_bounds(track: Track) -> tuple[float, float]:
+    """The largest and the smallest s per metre driven over every lane chord of the track (a
+    chord between lane centres bounds a car between them: it changes lanes linearly).
+
+    One pair for the whole track, not per chord: the braking rule is kept by induction over
+    control blocks, which needs the bound a car is judged by to stay the same from one block to
+    the next. A window moving with the car could grow under it (a tighter bend coming into
+    reach) and put a car that braked correctly in breach (hypothesis found one, 0.23 m). The
+    cost is a little more headway on gentle bends: at most 6 % of a stop on the real map."""
     n = track.n
     nxt = (np.arange(n) + 1) % n
-    rows_hi, rows_lo = [], []
+    hi, lo = -math.inf, math.inf
     for lat in (2.0, 6.0, 10.0):
         dx = track.x[nxt] + track.nx[nxt] * lat - track.x - track.nx * lat
         dy = track.y[nxt] + track.ny[nxt] * lat - track.y - track.ny * lat
         per_m = track.seg_len / np.hypot(dx, dy)
-        window = np.stack([np.roll(per_m, -w) for w in range(SCALE_WINDOW)])
-        rows_hi.append(window.max(axis=0))
-        rows_lo.append(window.min(axis=0))
-    return np.stack(rows_hi), np.stack(rows_lo)
+        hi, lo = max(hi, float(per_m.max())), min(lo, float(per_m.min()))
+    return hi, lo
 
 
 def lane_index(lat_m: np.ndarray) -> np.ndarray:
@@ -214,8 +217,8 @@ class Traffic:
         self._track_xy = np.stack((track.x, track.y))
         self._track_nxy = np.stack((track.nx, track.ny))
         self._rows = np.arange(n)
-        self._scale_hi, self._scale_lo = _scale_tables(track)
-        self._scale_hi_flat, self._scale_lo_flat = self._scale_hi.ravel(), self._scale_lo.ravel()
+        self.scale_hi, self.scale_lo = _scale_bounds(track)
+        self._scales = (np.full(n, self.scale_hi), np.full(n, self.scale_lo))
         self.changing = False
         self.next_check_tick = 0
         self._accel_gain = np.full(n, ACCEL_FULL_MPS2)
@@ -336,21 +339,10 @@ class Traffic:
         return t.s_cum[chord] + frac * t.seg_len[chord], lat
 
     def s_scales(self) -> tuple[np.ndarray, np.ndarray]:
-        """(as follower, as leader): bounds of s per metre driven over the chords each car may
-        cover while it stops (SCALE_WINDOW chords from its current one, in both of its lanes
-        while it changes lanes): the largest for its own travel, the smallest for a leader's.
-        s per metre is the centreline segment length over the lane chord's (traffic_safety)."""
-        n_wp = self.n_wp
-        chord = (self.k - 1) % n_wp
-        if self.plan_len:
-            chord = np.where(self._pnext[:, self._col], self.k, chord) % n_wp
-        # Rows of the flattened (3, n_wp) tables.
-        at_a = lane_index(self.lat) * n_wp + chord
-        at_b = lane_index(self.lat_target) * n_wp + chord
-        hi, lo = self._scale_hi_flat, self._scale_lo_flat
-        follow = np.maximum(hi[at_a], hi[at_b])
-        lead = np.minimum(lo[at_a], lo[at_b])
-        return follow, lead
+        """(as follower, as leader) per car: bounds of s per metre driven (the centreline
+        segment length over the lane chord's, traffic_safety), the largest for its own travel
+        and the smallest for a leader's; the same for every car (see _scale_bounds)."""
+        return self._scales
 
     def _place(self, i: int, waypoint: int, lat: float, vmax_mph: float, frac: float = 0.0) -> None:
         """Put car i on the chord waypoint -> waypoint + 1 (at fraction frac of it)."""
@@ -534,9 +526,20 @@ class Traffic:
             ACCEL_FULL_MPS2,
             SENSE_TICKS,
             sc_b,
-            self._scale_hi[spot_lane, spot_wp],
-            self._scale_lo[spot_lane, spot_wp],
+            np.full(spot_wp.size, self.scale_hi),
+            np.full(spot_wp.size, self.scale_lo),
         )
+        if math.isfinite(ego_s) and math.isfinite(ego_d):
+            # The ego behind a spot in its band must be able to stop for the new car as its
+            # controller brakes (traffic_safety.ego_can_stop_behind), at the car's slowest.
+            in_band = (ego_d - EGO_HALF_WIDTH_M < spot_lat + HALF_WIDTH_M + m) & (
+                spot_lat - HALF_WIDTH_M < ego_d + EGO_HALF_WIDTH_M + m
+            )
+            behind_m = safety.wrap_m(spot_s - ego_s, t.max_s)
+            for k in np.flatnonzero(in_band & (behind_m < safety.SAFE_RANGE_M)):
+                ok[k] &= safety.ego_can_stop_behind(
+                    float(behind_m[k]), float(v_slow[k]), ego_v, self.scale_lo
+                )
         rows: list[list[bool]] = ok.reshape(n_rows, 3).tolist()
         return rows
 
@@ -681,7 +684,6 @@ class Traffic:
         # Many cars: only the pairs close in x are compared (the same result, bit for bit).
         ray = raycast.nearest_hit_sorted if na >= SORTED_SEARCH_CARS else raycast.nearest_hit
         j, hit_dist = ray(sensor, u, body)
-        rows = self._rows[:na]
         has_hit = hit_dist < np.inf
         lead_v = bv[j]
         vmax_mph = self.vmax_mph if every else self.vmax_mph[act]
@@ -697,7 +699,7 @@ class Traffic:
         else:
             self.desired_mph[act] = np.where(follow, lead_mph, vmax_mph)
             self._accel_gain[act] = gain
-        # The braking rule against the nearest body sharing each car's lane band (ego last).
+        # The braking rule against the bodies sharing each car's lane band (ego last).
         self.safe_accel = np.full(self.n, np.inf)
         s_all, lat_all = self.current_s_lat()
         s_b = np.empty(na + 1)
@@ -707,19 +709,21 @@ class Traffic:
         lat_target = self.lat_target if every else self.lat_target[act]
         lo_b[:na], hi_b[:na] = safety.corridor_lo_hi(lat_all if every else lat_all[act], lat_target)
         lo_b[na], hi_b[na] = ego_d - EGO_HALF_WIDTH_M, ego_d + EGO_HALF_WIDTH_M
-        # Many cars: compare only the pairs within range in s (the same result, bit for bit).
-        search = safety.nearest_ahead_sorted if na >= SORTED_SEARCH_CARS else safety.nearest_ahead
-        lead, gap = search(s_b, lo_b, hi_b, na, self.track.max_s)
-        has = lead >= 0
+        # The rule against every body ahead in the car's band (traffic_safety.pairs_ahead).
+        rows_p, cols_p, gap_p = safety.pairs_ahead(
+            s_b, lo_b, hi_b, na, self.track.max_s, na >= SORTED_SEARCH_CARS
+        )
         scales: tuple[np.ndarray, np.ndarray] | None = None
-        if has.any():
-            led, j_led, gap = rows[has], lead[has], gap[has]
+        if rows_p.size:
             scales = self.s_scales()
             follow_scale, lead_scale = scales
             scale = np.ones(na + 1)
             scale[:na] = lead_scale if every else lead_scale[act]
-            room = np.asarray(safety.room_m(gap, bv[j_led], scale[j_led], follow_scale[act[led]]))
-            self.safe_accel[act[led]] = safety.max_safe_accel(bv[led], room, SENSE_TICKS)
+            room = np.asarray(
+                safety.room_m(gap_p, bv[cols_p], scale[cols_p], follow_scale[act[rows_p]])
+            )
+            limit = safety.max_safe_accel(bv[rows_p], room, SENSE_TICKS)
+            self.safe_accel[act] = safety.min_per_row(rows_p, limit, na)
         blocked = follow | (~has_hit if cfg.spontaneous_lane_changes else False)
         any_blocked = bool(blocked.any())
         if any_blocked:
@@ -758,7 +762,7 @@ class Traffic:
         bodies = self._bodies(ego, s_all, lat_all, scales[1])
         # The cars in each lane, once: no car's lat changes in this loop (only lat_target).
         in_lane = {c: self.active & (np.abs(car_d - c) <= 2.0) for c in (2.0, 6.0, 10.0)}
-        gap_m = cfg.lane_clear_gap_m
+        gap_m, ego_gap_m = cfg.lane_clear_gap_m, cfg.ego_clear_gap_m
         for i in act[cand]:
             lane = round(float(self.lat[i] - 2.0) / 4.0)
             options = (1,) if lane in (0, 2) else (0, 2)
@@ -767,7 +771,7 @@ class Traffic:
             for target in options:
                 centre = 2.0 + 4.0 * target
                 # The ego's 20 m test first: it is the cheap one (the result is their "and").
-                if abs(ego_d - centre) <= 3.0 and abs(ego_s - s_i) <= gap_m:
+                if abs(ego_d - centre) <= 3.0 and abs(ego_s - s_i) <= ego_gap_m:
                     continue
                 near = in_lane[centre].copy()
                 near[i] = False
@@ -824,7 +828,8 @@ class Traffic:
         """Departure from PROTOCOL.md §8 (whose clear test is a fixed 20 m gap in s): the lane
         is also refused when car i, moving in, could not stop behind a body ahead in it, or a
         body behind in it, the ego included, could not stop for car i (traffic_safety): a car
-        never cuts in where the ego, braking fully, would hit it. Bands use lat_target, so a
+        never cuts in where the ego, braking as its controller can (after a reaction time, not
+        at once: traffic_safety.ego_can_stop_behind), would hit it. Bands use lat_target, so a
         car already changing lanes holds both of its lanes."""
         present, lo, hi, s_b, v_b, sc_b, follower_accel = bodies
         m = safety.LATERAL_MARGIN_M
@@ -834,6 +839,13 @@ class Traffic:
         s_i = float(s_b[i])
         v_i = float(self.v[i])
         follow_scale, lead_scale = scales
+        ego = s_b.size - 1  # the ego is the last body
+        if band[ego]:
+            ego_behind_m = float(safety.wrap_m(np.array(s_i - s_b[ego]), loop))
+            if ego_behind_m < safety.SAFE_RANGE_M and not safety.ego_can_stop_behind(
+                ego_behind_m, v_i, float(v_b[ego]), float(lead_scale[i])
+            ):
+                return False
         return safety.slot_safe(
             safety.wrap_m(s_b[band] - s_i, loop),
             safety.wrap_m(s_i - s_b[band], loop),

@@ -31,6 +31,24 @@ LATERAL_MARGIN_M = 0.3  # corridors closer than this count as shared
 SAFE_RANGE_M = 60.0  # farther bodies cannot matter: 26.8 m/s stops within 42 m of a block end
 
 
+# The ego as a follower, for traffic deciding to cut in or spawn ahead of it: unlike a traffic
+# car it does not brake fully at once. Its controller reacts within a frame plus the 0.12 s of
+# path it keeps, ramps the brake under the jerk limit and brakes firmly at 8 m/s^2 at most
+# (planner.config); 0.5 s at its speed, then 6 m/s^2, bounds that from the safe side.
+EGO_REACTION_S = 0.5
+EGO_BRAKE_MPS2 = 6.0
+
+
+def ego_can_stop_behind(
+    gap_s_m: float, lead_v_mps: float, ego_v_mps: float, lead_scale: float = 1.0
+) -> bool:
+    """Whether the ego, gap_s_m behind a car (centre to centre, in s), could stop MIN_GAP_M
+    behind the car's earliest rest point if the car braked as hard as any car can now."""
+    room = gap_s_m - CAR_LENGTH_M - MIN_GAP_M + lead_scale * float(leader_stop_m(lead_v_mps))
+    need = ego_v_mps * EGO_REACTION_S + ego_v_mps * ego_v_mps / (2.0 * EGO_BRAKE_MPS2)
+    return need <= room
+
+
 def wrap_m(ds_m: np.ndarray, loop_m: float) -> np.ndarray:
     """ds_m % loop_m for -loop_m < ds_m < loop_m, bit for bit, without numpy's slow float
     modulo (which is fmod, exact here, plus loop_m where the result was negative)."""
@@ -208,6 +226,46 @@ def slots_safe(
     return ok
 
 
+def _window_pairs(
+    s_m: np.ndarray, followers: int, loop_m: float, range_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols): a superset of the (follower, body) pairs within range_m ahead in s,
+    found by sorting s: each follower's window (s - 1, s + range + 1) in the doubled list."""
+    n = s_m.size
+    order = np.argsort(s_m, kind="stable")
+    s_sorted = s_m[order]
+    doubled = np.concatenate((s_sorted, s_sorted + loop_m))
+    order2 = np.concatenate((order, order))
+    s_f = s_m[:followers]
+    start = np.searchsorted(doubled, s_f - 1.0, side="left")
+    stop = np.searchsorted(doubled, s_f + range_m + 1.0, side="right")
+    stop = np.minimum(stop, start + n)
+    counts = stop - start
+    total = int(counts.sum())
+    rows = np.repeat(np.arange(followers), counts)
+    offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+    cols = order2[np.repeat(start, counts) + offsets]
+    return rows, cols
+
+
+def _keep_pairs(
+    s_m: np.ndarray,
+    lo_m: np.ndarray,
+    hi_m: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    loop_m: float,
+    range_m: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The candidate pairs that share a lane band and lie ahead within range: (rows, cols, ds)."""
+    ds = wrap_m(s_m[cols] - s_m[rows], loop_m)
+    shared = (lo_m[cols] < hi_m[rows] + LATERAL_MARGIN_M) & (
+        lo_m[rows] < hi_m[cols] + LATERAL_MARGIN_M
+    )
+    keep = shared & (ds > 0.0) & (ds < range_m)
+    return rows[keep], cols[keep], ds[keep]
+
+
 def nearest_ahead_sorted(
     s_m: np.ndarray,
     lo_m: np.ndarray,
@@ -219,31 +277,12 @@ def nearest_ahead_sorted(
     """nearest_ahead, bit for bit, for many bodies: only the pairs within range_m in s (found
     by sorting) are compared, instead of every pair. Same gaps (the same wrap_m of the same
     difference), same ties (the lowest body index wins)."""
-    n = s_m.size
-    order = np.argsort(s_m, kind="stable")
-    s_sorted = s_m[order]
-    doubled = np.concatenate((s_sorted, s_sorted + loop_m))
-    order2 = np.concatenate((order, order))
-    s_f = s_m[:followers]
-    # A superset of each follower's window (s, s + range) in the doubled sorted list.
-    start = np.searchsorted(doubled, s_f - 1.0, side="left")
-    stop = np.searchsorted(doubled, s_f + range_m + 1.0, side="right")
-    stop = np.minimum(stop, start + n)
-    counts = stop - start
-    total = int(counts.sum())
     lead = np.full(followers, -1)
     best = np.full(followers, np.inf)
-    if total == 0:
+    rows, cols = _window_pairs(s_m, followers, loop_m, range_m)
+    if rows.size == 0:
         return lead, best
-    rows = np.repeat(np.arange(followers), counts)
-    offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
-    cols = order2[np.repeat(start, counts) + offsets]
-    ds = wrap_m(s_m[cols] - s_m[rows], loop_m)
-    shared = (lo_m[cols] < hi_m[rows] + LATERAL_MARGIN_M) & (
-        lo_m[rows] < hi_m[cols] + LATERAL_MARGIN_M
-    )
-    keep = shared & (ds > 0.0) & (ds < range_m)
-    rows, cols, ds = rows[keep], cols[keep], ds[keep]
+    rows, cols, ds = _keep_pairs(s_m, lo_m, hi_m, rows, cols, loop_m, range_m)
     if rows.size == 0:
         return lead, best
     # Per follower the smallest gap, then the lowest body index (argmin's first occurrence).
@@ -254,3 +293,34 @@ def nearest_ahead_sorted(
     lead[rows[first]] = cols[first]
     best[rows[first]] = ds[first]
     return lead, best
+
+
+def pairs_ahead(
+    s_m: np.ndarray,
+    lo_m: np.ndarray,
+    hi_m: np.ndarray,
+    followers: int,
+    loop_m: float,
+    sorted_search: bool,
+    range_m: float = SAFE_RANGE_M,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every (follower, body, centre gap in s) with the body ahead of the follower (one of the
+    first `followers` bodies) within range_m, their lane bands overlapping.
+
+    The braking rule is kept against all of them, not only the nearest: a car between lanes
+    (changing, or aborting) shares its band with two lanes, and the nearest body in it may be
+    a fast car in one lane while a slow one is farther ahead in the other, out of reach of the
+    near car's own rule (hypothesis found two such breaches in dense traffic). Many bodies:
+    `sorted_search` compares only the pairs close in s (the same pairs)."""
+    if sorted_search:
+        rows, cols = _window_pairs(s_m, followers, loop_m, range_m)
+    else:
+        rows, cols = np.nonzero(np.ones((followers, s_m.size), dtype=bool))
+    return _keep_pairs(s_m, lo_m, hi_m, rows, cols, loop_m, range_m)
+
+
+def min_per_row(rows: np.ndarray, values: np.ndarray, n_rows: int) -> np.ndarray:
+    """The smallest value per row index (inf for a row with none)."""
+    out = np.full(n_rows, np.inf)
+    np.minimum.at(out, rows, values)
+    return out

@@ -115,3 +115,27 @@ def test_lane_index_matches_the_rint_clip_form() -> None:
     )
     reference = np.clip(np.rint((lat - 2.0) / 4.0), 0, 2).astype(np.int64)
     assert np.array_equal(lane_index(lat), reference)
+
+
+@pytest.mark.parametrize("profile", ["udacity", "dense"])
+def test_no_cut_in_where_the_ego_could_not_stop(profile: str) -> None:
+    # Car 0 in lane 2 (d 10) wants lane 1, where the ego drives at 22 m/s. A car cut in 13.5 m
+    # ahead of the ego at 23 m/s and braked to 2.5 m/s (dense, before): traffic may only move
+    # in where the ego, braking as its controller can, still stops for it.
+    assert TRAFFIC_PROFILES[profile].ego_clear_gap_m == 20.0  # PROTOCOL.md §8, both profiles
+    sim = MockSim(traffic=profile, n_cars=1, start="parked")
+    tr = sim.world.traffic
+    tr._place(0, 40, 10.0, 50.0)
+    tr.v[0] = 15.0
+    s_all, lat_all = tr.current_s_lat()
+    s_car = float(s_all[0])
+
+    def allowed(ego_behind_m: float, ego_v_mps: float) -> bool:
+        bodies = tr._bodies(
+            (s_car - ego_behind_m, 6.0, ego_v_mps), s_all, lat_all, tr.s_scales()[1]
+        )
+        return tr._target_lane_safe(0, 6.0, bodies, tr.s_scales())
+
+    assert not allowed(25.0, 22.0)  # it needs 51 m to stop, it has 28
+    assert allowed(60.0, 22.0)
+    assert allowed(25.0, 10.0)  # slower than the car: room to spare

@@ -2,8 +2,11 @@
 
 Speed work on traffic `sense`/`plan` must leave the world byte-identical: these hashes of every
 car's state (x, y, v, lane offset, active) over 600 ticks, for ten configurations, were
-recorded from the straightforward model of issue 9 before it was optimised. A change here
-means the traffic behaves differently: explain it, then re-record with
+recorded from the straightforward model of issue 9 before it was optimised, and re-recorded
+once since, when the braking rule changed on purpose (round 3: every body ahead in a car's
+band, not only the nearest; one s-per-metre bound for the whole track; traffic cuts in ahead of
+the ego only where the ego's controller could stop). A change here means the traffic behaves
+differently: explain it, then re-record with
 `python -m tests.mock_sim.test_traffic_fingerprint`.
 """
 
@@ -34,15 +37,15 @@ CONFIGS: tuple[tuple[str, int | None, str, int, str], ...] = (
 )
 
 EXPECTED: dict[str, str] = {
-    "udacity/None/parked/0/keep/real": "1fbc0a9ad750249d",
-    "udacity/None/scattered/1/keep/real": "48fa4dcc0b9196cc",
-    "udacity/None/scattered/2/stop/real": "974a433af7293b58",
-    "dense/None/parked/3/keep/real": "6107f5acdadb15d3",
-    "dense/None/scattered/4/keep/real": "835f42aba51a914e",
-    "dense/None/scattered/5/stop/real": "ddab990fa21fbfa7",
-    "dense/60/scattered/6/stop/real": "8814bc4641b313e9",
-    "udacity/200/scattered/7/keep/real": "aa904cd11169f9d2",
-    "dense/200/scattered/8/stop/real": "13cf2b3cdeb96b28",
+    "udacity/None/parked/0/keep/real": "17d1a55028229b6a",
+    "udacity/None/scattered/1/keep/real": "3db0f90d6bf7438b",
+    "udacity/None/scattered/2/stop/real": "f70dab7dc1f21dff",
+    "dense/None/parked/3/keep/real": "507b9207132b7895",
+    "dense/None/scattered/4/keep/real": "e6c725e24784005f",
+    "dense/None/scattered/5/stop/real": "19a6323a0b323a8e",
+    "dense/60/scattered/6/stop/real": "0a65922dd0a772f5",
+    "udacity/200/scattered/7/keep/real": "6fab3845b6284269",
+    "dense/200/scattered/8/stop/real": "19c79fc182abff10",
     "dense/2/scattered/9/keep/real": "dfaa4f97f6f452f3",
 }
 

@@ -9,7 +9,6 @@ cars that fail to speed up, and every stopped car for a stop its rules do not ex
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -137,16 +136,14 @@ def test_dense_reproducer_seed_no_longer_jams() -> None:
     problems = run_checked(sim, "keep", 1500)
     assert not problems, problems[:5]
     tr = sim.world.traffic
-    assert np.all(tr.v[tr.active] > inv.STOPPED_MPS) or tr.active.sum() > 0
     assert float(np.median(tr.v[tr.active])) > 5.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known breach, found by hypothesis: in dense traffic behind an ego that stops dead, "
-    "car 23 comes too close to car 17 to stop for it at tick 634 (issue 9 stays open)",
-)
-def test_known_braking_rule_breach_dense_parked_stop() -> None:
+def test_lane_changer_stops_for_the_slow_car_in_its_other_lane() -> None:
+    # Found by hypothesis: in dense traffic behind an ego that stops dead, car 23 (lane 2,
+    # 21.6 m/s) moved toward lane 1 while car 17 braked there 43 m ahead; it followed only the
+    # nearest body in its two-lane corridor (a fast car in lane 2), and by tick 634 it could no
+    # longer stop for car 17. Now it keeps the rule against the nearest body in each lane.
     sim = MockSim(MAP, "dense", 1, n_cars=24, start="parked")
     problems = run_checked(sim, "stop", 900)
     assert not problems, problems[:5]

@@ -101,3 +101,59 @@ def test_sorted_nearest_ahead_equals_the_pairwise_one(
     fast = sf.nearest_ahead_sorted(s, lo, hi, followers, 6945.5)
     assert np.array_equal(ref[0], fast[0])
     assert np.array_equal(ref[1], fast[1])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    n=st.integers(1, 250),
+    spread=st.sampled_from([6945.5, 600.0, 60.0]),
+)
+def test_sorted_pairs_ahead_are_the_pairwise_ones(seed: int, n: int, spread: float) -> None:
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(6900.0, 6900.0 + spread, n) % 6945.5
+    lat = rng.choice([2.0, 6.0, 10.0], n)
+    target = np.where(rng.random(n) < 0.2, rng.choice([2.0, 6.0, 10.0], n), lat)
+    lo, hi = sf.corridor_lo_hi(lat, target)
+    followers = max(n - 1, 1)
+    ref = sf.pairs_ahead(s, lo, hi, followers, 6945.5, sorted_search=False)
+    fast = sf.pairs_ahead(s, lo, hi, followers, 6945.5, sorted_search=True)
+
+    def triples(pairs: tuple[np.ndarray, ...]) -> list[tuple[float, ...]]:
+        rows, cols, gaps = (a.tolist() for a in pairs)
+        return sorted(zip(rows, cols, gaps, strict=True))
+
+    assert triples(ref) == triples(fast)
+    # The nearest of each follower's pairs is nearest_ahead's answer.
+    lead, gap = sf.nearest_ahead(s, lo, hi, followers, 6945.5)
+    nearest = sf.min_per_row(ref[0], ref[2], followers)
+    assert np.array_equal(np.where(lead >= 0, gap, np.inf), nearest)
+
+
+def test_a_car_between_lanes_is_held_by_the_slow_car_beyond_the_near_one() -> None:
+    # Car 0 moves from lane 2 (d 10) to lane 1 (d 6): a fast car 20 m ahead in lane 2 is the
+    # nearest body in its corridor, a slow one 28 m ahead in lane 1 is the one that binds.
+    s = np.array([100.0, 120.0, 128.0])
+    lat, target = np.array([9.0, 10.0, 6.0]), np.array([6.0, 10.0, 6.0])
+    v = np.array([22.0, 22.0, 3.0])
+    lo, hi = sf.corridor_lo_hi(lat, target)
+    rows, cols, gaps = sf.pairs_ahead(s, lo, hi, 1, 6945.5, sorted_search=False)
+    assert sorted(cols.tolist()) == [1, 2]
+    limits = sf.max_safe_accel(v[rows], np.asarray(sf.room_m(gaps, v[cols])), 10)
+    binding = sf.min_per_row(rows, limits, 1)[0]
+    nearest_only = float(limits[cols == 1][0])
+    assert binding < 0.0 < nearest_only  # it must brake, though its nearest body would let it go
+
+
+@settings(max_examples=200, deadline=None)
+@given(gap=st.floats(5.0, 80.0), lead_v=speeds, ego_v=speeds)
+def test_ego_stop_check_is_stricter_than_the_traffic_rule(
+    gap: float, lead_v: float, ego_v: float
+) -> None:
+    # What the ego is allowed to be behind a cut-in, a traffic car at the same speed is too
+    # (it brakes harder and at once); and the check is monotone in the gap.
+    if sf.ego_can_stop_behind(gap, lead_v, ego_v):
+        assert sf.keeps_rule(ego_v, 0.0, sf.room_m(gap, lead_v), 1)
+        assert sf.ego_can_stop_behind(gap + 1.0, lead_v, ego_v)
+    # Standing still, the ego only needs the bumper gap.
+    assert sf.ego_can_stop_behind(sf.CAR_LENGTH_M + sf.MIN_GAP_M, lead_v, 0.0)
