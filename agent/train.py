@@ -174,6 +174,11 @@ def train(
         dqn, replay, state = checkpoint.load(found, device=args.device)
         rng = checkpoint.restore_rng(state)
         trainer = state["trainer"]
+        if "distributed" in trainer:  # its rows carry actor columns; its lap seeds differ
+            actors = trainer["distributed"].get("actors", "N")
+            raise TrainError(
+                f"{args.out} was trained with --actors {actors}; resume it with --actors {actors}"
+            )
         start = int(trainer["episode"]) + 1
         rows: list[dict[str, Any]] = list(trainer["metrics"])
         wall_before = float(trainer["wall_s"])

@@ -7,11 +7,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from agent import checkpoint, model_io
 from agent.distributed.apex import ApexArgs, ApexTrainer
 from agent.dqn import DQNConfig
 from agent.env import EnvConfig
-from agent.train import TrainArgs
+from agent.train import TrainArgs, TrainError, train
 
 SMALL_DQN = DQNConfig(learning_starts=16, batch_size=16, target_sync_steps=50)
 
@@ -55,6 +57,10 @@ def test_two_actor_run_writes_loadable_checkpoints_and_resumes(
     assert resumed.dqn.steps > dqn.steps
     laps = [int(r["lap"]) for r in rows_after]
     assert len(set(laps)) == 5  # no lap seed reused across the resume
+    # Resuming it without --actors is refused in one line, and the run is left as it was.
+    with pytest.raises(TrainError, match="trained with --actors 2; resume it with --actors 2"):
+        train(replace(small_args(out, 6), resume=True), progress=False)
+    assert metrics(out) == rows_after
 
 
 def test_killing_an_actor_mid_lap_does_not_end_the_run(ray_local: Any, tmp_path: Path) -> None:
