@@ -9,7 +9,8 @@ Routes (same app and port as the simulator's websocket, see bridge.app):
 Origins: a page's own requests carry no Origin (navigation, classic scripts, same-origin GET)
 or its own (`http://` + the Host header). The view websocket accepts only the page's own
 origin; the HTTP routes accept their own origin or none. The simulator's websocket keeps its
-own, stricter rule (bridge.app: no Origin at all).
+own, stricter rule (bridge.app: no Origin at all). On a loopback connection every view route
+also needs a loopback Host (`host_allowed`: a guard against DNS rebinding).
 """
 
 from __future__ import annotations
@@ -58,7 +59,31 @@ def own_origin(scope: Scope) -> set[str]:
     return {f"http://{hosts[0]}", f"https://{hosts[0]}"}
 
 
+LOOPBACK_HOSTS = frozenset({"localhost", "127.0.0.1", "[::1]", "::1"})
+
+
+def _host_name(host_header: str) -> str:
+    """The name in a Host header, without its port ("[::1]:4567" -> "[::1]")."""
+    if host_header.startswith("["):
+        return host_header[: host_header.find("]") + 1]
+    return host_header.rsplit(":", 1)[0].lower()
+
+
+def host_allowed(scope: Scope) -> bool:
+    """DNS rebinding guard: a connection that arrived on loopback must name a loopback host,
+    so a page from another site whose name was re-pointed at 127.0.0.1 (its Origin then
+    matching its Host) cannot read the view. A connection on another address reached a server
+    exposed on purpose (`--host 0.0.0.0`, docker) and may name any host."""
+    server = scope.get("server")
+    if not server or server[0] not in ("127.0.0.1", "::1"):
+        return True
+    hosts = _header(scope, b"host")
+    return len(hosts) == 1 and _host_name(hosts[0]) in LOOPBACK_HOSTS
+
+
 def same_origin(scope: Scope, *, allow_none: bool) -> bool:
+    if not host_allowed(scope):
+        return False
     origins = _header(scope, b"origin")
     if not origins:
         return allow_none

@@ -9,14 +9,16 @@ blocked-car lane-change rule. Spawn/respawn cadence and placement as §8, seeded
 numpy Generator.
 
 Physical under any load (issue 9; mock_sim.traffic_safety, checked by traffic_invariants):
-every car also keeps a braking rule against the nearest body sharing its lane band (it can
-always stop behind it), so boxes never overlap and a queue's head, having no leader, drives
-off. Departures from PROTOCOL.md §8, each only where the invariants need it: the block
+every car also keeps a braking rule against every body ahead sharing its lane band (it can
+always stop behind each of them), so boxes never overlap and a queue's head, having no leader,
+drives off. Departures from PROTOCOL.md §8, each only where the invariants need it: the block
 acceleration is capped by the rule (the follower law, unit bug included, still decides
 whenever it is stricter); a spawn spot is refused when the new car could not stop behind a
 body ahead, the ego included (§8 checks only 6 m to other cars), or a car behind could not
-stop for it; a lane change is refused on the same grounds, on top of §8's 20 m clear test;
-and a car changing lanes holds both lanes until it has settled.
+stop for it, the ego included as its controller brakes (after a reaction time, at 6 m/s²:
+traffic_safety.ego_can_stop_behind); a lane change is refused on the same grounds, on top of
+§8's clear test (20 m to the ego in both profiles, as §8; dense narrows only the gap to other
+cars); and a car changing lanes holds both lanes until it has settled.
 
 Invariant: arrays have one entry per reported car (ids 0..n-1); the hot path (`step`) has no
 per-car Python loop; parked cars (never spawned) keep fixed off-road positions.

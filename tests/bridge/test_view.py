@@ -209,6 +209,26 @@ def test_view_websocket_accepts_only_its_own_origin(view_server: Any) -> None:
     assert asyncio.run(_status_of(view_server.sim_url, own)) == 403
 
 
+def test_view_refuses_a_foreign_host_on_loopback(view_server: Any) -> None:
+    # DNS rebinding: evil.example re-pointed at 127.0.0.1; its page's Origin matches its Host.
+    import http.client
+
+    port = int(view_server.http_url.rsplit(":", 1)[1])
+
+    def status(host: str, origin: str | None) -> int:
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+        headers = {"Host": host} | ({"Origin": origin} if origin else {})
+        conn.request("GET", "/view/info", headers=headers)
+        code = conn.getresponse().status
+        conn.close()
+        return code
+
+    assert status(f"evil.example:{port}", f"http://evil.example:{port}") == 403
+    assert status(f"evil.example:{port}", None) == 403
+    assert status(f"localhost:{port}", f"http://localhost:{port}") == 200
+    assert status(f"127.0.0.1:{port}", None) == 200
+
+
 def test_page_and_assets_are_served_from_the_package(view_server: Any) -> None:
     import urllib.error
     import urllib.request
