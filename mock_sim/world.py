@@ -62,6 +62,7 @@ class World:
         self.lane = self._lane_of(self.d, default=1)
         self.lane_changes = 0
         self.collided_latch = False
+        self.last_collider: int | None = None  # the traffic car of the latest contact
         self.controls_applied = 0
         self.path_exhausted_ticks = 0
 
@@ -147,17 +148,20 @@ class World:
         if ticks % SENSE_TICKS == 0:
             traffic.sense(ticks, x, y, speed, s, d)
         traffic.step(ticks)
-        collided = self._ego_collides()
+        collider = self._colliding_car()
+        collided = collider is not None
         if collided:
             self.collided_latch = True
+            self.last_collider = collider
         self.monitor.update(x, y, speed, d, collided)
         self.ticks = ticks + 1
 
-    def _ego_collides(self) -> bool:
+    def _colliding_car(self) -> int | None:
+        """The first traffic car whose box overlaps the ego's now, or None."""
         tr = self.traffic
         near = tr.cars_within(self.x, self.y, _BROAD_PHASE_M)
         if not near:
-            return False
+            return None
         ego_box = car_corners(self.x, self.y, self.yaw_rad)
         j_next = tr.j_next
         for i, cx, cy in near:
@@ -166,8 +170,8 @@ class World:
             else:
                 heading = math.atan2(float(tr.uy[i]), float(tr.ux[i]))
             if corners_overlap(ego_box, car_corners(cx, cy, heading)):
-                return True
-        return False
+                return int(i)
+        return None
 
     @staticmethod
     def _lane_of(d: float, default: int) -> int:

@@ -3,8 +3,8 @@ through the controller, on the settings a user meets.
 
 For each policy, lap i uses: the real map for even i, the generated track for odd i; udacity
 traffic for i // 2 even, dense for odd; 1 tick per frame for i // 4 even, 3 for odd; and
-simulator (and policy) seed SWEEP_SEED_BASE + i, a range that no test, evaluation or training
-uses. A lap passes when it completes with no collision and no monitor incident.
+simulator (and policy) seed SWEEP_SEED_BASE + i, a range that no test, evaluation, training or
+diagnosis uses. A lap passes when it completes with no collision and no monitor incident.
 
 Each collision is classified from the ground truth at its first tick: the ego mid-change, the
 ego running into a car ahead, or the ego rear-ended while keeping its lane (in dense traffic
@@ -29,7 +29,9 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-SWEEP_SEED_BASE = 3_000_000
+# The first range, 3_000_000 + i, was used while the check and the traffic were being fixed
+# (round two's sweeps and the dense diagnosis), so the sweep now runs on a range nobody looked at.
+SWEEP_SEED_BASE = 4_000_000
 DEFAULT_LAPS = {"random": 100, "adversarial": 100, "rule-based": 24, "rule-based-dqn": 24}
 MAX_SIM_S = 900.0
 REAL_MAP = Path(__file__).resolve().parents[1].parent / "shared" / "udacity" / "highway_map.csv"
@@ -48,22 +50,23 @@ def lap_spec(policy: str, i: int, real_map: Path | None) -> dict[str, Any]:
 
 
 def _classify(world: Any, controller: Any) -> str:
-    """Who hit whom, from the ground truth at the collision's first tick."""
-    ego = world.ego_state()
-    hx, hy = math.cos(ego["yaw_rad"]), math.sin(ego["yaw_rad"])
-    nearest = None
-    for car in world.traffic_state():
-        dx, dy = car["x_m"] - ego["x_m"], car["y_m"] - ego["y_m"]
-        dist = math.hypot(dx, dy)
-        if nearest is None or dist < nearest[0]:
-            nearest = (dist, dx * hx + dy * hy, car["id"])
-    if nearest is None:
+    """Who hit whom, from the ground truth: the car whose box touched the ego's (the world's
+    latest contact), where it was against the ego's heading, and whether either was moving
+    across lanes."""
+    car = world.last_collider
+    if car is None:
         return "unknown"
-    along = nearest[1]
+    tr = world.traffic
+    ego = world.ego_state()
+    dx, dy = float(tr.x[car]) - ego["x_m"], float(tr.y[car]) - ego["y_m"]
+    along = dx * math.cos(ego["yaw_rad"]) + dy * math.sin(ego["yaw_rad"])
     centre = 2.0 + 4.0 * min(2, max(0, int(ego["d_m"] // 4.0)))
-    in_lane = not controller.lane_change_active and abs(ego["d_m"] - centre) < 1.0
-    if controller.lane_change_active or not in_lane:
+    ego_moving_across = controller.lane_change_active or abs(ego["d_m"] - centre) >= 1.0
+    car_moving_across = abs(float(tr.lat_target[car]) - float(tr.lat[car])) > 1e-9
+    if ego_moving_across:
         return "ego mid-change"
+    if car_moving_across:
+        return "car cutting in" if along > 0.0 else "car changing lanes behind"
     if along > 0.0:
         return "ego into a car ahead"
     return "rear-ended keeping its lane"

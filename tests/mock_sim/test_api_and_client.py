@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import time
 
+import numpy as np
 import pytest
 
 from mock_sim.api import MockSim
@@ -163,3 +164,27 @@ def test_api_ground_truth_helpers() -> None:
     sim.advance(10)
     assert sim.sim_time_s == pytest.approx(0.2)
     assert set(sim.ego_state()) >= {"x_m", "y_m", "speed_mps", "s_m", "d_m"}
+
+
+def test_world_names_the_car_it_touched() -> None:
+    # Car 2 placed on the ego (which stands still at the start): the contact latches its id.
+    sim = MockSim(n_cars=3, start="scattered", seed=1)
+    world = sim.world
+    assert world.last_collider is None
+    tr = world.traffic
+    tr._interrupt_plan()
+    k = int(np.argmin(np.hypot(world.track.x - world.x, world.track.y - world.y)))
+    spots = [((k + dk) % world.track.n, f / 50.0) for dk in (-1, 0) for f in range(50)]
+
+    def miss_m(spot: tuple[int, float]) -> float:
+        tr._place(2, spot[0], world.d, 50.0, spot[1])
+        return float(np.hypot(tr.x[2] - world.x, tr.y[2] - world.y))
+
+    waypoint, frac = min(spots, key=miss_m)
+    tr._place(2, waypoint, world.d, 50.0, frac)
+    assert miss_m((waypoint, frac)) < 1.0
+    tr.v[2] = 0.0
+    sim.apply_control([], [])
+    sim.advance(1)
+    assert sim.ego_collided_since_last_check()
+    assert world.last_collider == 2
