@@ -62,6 +62,8 @@ CUT_IN_LOOKAHEAD_S = 2.0  # and heading into our corridor within this time is fo
 ABORT_MIN_S = 1.5  # shortest plan back across a line (a full change takes lane_change_min_s)
 ARRIVED_M = 0.8  # this close to the destination centre, a move is no longer watched
 CLOSE_FOLLOWER_M = 25.0  # a car this close behind, in our way, limits our braking
+HARD_BRAKING_MPS2 = 2.0  # a car slowing harder than this (over the speed window) is braking
+BRAKING_LEADER_M = 60.0  # a braking car this close ahead lifts that limit
 FloatArray = NDArray[np.float64]
 
 _ENVELOPES: weakref.WeakKeyDictionary[Track, dict[PlannerConfig, FloatArray]] = (
@@ -173,6 +175,7 @@ class LaneChangeController:
         # Other cars' speeds at the last window, and the ids whose speed is uncertain.
         self._speed_ref: dict[int, float] = {}
         self._uncertain: set[int] = set()
+        self._braking: set[int] = set()  # cars slowing harder than HARD_BRAKING_MPS2
         self._straddle_steps = 0  # consecutive consumed points astride a lane line
         self._change_lanes = (1, 1)  # (origin, target) of the active change, as first asked
         self._last_check_s = -math.inf  # sim time of the last check of the move under way
@@ -356,7 +359,12 @@ class LaneChangeController:
             dt = now - ref[0]
             if dt < window - 1e-9:
                 continue
-            dv = abs(c.speed_mps - self._speed_ref.get(c.id, c.speed_mps)) / dt
+            accel = (c.speed_mps - self._speed_ref.get(c.id, c.speed_mps)) / dt
+            if accel < -HARD_BRAKING_MPS2:
+                self._braking.add(c.id)
+            else:
+                self._braking.discard(c.id)
+            dv = abs(accel)
             if dv > SPEED_CHANGE_MPS2 or c.speed_mps < TRAFFIC_MIN_CRUISE_MPS:
                 self._uncertain.add(c.id)
             else:
@@ -373,6 +381,7 @@ class LaneChangeController:
             self._lateral_speed.pop(gone, None)
             self._speed_ref.pop(gone, None)
             self._uncertain.discard(gone)
+            self._braking.discard(gone)
 
     def _assess(
         self, plan: LateralPlan, target: int, threshold_m: float, leaving: int | None = None
@@ -595,13 +604,23 @@ class LaneChangeController:
         return out
 
     def _close_follower(self) -> bool:
-        """A car close behind, laterally in our way (it would hit us if we braked hard)."""
+        """A car close behind, laterally in our way (it would hit us if we braked hard), and
+        no car ahead in our way braking hard: the limit on our braking assumes leaders hold
+        their speed, and a leader braking at a simulator car's 10 m/s^2 (PROTOCOL.md §8's
+        unit bug) must be answered at once (a dense lap hit one with the limit on)."""
         if self.scene is None:
             return False
         limit = self.config.follow_corridor_m
+        cars = self.scene.cars
+        if any(
+            0.0 < c.gap_m < BRAKING_LEADER_M
+            and c.id in self._braking
+            and abs(c.d_m - self._car.d) < limit
+            for c in cars
+        ):
+            return False
         return any(
-            -CLOSE_FOLLOWER_M < c.gap_m < 0.0 and abs(c.d_m - self._car.d) < limit
-            for c in self.scene.cars
+            -CLOSE_FOLLOWER_M < c.gap_m < 0.0 and abs(c.d_m - self._car.d) < limit for c in cars
         )
 
     def _lane_change_plan(self, target: int, min_duration_s: float | None = None) -> LateralPlan:
@@ -700,6 +719,12 @@ class LaneChangeController:
         kappa = self._road_curvature_ahead(anchor.s, anchor.v)
         if not self._plan.done_at(anchor.s):
             kappa += self._plan_peak_curvature
+            # The plan is in s: its lateral acceleration grows with v^2. A change sized for a
+            # low speed (a way back at 2 m/s) must not be driven faster than its budget allows
+            # while the car speeds up (hypothesis: 11.4 m/s^2 on a way back at 7 m/s).
+            if self._plan_peak_curvature > 0.0:
+                lateral_room = cfg.accel_budget_mps2 - cfg.accel_noise_mps2
+                v_cap = min(v_cap, math.sqrt(lateral_room / self._plan_peak_curvature))
         close = self._close_follower()
         v, a, dist = speed_profile(anchor.v, anchor.a, n_new, leaders, v_cap, cfg, kappa, close)
         # Geometry: a fine grid along the lateral plan, then points at the planned distances.

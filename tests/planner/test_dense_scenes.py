@@ -108,3 +108,29 @@ def test_the_ego_stops_behind_a_leader_that_brakes_fully(
     car = Car(5, 320.0, 6.0, ego_mps)
     gap, _ = _run(generated_track, 300.0, 6.0, ego_mps, car, _full_brake(4.0))
     assert gap > 0.5
+
+
+def test_a_leader_braking_hard_is_answered_at_once_even_with_a_follower_close_behind(
+    generated_track: Track,
+) -> None:
+    # Dense, real map, seed 1777003 (3 ticks a frame): following a car at 20.7 m/s, 16 m
+    # apart, with a car 10 m behind us; the leader braked at 11 m/s^2 to 2.7 m/s. The limit on
+    # our braking in front of a close follower (it assumes the leader holds its speed) kept us
+    # at about 3 m/s^2 for 0.7 s, and we hit the leader. A leader seen braking hard lifts it.
+    leader = Car(5, 321.3, 6.0, 20.7)
+    follower = Car(6, 290.0, 6.0, 20.7)  # stays 10 m behind: it brakes with us (traffic rule)
+    sim = EgoSim.at(generated_track, 300.0, 6.0, [leader, follower])
+    controller = LaneChangeController(generated_track, KeepLanePolicy(), PlannerConfig())
+    first, worst = True, np.inf
+    while sim.ticks < 8.0 / DT_S:
+        control = controller.on_telemetry(sim.telemetry(20.7 if first else None))
+        first = False
+        sim.apply(control.next_x, control.next_y)
+        sim.advance(3)
+        s = float(generated_track.to_frenet(sim.x, sim.y)[0][0])
+        if sim.ticks * DT_S >= 2.0:
+            leader.speed_mps = max(2.7, leader.speed_mps - 11.0 * 3 * DT_S)
+        follower.s_m = min(follower.s_m, s - 10.0)
+        follower.speed_mps = sim.speed_mps
+        worst = min(worst, leader.s_m - s - CAR_LENGTH_M)
+    assert worst > 0.5

@@ -88,6 +88,18 @@ STOP_ASTRIDE_GENERATED = {
     "seed": 26,
     "safety": False,
 }
+# An unchecked change toward a car alongside, slowed to 2 m/s astride, turned back; the way
+# back, sized for 5 m/s, was driven at 7 m/s as the car sped up: 11.4 m/s² (now the speed is
+# capped by the plan's own curvature until the move is done).
+WAY_BACK_SPED_UP_REAL = {
+    "u": 0.0,
+    "safety": False,
+    "consumed": [7],
+    "cars": [(0, -68.07976038162288, 19.328009819484173), (1, 0.0, 7.0)],
+    "v0": 0.0,
+    "seed": 65536,
+    "lane": 0,
+}
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -100,6 +112,7 @@ def test_any_scene_within_limits_generated(generated_track: Track, scene: dict) 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scene=scene_strategy)
 @example(scene=STOP_ASTRIDE_GENERATED)
+@example(scene=WAY_BACK_SPED_UP_REAL)
 def test_any_scene_within_limits_real(real_track: Track, scene: dict) -> None:
     _check(real_track, scene)
 
