@@ -142,30 +142,81 @@ def follower_speeds_mps(v0_mps: float, times_s: FloatArray, uncertain: bool) -> 
     return out
 
 
-def _car_d(car: SceneCar, rate: float, times_s: FloatArray) -> FloatArray:
-    dest = lateral_destination_m(car.d_m, rate)
-    moved = car.d_m + rate * times_s
-    out: FloatArray = np.clip(moved, min(car.d_m, dest), max(car.d_m, dest))
-    return out
+@dataclass(frozen=True, slots=True)
+class _Cars:
+    """The checked cars as columns (one row per car), built once per assessment."""
+
+    ids: list[int]
+    gap_m: FloatArray  # (n, 1)
+    speed_mps: FloatArray  # (n, 1)
+    d_m: FloatArray  # (n, 1): the car's d now
+    rate_mps: FloatArray  # (n, 1): its lateral speed
+    d_lo_m: FloatArray  # (n, 1): its d is predicted within [d_lo, d_hi] (now .. destination)
+    d_hi_m: FloatArray
+    uncertain_behind: list[bool]  # uncertain speed and behind us now (speeds up, scenario 0)
+    contact_only: list[bool]
+
+    @classmethod
+    def of(
+        cls,
+        cars: Sequence[SceneCar],
+        lateral_speeds: Mapping[int, float],
+        uncertain_ids: Collection[int],
+        contact_only_ids: Collection[int],
+    ) -> _Cars:
+        rates = [lateral_speeds.get(c.id, 0.0) for c in cars]
+        dests = [lateral_destination_m(c.d_m, r) for c, r in zip(cars, rates, strict=True)]
+        d_now = [c.d_m for c in cars]
+
+        def col(values: list[float]) -> FloatArray:
+            return np.array(values, dtype=np.float64)[:, None]
+
+        return cls(
+            ids=[c.id for c in cars],
+            gap_m=col([c.gap_m for c in cars]),
+            speed_mps=col([c.speed_mps for c in cars]),
+            d_m=col(d_now),
+            rate_mps=col(rates),
+            d_lo_m=col([min(d, e) for d, e in zip(d_now, dests, strict=True)]),
+            d_hi_m=col([max(d, e) for d, e in zip(d_now, dests, strict=True)]),
+            uncertain_behind=[c.id in uncertain_ids and c.gap_m < 0.0 for c in cars],
+            contact_only=[c.id in contact_only_ids for c in cars],
+        )
 
 
 def _margins(
     ego: EgoPrediction,
     ego_v: FloatArray,
-    car: SceneCar,
-    rate: float,
+    cars: _Cars,
     uncertain: bool,
     threshold_m: float,
     followers_only: bool,
-    contact_only: bool,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(margin, distance, required) per time for one car against one ego trajectory."""
+    """(margin, distance, required), cars x times, of every car against one ego trajectory.
+    Element by element the operations of `follower_offsets_m`, `follower_speeds_mps` and a
+    car's clipped lateral motion, for all cars at once (`uncertain`: the speeding-up rule
+    applies to the cars flagged uncertain_behind)."""
     t = ego.times_s
-    behind0 = car.gap_m < 0.0
-    pos = follower_offsets_m(car.speed_mps, t, uncertain and behind0)
-    v_car = follower_speeds_mps(car.speed_mps, t, uncertain and behind0)
-    along = car.gap_m + pos - ego.ds_m
-    across = np.abs(_car_d(car, rate, t) - ego.d_m)
+    v0 = cars.speed_mps
+    pos = v0 * t
+    v_car = np.repeat(v0, len(t), axis=1)
+    if uncertain:
+        rows = [
+            j
+            for j, flag in enumerate(cars.uncertain_behind)
+            if flag and float(v0[j, 0]) < TRAFFIC_MAX_SPEED_MPS
+        ]
+        if rows:
+            v = v0[rows]
+            t_up = (TRAFFIC_MAX_SPEED_MPS - v) / FOLLOWER_ACCEL_MPS2
+            early = v * t + 0.5 * FOLLOWER_ACCEL_MPS2 * t * t
+            at_up = v * t_up + 0.5 * FOLLOWER_ACCEL_MPS2 * t_up * t_up
+            late = at_up + TRAFFIC_MAX_SPEED_MPS * (t - t_up)
+            pos[rows] = np.where(t < t_up, early, late)
+            v_car[rows] = np.minimum(TRAFFIC_MAX_SPEED_MPS, v + FOLLOWER_ACCEL_MPS2 * t)
+    along = cars.gap_m + pos - ego.ds_m
+    car_d = np.clip(cars.d_m + cars.rate_mps * t, cars.d_lo_m, cars.d_hi_m)
+    across = np.abs(car_d - ego.d_m)
     dist = np.hypot(along, across)
     behind = along < 0.0
     conflict = behind & (across < LATERAL_CONFLICT_M)
@@ -177,16 +228,18 @@ def _margins(
     # nothing after that moment is its prediction's to judge.
     sees = behind & (across < FOLLOWER_SEES_M)
     react = round(FOLLOWER_REACTION_S / max(float(t[1] - t[0]), 1e-3)) if len(t) > 1 else 0
-    run = 0
-    for k, flag in enumerate(sees.tolist()):
-        run = run + 1 if flag else 0
-        if run > react:
-            margin[k:] = np.where(behind[k:], np.inf, margin[k:])
-            break
+    # From the first time it has seen us on react + 1 samples in a row (a full window).
+    window = react + 1
+    seen = np.cumsum(sees, axis=1, dtype=np.int64)
+    seen[:, window:] -= seen[:, :-window].copy()
+    full = seen >= window
+    after = np.logical_or.accumulate(full, axis=1)
+    margin = np.where(after & behind, np.inf, margin)
     if followers_only:
         margin = np.where(behind, margin, np.inf)
-    if contact_only:
-        margin = np.where(across < LATERAL_CONFLICT_M, margin, np.inf)
+    contact = [j for j, flag in enumerate(cars.contact_only) if flag]
+    if contact:
+        margin[contact] = np.where(across[contact] < LATERAL_CONFLICT_M, margin[contact], np.inf)
     return margin, dist, required
 
 
@@ -220,26 +273,23 @@ def assess(
         threshold_m,
         scenarios[0][0],
     )
+    table = _Cars.of(cars, vd, uncertain_ids, contact_only_ids) if cars else None
     for index, (name, ego, ego_v) in enumerate(scenarios):
-        for car in cars:
-            margin, dist, required = _margins(
-                ego,
-                ego_v,
-                car,
-                vd.get(car.id, 0.0),
-                index == 0 and car.id in uncertain_ids,
-                threshold_m,
-                followers_only=index > 0,
-                contact_only=car.id in contact_only_ids,
-            )
-            k = int(np.argmin(margin))
-            if margin[k] < best[0]:
+        if table is None:
+            break
+        margin, dist, required = _margins(
+            ego, ego_v, table, index == 0, threshold_m, followers_only=index > 0
+        )
+        # Each car's worst moment, then the worst car (the first one on ties, as car by car).
+        worst = np.argmin(margin, axis=1).tolist()
+        for j, k in enumerate(worst):
+            if margin[j, k] < best[0]:
                 best = (
-                    float(margin[k]),
-                    car.id,
+                    float(margin[j, k]),
+                    table.ids[j],
                     float(ego.times_s[k]),
-                    float(dist[k]),
-                    float(required[k]),
+                    float(dist[j, k]),
+                    float(required[j, k]),
                     name,
                 )
     _, nominal, nominal_v = scenarios[0]

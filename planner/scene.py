@@ -93,29 +93,34 @@ def build_scene(
     simulator computes them against the wrong segment (PROTOCOL.md §5.3).
     """
     rows = [r for r in telemetry.sensor_fusion if 0.0 <= r[6] <= 16.0]
-    xs = np.array([telemetry.x_m] + [r[1] for r in rows])
-    ys = np.array([telemetry.y_m] + [r[2] for r in rows])
+    # One array for all the numbers (columns id, x, y, vx, vy, s, d), Python floats out of it.
+    table = np.array(rows, dtype=np.float64).reshape(len(rows), 7)
+    xs = np.concatenate(([telemetry.x_m], table[:, 1]))
+    ys = np.concatenate(([telemetry.y_m], table[:, 2]))
     # The simulator's s is within a few metres of ours: a good Newton start (glitches fall back).
-    guess = np.array([telemetry.s_m] + [r[5] for r in rows])
+    guess = np.concatenate(([telemetry.s_m], table[:, 5]))
     s_all, d_all = track.to_frenet(xs, ys, guess)
-    ego_s = float(s_all[0])
-    ego_d = float(d_all[0])
+    s_list = s_all.tolist()
+    d_list = d_all.tolist()
+    ego_s = s_list[0]
+    ego_d = d_list[0]
     ego_speed = telemetry.speed_mph * MPH_TO_MPS
     ego_lane = lane_of(ego_d)
     cars: list[SceneCar] = []
     if rows:
-        gaps = track.wrap_gap(s_all[1:] - ego_s)
+        gaps = track.wrap_gap(s_all[1:] - ego_s).tolist()
+        speeds = np.hypot(table[:, 3], table[:, 4]).tolist()
         for k, row in enumerate(rows):
-            d = float(d_all[k + 1])
-            gap = float(gaps[k])
+            d = d_list[k + 1]
+            gap = gaps[k]
             if not (_ROAD_D_MIN_M <= d <= _ROAD_D_MAX_M) or abs(gap) > range_m:
                 continue
-            speed = float(np.hypot(row[3], row[4]))
+            speed = speeds[k]
             cars.append(
                 SceneCar(
                     id=int(row[0]),
                     lane=lane_of(d),
-                    s_m=float(s_all[k + 1]),
+                    s_m=s_list[k + 1],
                     d_m=d,
                     gap_m=gap,
                     speed_mps=speed,

@@ -86,9 +86,10 @@ def speed_profile(
     (the constant deceleration that matches a leader's speed before the standstill gap, with
     a margin, and at least the comfortable one): being rear-ended is a collision too.
     """
-    vs = np.empty(n)
-    accs = np.empty(n)
-    dist = np.empty(n)
+    # Plain floats and lists: at a few dozen steps, numpy's per-element cost dominates.
+    vs: list[float] = []
+    accs: list[float] = []
+    dist: list[float] = []
     v = v0
     a = a0
     travelled = 0.0
@@ -98,6 +99,7 @@ def speed_profile(
     a_t_room = math.sqrt(max(config.accel_budget_mps2**2 - a_n * a_n, 0.0))
     a_min = -max(config.comfort_decel_mps2, min(config.max_decel_mps2, a_t_room))
     comfort = config.comfort_decel_mps2
+    neg_comfort = -comfort
     s0 = config.min_gap_m
     t_gap = config.time_gap_s
     inv_2sqrt_ab = 1.0 / (2.0 * math.sqrt(a_max * config.comfort_decel_mps2))
@@ -105,14 +107,21 @@ def speed_profile(
     dt = step_s
     jerk_normal = config.max_jerk_mps3 * dt
     jerk_emergency = config.emergency_jerk_mps3 * dt
+    leaders = list(leaders)
     a_needed = 0.0
     for i in range(n):
         t = i * dt
-        a_cmd = min(a_max, max(-comfort, k * (v_cap - v)))
+        # min(a_max, max(-comfort, k (v_cap - v))), without the calls.
+        a_cmd = k * (v_cap - v)
+        if not a_cmd > neg_comfort:
+            a_cmd = neg_comfort
+        if a_max < a_cmd:
+            a_cmd = a_max
         for gap0, v_l in leaders:
             # IDM interaction term (see follow_accel), inlined: this loop is the hot path.
             gap_net = gap0 + v_l * t - travelled - length
-            s_star = s0 + max(0.0, v * t_gap + v * (v - v_l) * inv_2sqrt_ab)
+            closing = v * t_gap + v * (v - v_l) * inv_2sqrt_ab
+            s_star = s0 + (closing if closing > 0.0 else 0.0)
             ratio = s_star / (gap_net if gap_net > 0.1 else 0.1)
             a_follow = a_max * (1.0 - ratio * ratio)
             if a_follow < a_cmd:
@@ -129,13 +138,13 @@ def speed_profile(
             a_needed = 0.0
         if a_cmd < a_min:
             a_cmd = a_min
-        jerk = jerk_emergency if (a_cmd < -comfort or a < -comfort) else jerk_normal
+        jerk = jerk_emergency if (a_cmd < neg_comfort or a < neg_comfort) else jerk_normal
         da = a_cmd - a
         a += jerk if da > jerk else (-jerk if da < -jerk else da)
         v_next = v + a * dt
         if v_next > v_cap and a > 0.0:
             # Reach the cap exactly, never pass it; ease the acceleration off.
-            v_next = max(v, v_cap)
+            v_next = v if v > v_cap else v_cap
             a = 0.0 if v >= v_cap else (v_next - v) / dt
         if v_next < 0.0 or (a < 0.0 and v_next < -a * STOP_SNAP_STEPS * DT_S):
             # Stop in one step rather than creep in: steps of a few mm are the size of the
@@ -144,7 +153,7 @@ def speed_profile(
             a = 0.0
         travelled += v_next * dt
         v = v_next
-        vs[i] = v
-        accs[i] = a
-        dist[i] = travelled
-    return vs, accs, dist
+        vs.append(v)
+        accs.append(a)
+        dist.append(travelled)
+    return np.array(vs), np.array(accs), np.array(dist)

@@ -89,6 +89,9 @@ class Track:
     _poly: FloatArray = field(repr=False)  # (nk, 4, 2): per knot interval, coefficients of t^j
     _tree: cKDTree = field(repr=False)
     _table_s: FloatArray = field(repr=False)
+    # The same coefficients per interval as rows, for the hot paths (one gather, 1-D maths):
+    # x0 y0 x1 y1 x2 y2 x3 y3, then 2*x2 2*y2 3*x3 3*y3 6*x3 6*y3 (derivative factors).
+    _rows: FloatArray = field(repr=False)  # (14, nk)
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -125,7 +128,19 @@ class Track:
         poly = np.einsum("kj,ikc->ijc", _BASIS, windows)
         # Nearest-sample table for the Frenet initial guess (every ~1 m).
         table_s = np.linspace(0.0, max_s, int(max_s) + 1, endpoint=False)
-        track = cls(pts, max_s, h, poly, cKDTree(np.zeros((1, 2))), table_s)
+        q = poly
+        coef_rows: FloatArray = np.stack(
+            [
+                *(q[:, j, c] for j in range(4) for c in range(2)),
+                2.0 * q[:, 2, 0],
+                2.0 * q[:, 2, 1],
+                3.0 * q[:, 3, 0],
+                3.0 * q[:, 3, 1],
+                6.0 * q[:, 3, 0],
+                6.0 * q[:, 3, 1],
+            ]
+        )
+        track = cls(pts, max_s, h, poly, cKDTree(np.zeros((1, 2))), table_s, coef_rows)
         object.__setattr__(track, "_tree", cKDTree(track.centre(table_s)))
         return track
 
@@ -162,19 +177,38 @@ class Track:
 
     def to_xy(self, s: ArrayLike, d: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Frenet (s, d) to map (x, y); s may be any real number (wrapped)."""
+        if (
+            type(s) is np.ndarray
+            and type(d) is np.ndarray
+            and s.ndim == 1
+            and s.shape == d.shape
+            and s.dtype == np.float64
+            and d.dtype == np.float64
+        ):
+            return self._xy(s, d)  # the planner's own call: skip the conversions
         s_arr, d_arr = np.broadcast_arrays(
             np.atleast_1d(np.asarray(s, dtype=np.float64)),
             np.atleast_1d(np.asarray(d, dtype=np.float64)),
         )
-        s_arr = s_arr.ravel()
-        d_arr = d_arr.ravel()
-        q, t = self._local(s_arr)
-        p = ((q[:, 3] * t + q[:, 2]) * t + q[:, 1]) * t + q[:, 0]
-        tan = (3.0 * q[:, 3] * t + 2.0 * q[:, 2]) * t + q[:, 1]
-        norm = np.hypot(tan[:, 0], tan[:, 1])
+        return self._xy(s_arr.ravel(), d_arr.ravel())
+
+    def _gather(self, s: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Per-point coefficient rows (14, n) (see `_rows`) and local parameter t (n,)."""
+        u = np.mod(s, self.max_s) / self.knot_spacing_m
+        i = np.minimum(u.astype(np.int64), self._rows.shape[1] - 1)
+        return self._rows[:, i], u - i
+
+    def _xy(self, s: FloatArray, d: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """to_xy on 1-D float64 arrays of equal length (the same maths as `_eval`)."""
+        (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _), t = self._gather(s)
+        px = ((x3 * t + x2) * t + x1) * t + x0
+        py = ((y3 * t + y2) * t + y1) * t + y0
+        tx = (x3c * t + x2b) * t + x1
+        ty = (y3c * t + y2b) * t + y1
+        norm = np.hypot(tx, ty)
         # Right-hand normal of the tangent (tx, ty) is (ty, -tx).
-        x = p[:, 0] + d_arr * tan[:, 1] / norm
-        y = p[:, 1] - d_arr * tan[:, 0] / norm
+        x: FloatArray = px + d * ty / norm
+        y: FloatArray = py - d * tx / norm
         return x, y
 
     def to_frenet(
@@ -187,47 +221,56 @@ class Track:
         """
         px = np.atleast_1d(np.asarray(x, dtype=np.float64)).ravel()
         py = np.atleast_1d(np.asarray(y, dtype=np.float64)).ravel()
-        p = np.stack([px, py], axis=1)
         if s_guess is None:
-            return self._project(p, self._nearest_sample_s(p))
+            return self._project(px, py, self._nearest_sample_s(px, py))
         s, d, ok = self._project_checked(
-            p, np.asarray(s_guess, dtype=np.float64).ravel(), iterations=2
+            px, py, np.asarray(s_guess, dtype=np.float64).ravel(), iterations=2
         )
         if not ok.all():
             bad = ~ok
-            s[bad], d[bad] = self._project(p[bad], self._nearest_sample_s(p[bad]))
+            bx, by = px[bad], py[bad]
+            s[bad], d[bad] = self._project(bx, by, self._nearest_sample_s(bx, by))
         return s, d
 
-    def _nearest_sample_s(self, p: FloatArray) -> FloatArray:
-        _, idx = self._tree.query(p)
+    def _nearest_sample_s(self, px: FloatArray, py: FloatArray) -> FloatArray:
+        _, idx = self._tree.query(np.stack([px, py], axis=1))
         result: FloatArray = self._table_s[idx]
         return result
 
-    def _project(self, p: FloatArray, s: FloatArray) -> tuple[FloatArray, FloatArray]:
-        s, d, _ = self._project_checked(p, s)
+    def _project(
+        self, px: FloatArray, py: FloatArray, s: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        s, d, _ = self._project_checked(px, py, s)
         return s, d
 
     def _project_checked(
-        self, p: FloatArray, s: FloatArray, iterations: int = 3
+        self, px: FloatArray, py: FloatArray, s: FloatArray, iterations: int = 3
     ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-        """Newton on (c(s) - p) . c'(s) = 0; ok where the along-track residual is < 1e-5 m."""
+        """Newton on (c(s) - p) . c'(s) = 0; ok where the along-track residual is < 1e-5 m.
+        Component by component on 1-D arrays (x, y apart): the same operations, in the same
+        order, as the (n, 2) form of `_eval`, so the same bits, at a fraction of the calls."""
         h = self.knot_spacing_m
+        hh = h * h
         for _ in range(iterations):
-            q, t = self._local(s)
-            r = ((q[:, 3] * t + q[:, 2]) * t + q[:, 1]) * t + q[:, 0] - p
-            c1 = ((3.0 * q[:, 3] * t + 2.0 * q[:, 2]) * t + q[:, 1]) / h
-            c2 = (6.0 * q[:, 3] * t + 2.0 * q[:, 2]) / (h * h)
-            f = (r * c1).sum(axis=1)
-            fp = (c1 * c1).sum(axis=1) + (r * c2).sum(axis=1)
+            (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, x3e, y3e), t = self._gather(s)
+            rx = ((x3 * t + x2) * t + x1) * t + x0 - px
+            ry = ((y3 * t + y2) * t + y1) * t + y0 - py
+            c1x = ((x3c * t + x2b) * t + x1) / h
+            c1y = ((y3c * t + y2b) * t + y1) / h
+            c2x = (x3e * t + x2b) / hh
+            c2y = (y3e * t + y2b) / hh
+            f = rx * c1x + ry * c1y
+            fp = (c1x * c1x + c1y * c1y) + (rx * c2x + ry * c2y)
             step = f / np.where(fp > 0.1, fp, 0.1)
             s = s - np.clip(step, -h, h)
-        q, t = self._local(s)
-        c = ((q[:, 3] * t + q[:, 2]) * t + q[:, 1]) * t + q[:, 0]
-        tan = (3.0 * q[:, 3] * t + 2.0 * q[:, 2]) * t + q[:, 1]
-        norm = np.hypot(tan[:, 0], tan[:, 1])
-        r = p - c
-        d = (r[:, 0] * tan[:, 1] - r[:, 1] * tan[:, 0]) / norm
-        along = np.abs(r[:, 0] * tan[:, 0] + r[:, 1] * tan[:, 1]) / norm
+        (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _), t = self._gather(s)
+        rx = px - (((x3 * t + x2) * t + x1) * t + x0)
+        ry = py - (((y3 * t + y2) * t + y1) * t + y0)
+        tx = (x3c * t + x2b) * t + x1
+        ty = (y3c * t + y2b) * t + y1
+        norm = np.hypot(tx, ty)
+        d = (rx * ty - ry * tx) / norm
+        along = np.abs(rx * tx + ry * ty) / norm
         ok = (along < 1e-5) & (np.abs(d) < 60.0)
         return np.mod(s, self.max_s), d, ok
 
@@ -237,6 +280,11 @@ class Track:
         half = 0.5 * self.max_s
         result: FloatArray = np.mod(np.asarray(ds, dtype=np.float64) + half, self.max_s) - half
         return result
+
+    def wrap_gap_m(self, ds_m: float) -> float:
+        """`wrap_gap` of one float, without numpy (Python's float % is numpy's float mod)."""
+        half = 0.5 * self.max_s
+        return (ds_m + half) % self.max_s - half
 
     def mismatch_m(self, x: float, y: float, s: float, d: float) -> float:
         """Distance between a reported position and where its reported (s, d) lies on this map."""

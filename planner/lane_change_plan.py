@@ -1,0 +1,113 @@
+"""The lateral plans of a lane change: a new change (or the way back), and a change kept on time.
+
+Pure functions of the anchor (the last point kept from the previous path), the current plan
+and the config; the controller (planner/lane_controller.py) decides when to ask and whether the
+safety check lets the plan be taken. `less_dangerous` is its rule for picking a way out when a
+move under way has become unsafe.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.config import PlannerConfig
+from planner.lateral import LateralPlan
+from planner.manoeuvre import Assessment
+from planner.scene import lane_centre_m
+from planner.sent_path import PointState
+from planner.track import Track
+
+LANE_CHANGE_PEAK_FACTOR = 10.0 / math.sqrt(3.0)  # quintic: peak d'' = 5.77 * width / T^2
+MAX_LENGTHEN_S = 0.5  # the most a plan is lengthened for its lateral acceleration
+SWITCH_GAIN_M = 1.0  # both ways out unsafe: switch only for this much more predicted margin
+SWITCH_GAIN_STEPS = 10  # (or, both collision-safe, this many fewer steps astride)
+DT_S = 0.02
+
+
+def lane_change_plan(
+    track: Track,
+    cfg: PlannerConfig,
+    anchor: PointState,
+    current: LateralPlan,
+    target: int,
+    min_duration_s: float | None = None,
+) -> LateralPlan:
+    """Quintic from the anchor to the target centre, long enough for the lateral budget."""
+    # The plan is in s, so its lateral acceleration grows with v^2: size it for the fastest
+    # the car may go during the change (it may be accelerating), not only today's speed.
+    # A way back (min_duration_s given) is sized for today's speed: a long plan at low
+    # speed would carry the car further across the line before it turns.
+    floor_v = cfg.lane_change_min_speed_mps if min_duration_s is None else 3.0
+    v = min(
+        max(cfg.cruise_speed_mps, anchor.v),
+        max(anchor.v, floor_v) + cfg.max_accel_mps2 * cfg.lane_change_min_s,
+    )
+    if min_duration_s is not None:
+        v = min(v, max(anchor.v, floor_v) + 0.5 * cfg.max_accel_mps2 * min_duration_s)
+    # Worst road curvature over the longest change, at this speed.
+    s_probe = anchor.s + np.linspace(0.0, v * cfg.lane_change_max_s, 24)
+    a_road = float(np.abs(track.curvature(s_probe)).max()) * v * v * 1.1
+    budget = max(cfg.lane_change_lateral_budget_mps2 - a_road, 0.8)
+    # A way back may use the whole monitor budget less the rounding noise (not comfort).
+    ceiling = budget
+    if min_duration_s is not None:
+        ceiling = max(cfg.accel_budget_mps2 - cfg.accel_noise_mps2 - a_road, budget)
+    width = abs(lane_centre_m(target) - anchor.d)
+    duration = math.sqrt(LANE_CHANGE_PEAK_FACTOR * width / budget)
+    shortest = cfg.lane_change_min_s if min_duration_s is None else min_duration_s
+    duration = min(cfg.lane_change_max_s, max(shortest, duration))
+    d0, slope, curv = current.derivatives(anchor.s)
+    plan = LateralPlan.between(
+        anchor.s, d0, slope, curv, anchor.s + v * duration, lane_centre_m(target)
+    )
+    # The duration above ignores the lateral speed the car already has: turning back
+    # mid-change needs more room. Lengthen until the plan's own peak fits the budget.
+    # Not much longer, though: a long plan carries the car further the wrong way first.
+    longest = min(cfg.lane_change_max_s, shortest + MAX_LENGTHEN_S)
+    while plan.peak_curvature_per_m * v * v > ceiling and duration < longest:
+        duration = min(longest, duration + 0.25)
+        plan = LateralPlan.between(
+            anchor.s, d0, slope, curv, anchor.s + v * duration, lane_centre_m(target)
+        )
+    return plan
+
+
+def shortened_change(
+    cfg: PlannerConfig,
+    anchor: PointState,
+    keep: int,
+    plan: LateralPlan,
+    change_end_s: float,
+    sim_time_s: float,
+) -> LateralPlan | None:
+    """The remaining change re-planned to end on time, or None when it already does.
+
+    Braking stretches a plan in s, and a car that lingers across the lane line at low speed
+    trips the straddle monitor and is invisible to the traffic behind it. The new plan is
+    never shorter than the lateral acceleration budget allows."""
+    remaining_m = plan.s1_m - anchor.s
+    if remaining_m <= 0.0:
+        return None
+    d0, slope, curv = plan.derivatives(anchor.s)
+    width = abs(plan.d_end_m - d0)
+    quickest = math.sqrt(LANE_CHANGE_PEAK_FACTOR * width / cfg.lane_change_lateral_budget_mps2)
+    time_left = max(change_end_s - (sim_time_s + keep * DT_S), quickest, 0.3)
+    v = max(anchor.v, 0.5)
+    if remaining_m <= 1.2 * v * time_left:
+        return None
+    # Never shorter than the budget allows at the fastest the car may reach meanwhile.
+    v_peak = min(max(cfg.cruise_speed_mps, v), v + cfg.max_accel_mps2 * time_left)
+    length = min(remaining_m, max(v * time_left, v_peak * quickest, 1.0))
+    return LateralPlan.between(anchor.s, d0, slope, curv, anchor.s + length, plan.d_end_m)
+
+
+def less_dangerous(alt: Assessment, current: Assessment) -> bool:
+    """Take the other way out when it is safe, or clearly less dangerous: first by the
+    predicted collision margin, then (both collision-safe) by the time astride."""
+    if alt.safe:
+        return True
+    if not current.collision_safe or not alt.collision_safe:
+        return alt.margin_m > current.margin_m + SWITCH_GAIN_M
+    return alt.straddle_steps < current.straddle_steps - SWITCH_GAIN_STEPS
