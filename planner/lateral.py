@@ -9,7 +9,7 @@ profile, so braking during a change only stretches its duration.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -23,6 +23,15 @@ class LateralPlan:
     s1_m: float
     d_end_m: float
     coef: tuple[float, float, float, float, float, float]  # d(u) = sum coef[k] u^k, u in [0, 1]
+    # d past s1: the polynomial at u = 1, evaluated once the way `d` evaluates it (same bits).
+    _d_past_end: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        c0, c1, c2, c3, c4, c5 = self.coef
+        u = 1.0
+        object.__setattr__(
+            self, "_d_past_end", c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
+        )
 
     @classmethod
     def hold(cls, d_m: float, s_m: float) -> LateralPlan:
@@ -55,7 +64,9 @@ class LateralPlan:
         s = np.asarray(s_m, dtype=np.float64)
         if self.s1_m <= self.s0_m:
             return np.full(s.shape, self.d_end_m)
-        u = np.clip((s - self.s0_m) / self.length_m, 0.0, 1.0)
+        if s.ndim == 1 and len(s) and s.min() >= self.s1_m:
+            return np.full(s.shape, self._d_past_end)  # a change already done: u = 1 throughout
+        u = np.minimum(np.maximum((s - self.s0_m) / self.length_m, 0.0), 1.0)
         c0, c1, c2, c3, c4, c5 = self.coef
         result: FloatArray = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
         return result

@@ -87,9 +87,9 @@ def speed_profile(
     a margin, and at least the comfortable one): being rear-ended is a collision too.
     """
     # Plain floats and lists: at a few dozen steps, numpy's per-element cost dominates.
-    vs: list[float] = []
-    accs: list[float] = []
-    dist: list[float] = []
+    vs = [0.0] * n
+    accs = [0.0] * n
+    dist = [0.0] * n
     v = v0
     a = a0
     travelled = 0.0
@@ -153,7 +153,7 @@ def speed_profile(
             a = 0.0
         travelled += v_next * dt
         v = v_next
-        vs.append(v)
-        accs.append(a)
-        dist.append(travelled)
+        vs[i] = v
+        accs[i] = a
+        dist[i] = travelled
     return np.array(vs), np.array(accs), np.array(dist)

@@ -262,7 +262,7 @@ class Track:
             f = rx * c1x + ry * c1y
             fp = (c1x * c1x + c1y * c1y) + (rx * c2x + ry * c2y)
             step = f / np.where(fp > 0.1, fp, 0.1)
-            s = s - np.clip(step, -h, h)
+            s = s - np.minimum(np.maximum(step, -h), h)
         (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _), t = self._gather(s)
         rx = px - (((x3 * t + x2) * t + x1) * t + x0)
         ry = py - (((y3 * t + y2) * t + y1) * t + y0)
