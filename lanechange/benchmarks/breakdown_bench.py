@@ -151,6 +151,7 @@ def _instrumented_lap(max_sim_s: float) -> tuple[_Recorder, dict[str, Any]]:
         ("check_lane_change", "safety"),
         ("predict_ego", "safety"),
         ("cars_to_check", "safety"),
+        ("assess", "safety"),
         ("speed_profile", "speed_profile"),
     ):
         if name in lc.__dict__:
