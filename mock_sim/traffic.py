@@ -9,14 +9,16 @@ blocked-car lane-change rule. Spawn/respawn cadence and placement as §8, seeded
 numpy Generator.
 
 Physical under any load (issue 9; mock_sim.traffic_safety, checked by traffic_invariants):
-every car also keeps a braking rule against the nearest body sharing its lane band (it can
-always stop behind it), so boxes never overlap and a queue's head, having no leader, drives
-off. Departures from PROTOCOL.md §8, each only where the invariants need it: the block
+every car also keeps a braking rule against every body ahead sharing its lane band (it can
+always stop behind each of them), so boxes never overlap and a queue's head, having no leader,
+drives off. Departures from PROTOCOL.md §8, each only where the invariants need it: the block
 acceleration is capped by the rule (the follower law, unit bug included, still decides
 whenever it is stricter); a spawn spot is refused when the new car could not stop behind a
 body ahead, the ego included (§8 checks only 6 m to other cars), or a car behind could not
-stop for it; a lane change is refused on the same grounds, on top of §8's 20 m clear test;
-and a car changing lanes holds both lanes until it has settled.
+stop for it, the ego included as its controller brakes (after a reaction time, at 6 m/s²:
+traffic_safety.ego_can_stop_behind); a lane change is refused on the same grounds, on top of
+§8's clear test (20 m to the ego in both profiles, as §8; dense narrows only the gap to other
+cars); and a car changing lanes holds both lanes until it has settled.
 
 Invariant: arrays have one entry per reported car (ids 0..n-1); the hot path (`step`) has no
 per-car Python loop (a block's end moves the few cars that reach a waypoint or drift across
@@ -51,11 +53,10 @@ from mock_sim.traffic_config import (
     MPS_TO_MPH,
     PARKED_LENGTH_M,
     RAY_LENGTH_M,
-    SCALE_WINDOW,
     SENSE_TICKS,
     SENSOR_AHEAD_M,
     SLACK_M,
-    SMALL_LED_CARS,
+    SMALL_BRAKE_PAIRS,
     SORTED_SEARCH_CARS,
     TRAFFIC_PROFILES,
     TrafficConfig,
@@ -78,7 +79,6 @@ __all__ = [
     "MPS_TO_MPH",
     "PARKED_LENGTH_M",
     "RAY_LENGTH_M",
-    "SCALE_WINDOW",
     "SENSE_TICKS",
     "SENSOR_AHEAD_M",
     "SLACK_M",
@@ -137,7 +137,7 @@ class Traffic(TrafficSpawning):
         else:
             self.desired_mph[act] = np.where(follow, lead_mph, vmax_mph)
             self._accel_gain[act] = gain
-        # The braking rule against the nearest body sharing each car's lane band (ego last).
+        # The braking rule against the bodies sharing each car's lane band (ego last).
         self.safe_accel = safe = np.empty(self.n)  # np.full without its Python-level wrapper
         safe.fill(np.inf)
         s_all, lat_all = self.current_s_lat()
@@ -159,7 +159,8 @@ class Traffic(TrafficSpawning):
         ego_d: float,
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """safe_accel of every active car with a body ahead in its lane band (the ego last in
-        the bodies); returns the s scales when it needed them (None: no car has a leader)."""
+        the bodies), kept against every such body (traffic_safety.pairs_ahead); returns the s
+        scales when it needed them (None: no car has a body ahead)."""
         na = act.size
         lat_target = self.lat_target if every else self.lat_target[act]
         lo, hi = safety.corridor_lo_hi(lat_all if every else lat_all[act], lat_target)
@@ -172,71 +173,74 @@ class Traffic(TrafficSpawning):
             lo_list, hi_list = lo.tolist(), hi.tolist()
             lo_list.append(ego_lo)
             hi_list.append(ego_hi)
-            leads, gaps = safety.nearest_ahead_floats(
+            rows, cols, gaps = safety.pairs_ahead_floats(
                 s_list, lo_list, hi_list, na, self.track.max_s
             )
-            led = [r for r, j in enumerate(leads) if j >= 0]
-            j_led = [leads[r] for r in led]
-            gap = [gaps[r] for r in led]
-        else:
-            # Many cars: compare only the pairs within range in s (the same result, bit for bit).
-            sorted_search = na >= SORTED_SEARCH_CARS
-            search = safety.nearest_ahead_sorted if sorted_search else safety.nearest_ahead
-            lead, gaps_a = search(
-                _append1(s_act, ego_s),
-                _append1(lo, ego_lo),
-                _append1(hi, ego_hi),
-                na,
-                self.track.max_s,
-            )
-            led_a = (lead >= 0).nonzero()[0]
-            led, j_led, gap = led_a.tolist(), lead[led_a].tolist(), gaps_a[led_a].tolist()
-        if not led:
+            if not rows:
+                return None
+            scales = self.s_scales()
+            self._brake_caps_floats(act, every, rows, cols, gaps, bv)
+            return scales
+        # Many cars: the sorted search compares only the pairs within range in s (the same).
+        rows_p, cols_p, gap_p = safety.pairs_ahead(
+            _append1(s_act, ego_s),
+            _append1(lo, ego_lo),
+            _append1(hi, ego_hi),
+            na,
+            self.track.max_s,
+            na >= SORTED_SEARCH_CARS,
+        )
+        if not rows_p.size:
             return None
         scales = self.s_scales()
-        self._brake_caps(act, every, led, j_led, gap, bv, scales)
+        if rows_p.size <= SMALL_BRAKE_PAIRS:
+            self._brake_caps_floats(
+                act, every, rows_p.tolist(), cols_p.tolist(), gap_p.tolist(), bv
+            )
+            return scales
+        follow_scale, lead_scale = scales
+        scale = np.ones(na + 1)
+        scale[:na] = lead_scale if every else lead_scale[act]
+        room = np.asarray(
+            safety.room_m(gap_p, bv[cols_p], scale[cols_p], follow_scale[act[rows_p]])
+        )
+        limit = safety.max_safe_accel(bv[rows_p], room, SENSE_TICKS)
+        self.safe_accel[act] = safety.min_per_row(rows_p, limit, na)
         return scales
 
-    def _brake_caps(
+    def _brake_caps_floats(
         self,
         act: np.ndarray,
         every: bool,
-        led: list[int],
-        j_led: list[int],
-        gap: list[float],
+        rows: list[int],
+        cols: list[int],
+        gaps: list[float],
         bv: np.ndarray,
-        scales: tuple[np.ndarray, np.ndarray],
     ) -> None:
-        """safe_accel of the active cars `led` (rows of act) that have a body j_led ahead in
-        their band, gap ahead in s; bv: speeds of the active cars then the ego."""
+        """safe_accel from the (follower row of act, body, gap in s) pairs over plain floats:
+        the numpy path's room_m, max_safe_accel and min_per_row with the same arithmetic in
+        the same order (safety.safe_accels_floats), the minimum NaN-sticky as np.minimum's.
+        bv: speeds of the active cars then the ego (the last body, s per metre 1)."""
         na = act.size
-        follow_scale, lead_scale = scales
-        cars = act[led].tolist()
-        if len(led) > SMALL_LED_CARS:
-            rows, leaders = np.array(led), np.array(j_led)
-            scale = np.ones(na + 1)
-            scale[:na] = lead_scale if every else lead_scale[act]
-            room = np.asarray(
-                safety.room_m(np.array(gap), bv[leaders], scale[leaders], follow_scale[cars])
-            )
-            self.safe_accel[cars] = safety.max_safe_accel(bv[rows], room, SENSE_TICKS)
-            return
-        # Few followers (the usual case): the same arithmetic over plain floats.
+        follow_scale, lead_scale = self.scale_hi, self.scale_lo
         v_b = bv.tolist()
-        lead_s = lead_scale.tolist() if every else lead_scale[act].tolist()
-        lead_s.append(1.0)  # the ego
-        follow_s = follow_scale.tolist()
         caps = safety.safe_accels_floats(
-            [v_b[r] for r in led],
-            gap,
-            [v_b[j] for j in j_led],
-            [lead_s[j] for j in j_led],
-            [follow_s[c] for c in cars],
+            [v_b[r] for r in rows],
+            gaps,
+            [v_b[j] for j in cols],
+            [lead_scale if j < na else 1.0 for j in cols],
+            [follow_scale] * len(rows),
             SENSE_TICKS,
         )
+        best: dict[int, float] = {}
+        inf = math.inf
+        for r, cap in zip(rows, caps, strict=True):
+            if cap < best.get(r, inf) or cap != cap:  # a NaN, once there, stays
+                best[r] = cap
         safe = self.safe_accel
-        for c, cap in zip(cars, caps, strict=True):
-            safe[c] = cap
+        cars = act.tolist() if not every else None
+        for r, cap in best.items():
+            safe[r if cars is None else cars[r]] = cap
 
     def _lane_decisions(
         self,
@@ -270,7 +274,7 @@ class Traffic(TrafficSpawning):
         bodies = self._bodies(ego, s_all, lat_all, scales[1])
         # The cars in each lane, once: no car's lat changes in this loop (only lat_target).
         in_lane = {c: self.active & (np.abs(car_d - c) <= 2.0) for c in (2.0, 6.0, 10.0)}
-        gap_m = cfg.lane_clear_gap_m
+        gap_m, ego_gap_m = cfg.lane_clear_gap_m, cfg.ego_clear_gap_m
         for i in act[cand]:
             lane = round(float(self.lat[i] - 2.0) / 4.0)
             options = (1,) if lane in (0, 2) else (0, 2)
@@ -279,7 +283,7 @@ class Traffic(TrafficSpawning):
             for target in options:
                 centre = 2.0 + 4.0 * target
                 # The ego's 20 m test first: it is the cheap one (the result is their "and").
-                if abs(ego_d - centre) <= 3.0 and abs(ego_s - s_i) <= gap_m:
+                if abs(ego_d - centre) <= 3.0 and abs(ego_s - s_i) <= ego_gap_m:
                     continue
                 near = in_lane[centre].copy()
                 near[i] = False
@@ -336,7 +340,8 @@ class Traffic(TrafficSpawning):
         """Departure from PROTOCOL.md §8 (whose clear test is a fixed 20 m gap in s): the lane
         is also refused when car i, moving in, could not stop behind a body ahead in it, or a
         body behind in it, the ego included, could not stop for car i (traffic_safety): a car
-        never cuts in where the ego, braking fully, would hit it. Bands use lat_target, so a
+        never cuts in where the ego, braking as its controller can (after a reaction time, not
+        at once: traffic_safety.ego_can_stop_behind), would hit it. Bands use lat_target, so a
         car already changing lanes holds both of its lanes."""
         present, lo, hi, s_b, v_b, sc_b, follower_accel = bodies
         m = safety.LATERAL_MARGIN_M
@@ -346,6 +351,13 @@ class Traffic(TrafficSpawning):
         s_i = float(s_b[i])
         v_i = float(self.v[i])
         follow_scale, lead_scale = scales
+        ego = s_b.size - 1  # the ego is the last body
+        if band[ego]:
+            ego_behind_m = float(safety.wrap_m(np.array(s_i - s_b[ego]), loop))
+            if ego_behind_m < safety.SAFE_RANGE_M and not safety.ego_can_stop_behind(
+                ego_behind_m, v_i, float(v_b[ego]), float(lead_scale[i])
+            ):
+                return False
         return safety.slot_safe(
             safety.wrap_m(s_b[band] - s_i, loop),
             safety.wrap_m(s_i - s_b[band], loop),

@@ -28,9 +28,8 @@ LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
 EGO_HALF_WIDTH_M = HALF_WIDTH_M + 0.5  # the ego's lateral band (it may be yawed)
 FLOAT_SEARCH_CARS = 20  # below this many active cars the braking-rule search runs over floats
 SORTED_SEARCH_CARS = 80  # from this many active cars the sorted band search is the cheaper one
-SMALL_LED_CARS = 32  # up to this many capped followers the caps are computed over plain floats
+SMALL_BRAKE_PAIRS = 32  # up to this many braking-rule pairs the caps are computed over floats
 FEW_CROSSINGS = 4  # up to this many cars reaching a waypoint in a block are moved one by one
-SCALE_WINDOW = 4  # chords a stop can span: 26.8 m/s stops within 42 m, chords are >= 16 m
 
 # Parking area of the first frame (PROTOCOL.md §3.1): cars 0, 1 and 11 as observed; the others
 # on the line between car 1 and car 11.
@@ -51,7 +50,8 @@ class TrafficConfig:
     ahead_offsets: tuple[int, ...] = (4, 5)
     spawn_clearance_m: float = 6.0
     spawn_tries: int = 500
-    lane_clear_gap_m: float = 20.0
+    lane_clear_gap_m: float = 20.0  # s gap to other cars for a lane to count as clear
+    ego_clear_gap_m: float = 20.0  # s gap to the ego (its own test, d within 3 m)
     lane_clear_steps: int = 50
     lane_change_min_steps: int = 100
     waypoint_zone_m: float = 15.0

@@ -182,7 +182,7 @@ class TrafficSpawning(TrafficState):
         # Spots as rows r * 3 + lane: every row's waypoint in each lane.
         n_rows = wps.size
         spot_wp = np.repeat(wps, 3)
-        spot_lane, spot_hi, spot_lo, v_fast, v_slow = self._spot_constants(n_rows, n_behind, lats)
+        spot_hi, spot_lo, v_fast, v_slow = self._spot_constants(n_rows, n_behind, lats)
         spot_s = t.s_cum[spot_wp]
         m = safety.LATERAL_MARGIN_M
         band = (lo_b[None, :] < spot_hi) & (spot_lo < hi_b[None, :] + m)
@@ -198,9 +198,20 @@ class TrafficSpawning(TrafficState):
             ACCEL_FULL_MPS2,
             SENSE_TICKS,
             sc_b,
-            self._scale_hi[spot_lane, spot_wp],
-            self._scale_lo[spot_lane, spot_wp],
+            np.full(spot_wp.size, self.scale_hi),
+            np.full(spot_wp.size, self.scale_lo),
         )
+        if math.isfinite(ego_s) and math.isfinite(ego_d):
+            # The ego behind a spot in its band must be able to stop for the new car as its
+            # controller brakes (traffic_safety.ego_can_stop_behind), at the car's slowest.
+            in_band = (ego_d - EGO_HALF_WIDTH_M < spot_hi) & (
+                spot_lo < ego_d + EGO_HALF_WIDTH_M + m
+            )
+            behind_m = safety.wrap_m(spot_s - ego_s, t.max_s)
+            for k in np.flatnonzero(in_band[:, 0] & (behind_m < safety.SAFE_RANGE_M)):
+                ok[k] &= safety.ego_can_stop_behind(
+                    float(behind_m[k]), float(v_slow[k]), ego_v, self.scale_lo
+                )
         rows: list[list[bool]] = ok.reshape(n_rows, 3).tolist()
         return rows
 
@@ -208,7 +219,7 @@ class TrafficSpawning(TrafficState):
         self, n_rows: int, n_behind: int, lats: np.ndarray
     ) -> tuple[np.ndarray, ...]:
         """What _spawn_spots_safe needs of the spot layout alone, computed once per layout:
-        each spot's lane, its band's edges as columns (spot_lat + HALF_WIDTH_M + margin,
+        each spot's band edges as columns (spot_lat + HALF_WIDTH_M + margin,
         spot_lat - HALF_WIDTH_M), and the top speeds its row can draw (m/s): behind 50-60 MPH,
         ahead 40-50 MPH."""
         key = (n_rows, n_behind, tuple(lats.tolist()))
@@ -218,7 +229,6 @@ class TrafficSpawning(TrafficState):
             spot_lat = lats[spot_lane]
             behind_row = np.repeat(np.arange(n_rows) < n_behind, 3)
             found = (
-                spot_lane,
                 spot_lat[:, None] + HALF_WIDTH_M + safety.LATERAL_MARGIN_M,
                 spot_lat[:, None] - HALF_WIDTH_M,
                 np.where(behind_row, 60.0, 50.0) / MPS_TO_MPH,

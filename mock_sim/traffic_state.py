@@ -11,6 +11,8 @@ the current one).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from mock_sim.track import Track
@@ -23,7 +25,6 @@ from mock_sim.traffic_config import (
     LANE_CHANGE_RATE_MPS,
     MPS_TO_MPH,
     PARKED_LENGTH_M,
-    SCALE_WINDOW,
     SENSE_TICKS,
     SLACK_M,
     TrafficConfig,
@@ -31,21 +32,24 @@ from mock_sim.traffic_config import (
 )
 
 
-def _scale_tables(track: Track) -> tuple[np.ndarray, np.ndarray]:
-    """Per lane (rows 0..2) and waypoint: the largest and the smallest s per metre driven on
-    the lane chords from that waypoint's onwards (SCALE_WINDOW of them); the lane's chord
-    between lane centres bounds a car between them (it changes lanes linearly)."""
+def _scale_bounds(track: Track) -> tuple[float, float]:
+    """The largest and the smallest s per metre driven over every lane chord of the track (a
+    chord between lane centres bounds a car between them: it changes lanes linearly).
+
+    One pair for the whole track, not per chord: the braking rule is kept by induction over
+    control blocks, which needs the bound a car is judged by to stay the same from one block to
+    the next. A window moving with the car could grow under it (a tighter bend coming into
+    reach) and put a car that braked correctly in breach (hypothesis found one, 0.23 m). The
+    cost is a little more headway on gentle bends: at most 6 % of a stop on the real map."""
     n = track.n
     nxt = (np.arange(n) + 1) % n
-    rows_hi, rows_lo = [], []
+    hi, lo = -math.inf, math.inf
     for lat in (2.0, 6.0, 10.0):
         dx = track.x[nxt] + track.nx[nxt] * lat - track.x - track.nx * lat
         dy = track.y[nxt] + track.ny[nxt] * lat - track.y - track.ny * lat
         per_m = track.seg_len / np.hypot(dx, dy)
-        window = np.stack([np.roll(per_m, -w) for w in range(SCALE_WINDOW)])
-        rows_hi.append(window.max(axis=0))
-        rows_lo.append(window.min(axis=0))
-    return np.stack(rows_hi), np.stack(rows_lo)
+        hi, lo = max(hi, float(per_m.max())), min(lo, float(per_m.min()))
+    return hi, lo
 
 
 def lane_index(lat_m: np.ndarray) -> np.ndarray:
@@ -115,8 +119,8 @@ class TrafficState:
         self._next_wp = np.roll(np.arange(track.n), -1)
         self._next_wp_l: list[int] = self._next_wp.tolist()
         self._prev_wp_l: list[int] = self._prev_wp.tolist()
-        self._scale_hi, self._scale_lo = _scale_tables(track)
-        self._scale_hi_flat, self._scale_lo_flat = self._scale_hi.ravel(), self._scale_lo.ravel()
+        self.scale_hi, self.scale_lo = _scale_bounds(track)
+        self._scales = (np.full(n, self.scale_hi), np.full(n, self.scale_lo))
         self.changing = False
         self.next_check_tick = 0
         self._accel_gain = np.full(n, ACCEL_FULL_MPS2)
@@ -258,25 +262,10 @@ class TrafficState:
         return t.s_cum[chord] + frac * t.seg_len[chord], lat
 
     def s_scales(self) -> tuple[np.ndarray, np.ndarray]:
-        """(as follower, as leader): bounds of s per metre driven over the chords each car may
-        cover while it stops (SCALE_WINDOW chords from its current one, in both of its lanes
-        while it changes lanes): the largest for its own travel, the smallest for a leader's.
-        s per metre is the centreline segment length over the lane chord's (traffic_safety)."""
-        n_wp = self.n_wp
-        chord = self._prev_wp[self.k]
-        if self.plan_len:
-            chord = np.where(self._pnext[:, self._col], self.k, chord)
-        # Rows of the flattened (3, n_wp) tables.
-        at_a = lane_index(self.lat) * n_wp + chord
-        hi, lo = self._scale_hi_flat, self._scale_lo_flat
-        if not self.changing:
-            # Every car is settled (|lat - lat_target| < 1e-9, next to a lane centre, far from
-            # the lane boundaries 4 and 8): both lanes are the same, max(x, x) is x.
-            return hi[at_a], lo[at_a]
-        at_b = lane_index(self.lat_target) * n_wp + chord
-        follow = np.maximum(hi[at_a], hi[at_b])
-        lead = np.minimum(lo[at_a], lo[at_b])
-        return follow, lead
+        """(as follower, as leader) per car: bounds of s per metre driven (the centreline
+        segment length over the lane chord's, traffic_safety), the largest for its own travel
+        and the smallest for a leader's; the same for every car (see _scale_bounds)."""
+        return self._scales
 
     # -- per tick ---------------------------------------------------------------------------
 

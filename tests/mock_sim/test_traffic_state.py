@@ -54,7 +54,7 @@ def test_hypot_on_two_floats_equals_hypot_on_arrays(xs: list[float], ys: list[fl
 def _state_digest(monkeypatch: pytest.MonkeyPatch, vector_only: bool, profile: str) -> str:
     if vector_only:  # every fast path off: the numpy forms throughout
         monkeypatch.setattr(traffic_state, "FEW_CROSSINGS", 0)
-        monkeypatch.setattr(traffic, "SMALL_LED_CARS", -1)
+        monkeypatch.setattr(traffic, "SMALL_BRAKE_PAIRS", -1)
         monkeypatch.setattr(traffic, "FLOAT_SEARCH_CARS", 0)
         monkeypatch.setattr(traffic_safety, "SMALL_SLOT_BODIES", -1)
         monkeypatch.setattr(
