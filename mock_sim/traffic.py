@@ -353,7 +353,9 @@ class Traffic(TrafficSpawning):
         follow_scale, lead_scale = scales
         ego = s_b.size - 1  # the ego is the last body
         if band[ego]:
-            ego_behind_m = float(safety.wrap_m(np.array(s_i - s_b[ego]), loop))
+            ego_behind_m = s_i - float(s_b[ego])  # wrap_m on one float (the same bits)
+            if ego_behind_m < 0.0:
+                ego_behind_m += loop
             if ego_behind_m < safety.SAFE_RANGE_M and not safety.ego_can_stop_behind(
                 ego_behind_m, v_i, float(v_b[ego]), float(lead_scale[i])
             ):

@@ -491,9 +491,28 @@ def pairs_ahead(
     `sorted_search` compares only the pairs close in s (the same pairs)."""
     if sorted_search:
         rows, cols = _window_pairs(s_m, followers, loop_m, range_m)
-    else:
-        rows, cols = np.nonzero(np.ones((followers, s_m.size), dtype=bool))
-    return _keep_pairs(s_m, lo_m, hi_m, rows, cols, loop_m, range_m)
+        return _keep_pairs(s_m, lo_m, hi_m, rows, cols, loop_m, range_m)
+    return _all_pairs(s_m, lo_m, hi_m, followers, loop_m, range_m)
+
+
+def _all_pairs(
+    s_m: np.ndarray,
+    lo_m: np.ndarray,
+    hi_m: np.ndarray,
+    followers: int,
+    loop_m: float,
+    range_m: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """_keep_pairs over every (follower, body) pair, row by row, as (followers, bodies)
+    matrices instead of gathered pair lists: the same pairs, gaps and order, bit for bit."""
+    f = slice(followers)
+    ds = wrap_m(s_m[None, :] - s_m[f, None], loop_m)
+    shared = (lo_m[None, :] < hi_m[f, None] + LATERAL_MARGIN_M) & (
+        lo_m[f, None] < hi_m[None, :] + LATERAL_MARGIN_M
+    )
+    keep = shared & (ds > 0.0) & (ds < range_m)
+    rows, cols = keep.nonzero()
+    return rows, cols, ds[rows, cols]
 
 
 def min_per_row(rows: np.ndarray, values: np.ndarray, n_rows: int) -> np.ndarray:

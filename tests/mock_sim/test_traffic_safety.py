@@ -236,3 +236,22 @@ def test_pairs_ahead_over_floats_are_the_numpy_ones(
     ref_triples = sorted(zip(*(a.tolist() for a in ref), strict=True))
     # The same pairs with the same gaps, bit for bit (== on floats; none is NaN).
     assert ref_triples == sorted(zip(*fast, strict=True))
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 10**6), n=st.integers(1, 40), edge=st.booleans())
+def test_all_pairs_are_the_gathered_pairs_in_order(seed: int, n: int, edge: bool) -> None:
+    # pairs_ahead's matrix form against every pair gathered then filtered (_keep_pairs).
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(6800.0, 7000.0, n) % 6945.5
+    if edge:
+        s[0] = 6945.5
+        s[-1] = -0.5 if n > 1 else s[-1]
+    lat = rng.choice([2.0, 6.0, 10.0], n)
+    lo, hi = sf.corridor_lo_hi(lat, np.where(rng.random(n) < 0.3, 6.0, lat))
+    followers = max(n - 1, 1)
+    rows, cols = np.nonzero(np.ones((followers, n), dtype=bool))
+    ref = sf._keep_pairs(s, lo, hi, rows, cols, 6945.5, sf.SAFE_RANGE_M)
+    fast = sf.pairs_ahead(s, lo, hi, followers, 6945.5, sorted_search=False)
+    for a, b in zip(ref, fast, strict=True):
+        assert a.tobytes() == b.tobytes()
