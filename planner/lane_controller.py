@@ -107,6 +107,7 @@ class LaneChangeController:
         self._braking = self._traffic.braking
         self._straddle_steps = 0  # consecutive consumed points astride a lane line
         self._change_lanes = (1, 1)  # (origin, target) of the active change, as first asked
+        self._turns = 0  # times the active change has turned round (aborts, then resumes)
         self._last_check_s = -math.inf  # sim time of the last check of the move under way
         self._mismatch_frames = 0
         self._observed = False
@@ -312,7 +313,11 @@ class LaneChangeController:
             resume = other == second
             threshold = cfg.safety_distance_m if resume else cfg.abort_distance_m
             alt = self._assess(alt_plan, other, threshold, leaving=heading)
-            if less_dangerous(alt, current):
+            # The first turn may take the less dangerous way; after that only a safe one. Both
+            # ways unsafe, each turn made the other look better and the car swung between the
+            # lanes until the straddle monitor flagged it (real map, lap 1005014: 5 turns).
+            if less_dangerous(alt, current) and (self._turns == 0 or alt.safe):
+                self._turns += 1
                 self._plan = alt_plan
                 self._plan_peak_curvature = alt_plan.peak_curvature_per_m
                 self._target_lane = other
@@ -386,6 +391,7 @@ class LaneChangeController:
                 self._plan_peak_curvature = candidate.peak_curvature_per_m
                 self._target_lane = target
                 self._change_lanes = (lane, target)
+                self._turns = 0
                 self._last_check_s = self.sim_time_s
                 self._lane_change_active = True
                 v_start = max(self._car.v, cfg.lane_change_min_speed_mps)
