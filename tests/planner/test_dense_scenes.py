@@ -15,13 +15,17 @@ from steady following is stopped for.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from planner.actions import Action
 from planner.config import PlannerConfig
 from planner.lane_controller import LaneChangeController
+from planner.lateral import LateralPlan
 from planner.limits import DT_S
+from planner.manoeuvre import Assessment
 from planner.policies import KeepLanePolicy
 from planner.track import Track
 from tests.planner.harness import Car, EgoSim
@@ -134,3 +138,52 @@ def test_a_leader_braking_hard_is_answered_at_once_even_with_a_follower_close_be
         follower.speed_mps = sim.speed_mps
         worst = min(worst, leader.s_m - s - CAR_LENGTH_M)
     assert worst > 0.5
+
+
+class _AskLeftOnce:
+    """Asks for one change to the left, then keeps its lane."""
+
+    def __init__(self) -> None:
+        self.asked = False
+
+    def act(self, scene: object) -> Action:
+        if self.asked:
+            return Action.KEEP
+        self.asked = True
+        return Action.LEFT
+
+
+def test_a_change_turns_round_once_when_neither_way_is_safe(
+    generated_track: Track, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Real map, lap 1005014 (rule-based-dqn): both ways out unsafe, each turn made the other
+    # way look 1 m better, and the car swung between lanes 1 and 2 five times until the
+    # straddle monitor flagged it. Stub: the decision's check passes; every later check says
+    # the way the car is heading is unsafe and the other is less dangerous.
+    controller = LaneChangeController(generated_track, _AskLeftOnce(), PlannerConfig())
+    real_assess = controller._assess
+    checks: list[int] = []
+
+    def assess(
+        plan: LateralPlan, target: int, threshold_m: float, leaving: int | None = None
+    ) -> Assessment:
+        result = real_assess(plan, target, threshold_m, leaving)
+        if not controller.lane_change_active or abs(controller._car.d - 6.0) < 1.0:
+            return result  # the decision, and the first metre: let the change start
+        checks.append(target)
+        heading = target == controller._target_lane
+        margin = -3.0 if heading else -1.0
+        return replace(result, margin_m=margin, car_id=1, at_time_s=1.0, distance_m=1.0)
+
+    monkeypatch.setattr(controller, "_assess", assess)
+    sim = EgoSim.at(generated_track, 300.0, 6.0, [])
+    first = True
+    while sim.ticks < 6.0 / DT_S:
+        control = controller.on_telemetry(sim.telemetry(20.0 if first else None))
+        first = False
+        sim.apply(control.next_x, control.next_y)
+        sim.advance(3)
+    assert checks  # the stub was asked mid-change
+    assert controller.stats.aborts == 1
+    d = float(generated_track.to_frenet(sim.x, sim.y)[1][0])
+    assert min(abs(d - 6.0), abs(d - 2.0)) < 0.5  # in a lane, not astride
