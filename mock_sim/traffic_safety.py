@@ -19,6 +19,8 @@ centreline's), lateral positions are the lane offset d (m).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 DT_S = 0.02
@@ -80,6 +82,39 @@ def max_safe_accel(v_mps: np.ndarray, room_m: np.ndarray, ticks: int) -> np.ndar
     return np.where(disc >= 0.0, np.maximum(root, -b), -b)
 
 
+def safe_accels_floats(
+    v_mps: list[float],
+    gap_s_m: list[float],
+    lead_v_mps: list[float],
+    lead_scale: list[float],
+    follower_scale: list[float],
+    ticks: int,
+) -> list[float]:
+    """max_safe_accel(v, room_m(gap, lead_v, lead_scale, follower_scale), ticks) over plain
+    floats, bit for bit: the same operations in the same order per follower (IEEE +, -, *, /
+    and sqrt round alike in numpy and Python; max(x, c) returns a NaN x as np.maximum does).
+    For the few followers with a leader in range, where numpy's per-call cost dominates."""
+    b = BRAKE_GUARANTEED_MPS2
+    t = ticks * DT_S
+    qa = t * t / (2.0 * b)
+    qb0 = DT_S * DT_S * ticks * (ticks + 1) / 2.0
+    two_b, four_qa, two_qa = 2.0 * b, 4.0 * qa, 2.0 * qa
+    dt_ticks = DT_S * ticks
+    two_leader = 2.0 * LEADER_BRAKE_MPS2
+    sqrt = math.sqrt
+    out = []
+    rows = zip(v_mps, gap_s_m, lead_v_mps, lead_scale, follower_scale, strict=True)
+    for v, gap, lv, ls, fs in rows:
+        stop = max(lv * lv / two_leader - lv * DT_S, 0.0)
+        room = (gap - CAR_LENGTH_M - MIN_GAP_M + ls * stop) / fs
+        qb = qb0 + v * t / b
+        qc = v * v / two_b + dt_ticks * v - room
+        disc = qb * qb - four_qa * qc
+        root = (sqrt(max(disc, 0.0)) - qb) / two_qa
+        out.append(max(root, -b) if disc >= 0.0 else -b)
+    return out
+
+
 def room_m(
     gap_s_m: np.ndarray | float,
     lead_v_mps: np.ndarray | float,
@@ -128,16 +163,64 @@ def nearest_ahead(
     body ahead along the loop whose lateral band overlaps its own: (index, centre gap in s),
     index -1 and gap inf if none is within range_m. Bodies at the same s are ignored (only
     overlapping cars can be there)."""
-    rows = np.arange(followers) if isinstance(followers, int) else followers
+    # The first `followers` bodies as slices (views), not fancy-indexed copies.
+    rows = slice(followers) if isinstance(followers, int) else followers
     ds = wrap_m(s_m[None, :] - s_m[rows, None], loop_m)
-    shared = (lo_m[None, :] < hi_m[rows, None] + LATERAL_MARGIN_M) & (
-        lo_m[rows, None] < hi_m[None, :] + LATERAL_MARGIN_M
-    )
+    hi_margin = hi_m + LATERAL_MARGIN_M
+    shared = (lo_m[None, :] < hi_margin[rows, None]) & (lo_m[rows, None] < hi_margin[None, :])
     ahead = shared & (ds > 0.0) & (ds < range_m)
     gap = np.where(ahead, ds, np.inf)
     j = gap.argmin(axis=1)
-    best = gap[np.arange(rows.size), j]
+    # The value at j (gaps are finite or inf, no NaN); minimum.reduce is what .min calls.
+    best = np.minimum.reduce(gap, axis=1)
     return np.where(best < np.inf, j, -1), best
+
+
+def pairs_ahead_floats(
+    s_m: list[float],
+    lo_m: list[float],
+    hi_m: list[float],
+    followers: int,
+    loop_m: float,
+    range_m: float = SAFE_RANGE_M,
+) -> tuple[list[int], list[int], list[float]]:
+    """pairs_ahead over plain floats (no NaN in s_m: the caller checks): the same pairs with
+    the same gaps, bit for bit, in another order. The bodies are sorted by s once; each
+    follower walks the bodies after it (s - s_f, which grows along the walk) and then, across
+    the loop's seam, those before it (s - s_f + loop, growing too), each walk stopping at
+    range_m: the gaps wrap_m gives. For the few cars where numpy's per-call cost dominates."""
+    margin = LATERAL_MARGIN_M
+    n = len(s_m)
+    order = sorted(range(n), key=s_m.__getitem__)
+    where = [0] * n
+    for p, b in enumerate(order):
+        where[b] = p
+    hi_margin = [h + margin for h in hi_m]
+    rows: list[int] = []
+    cols: list[int] = []
+    gaps: list[float] = []
+    for f in range(followers):
+        s_f, lo_f, hi_f = s_m[f], lo_m[f], hi_margin[f]
+        p = where[f]
+        for b in order[p + 1 :]:
+            ds = s_m[b] - s_f
+            if not ds < range_m:
+                break
+            if ds > 0.0 and lo_m[b] < hi_f and lo_f < hi_margin[b]:
+                rows.append(f)
+                cols.append(b)
+                gaps.append(ds)
+        for b in order[:p]:
+            ds = s_m[b] - s_f
+            if ds < 0.0:
+                ds += loop_m
+            if not ds < range_m:
+                break
+            if ds > 0.0 and lo_m[b] < hi_f and lo_f < hi_margin[b]:
+                rows.append(f)
+                cols.append(b)
+                gaps.append(ds)
+    return rows, cols, gaps
 
 
 def _per_body(value: np.ndarray | float, shape: tuple[int, ...]) -> np.ndarray:
@@ -146,6 +229,9 @@ def _per_body(value: np.ndarray | float, shape: tuple[int, ...]) -> np.ndarray:
     if isinstance(value, np.ndarray) and value.shape == shape:
         return value
     return np.broadcast_to(value, shape)
+
+
+SMALL_SLOT_BODIES = 48  # up to this many bodies slot_safe loops over plain floats (cheaper)
 
 
 def slot_safe(
@@ -168,7 +254,98 @@ def slot_safe(
     new_accel for the block (as a follower) and at least v_new_slow (as a leader); the cars
     behind may accelerate at follower_accel for the block (they learn of it at the next one).
     `scale` (per body, as leaders) and `new_scales` (the new car as follower, as leader) are
-    s per metre driven (see room_m)."""
+    s per metre driven (see room_m).
+
+    The answer of slot_safe_numpy, bit for bit; few bodies (the usual lane-change test) are
+    judged over plain floats, which costs a fraction of the numpy calls."""
+    args = (v_new_fast_mps, v_new_slow_mps, new_accel_mps2, follower_accel_mps2, ticks)
+    if ahead_m.size > SMALL_SLOT_BODIES:
+        return slot_safe_numpy(ahead_m, behind_m, v_mps, can_follow, *args, scale, new_scales)
+    return _slot_safe_floats(ahead_m, behind_m, v_mps, can_follow, *args, scale, new_scales)
+
+
+def _as_floats(value: np.ndarray | float, size: int) -> list[float]:
+    """One float per body: the array's values, or a scalar repeated (as broadcast_to)."""
+    if isinstance(value, np.ndarray) and value.shape == (size,):
+        values: list[float] = value.tolist()
+        return values
+    broadcast: list[float] = np.broadcast_to(value, (size,)).tolist()
+    return broadcast
+
+
+def _slot_safe_floats(
+    ahead_m: np.ndarray,
+    behind_m: np.ndarray,
+    v_mps: np.ndarray,
+    can_follow: np.ndarray,
+    v_new_fast_mps: float,
+    v_new_slow_mps: float,
+    new_accel_mps2: float,
+    follower_accel_mps2: float | np.ndarray,
+    ticks: int,
+    scale: np.ndarray | float,
+    new_scales: tuple[float, float],
+) -> bool:
+    """slot_safe_numpy over plain floats: the same operations in the same order per body (so
+    the same bits), NaN handled as numpy's minimum/maximum do (max(x, 0.0) returns a NaN x)."""
+    ahead, behind = ahead_m.tolist(), behind_m.tolist()
+    size = len(ahead)
+    if not size:
+        return True
+    limit = CAR_LENGTH_M + MIN_GAP_M
+    # np.minimum(...).min() is NaN when any value is: then nothing is refused here.
+    close = has_nan = False
+    for a, b in zip(ahead, behind, strict=True):
+        if a != a or b != b:
+            has_nan = True
+        elif a <= limit or b <= limit:
+            close = True
+    if close and not has_nan:
+        return False
+    v = v_mps.tolist()
+    lead_scale = _as_floats(scale, size)
+    follow_new, lead_new = float(new_scales[0]), float(new_scales[1])
+    t = ticks * DT_S
+    two_b = 2.0 * BRAKE_GUARANTEED_MPS2
+    # The new car as follower: keeps_rule(v_new_fast, new_accel, room): its side is fixed.
+    v_end = max(v_new_fast_mps + new_accel_mps2 * t, 0.0)
+    travel = DT_S * (ticks * v_new_fast_mps + new_accel_mps2 * DT_S * ticks * (ticks + 1) / 2.0)
+    need = max(travel, 0.0) + v_end * v_end / two_b
+    for a, vb, sc in zip(ahead, v, lead_scale, strict=True):
+        if a < SAFE_RANGE_M:
+            stop = max(vb * vb / (2.0 * LEADER_BRAKE_MPS2) - vb * DT_S, 0.0)
+            room = (a - CAR_LENGTH_M - MIN_GAP_M + sc * stop) / follow_new
+            if not need <= room:
+                return False
+    # The new car as leader at v_new_slow: its stop distance is the same for every follower.
+    vs = v_new_slow_mps
+    lead_travel = lead_new * max(vs * vs / (2.0 * LEADER_BRAKE_MPS2) - vs * DT_S, 0.0)
+    follows = can_follow.tolist()
+    accels = _as_floats(follower_accel_mps2, size)
+    for b, vb, ok_follow, acc in zip(behind, v, follows, accels, strict=True):
+        if b < SAFE_RANGE_M and ok_follow:
+            room = (b - CAR_LENGTH_M - MIN_GAP_M + lead_travel) / follow_new
+            v_end = max(vb + acc * t, 0.0)
+            travel = DT_S * (ticks * vb + acc * DT_S * ticks * (ticks + 1) / 2.0)
+            if not max(travel, 0.0) + v_end * v_end / two_b <= room:
+                return False
+    return True
+
+
+def slot_safe_numpy(
+    ahead_m: np.ndarray,
+    behind_m: np.ndarray,
+    v_mps: np.ndarray,
+    can_follow: np.ndarray,
+    v_new_fast_mps: float,
+    v_new_slow_mps: float,
+    new_accel_mps2: float,
+    follower_accel_mps2: float | np.ndarray,
+    ticks: int,
+    scale: np.ndarray | float = 1.0,
+    new_scales: tuple[float, float] = (1.0, 1.0),
+) -> bool:
+    """slot_safe in numpy: the reference form (and the cheaper one for many bodies)."""
     near = np.minimum(ahead_m, behind_m)
     if near.size and float(near.min()) <= CAR_LENGTH_M + MIN_GAP_M:
         return False
@@ -314,9 +491,28 @@ def pairs_ahead(
     `sorted_search` compares only the pairs close in s (the same pairs)."""
     if sorted_search:
         rows, cols = _window_pairs(s_m, followers, loop_m, range_m)
-    else:
-        rows, cols = np.nonzero(np.ones((followers, s_m.size), dtype=bool))
-    return _keep_pairs(s_m, lo_m, hi_m, rows, cols, loop_m, range_m)
+        return _keep_pairs(s_m, lo_m, hi_m, rows, cols, loop_m, range_m)
+    return _all_pairs(s_m, lo_m, hi_m, followers, loop_m, range_m)
+
+
+def _all_pairs(
+    s_m: np.ndarray,
+    lo_m: np.ndarray,
+    hi_m: np.ndarray,
+    followers: int,
+    loop_m: float,
+    range_m: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """_keep_pairs over every (follower, body) pair, row by row, as (followers, bodies)
+    matrices instead of gathered pair lists: the same pairs, gaps and order, bit for bit."""
+    f = slice(followers)
+    ds = wrap_m(s_m[None, :] - s_m[f, None], loop_m)
+    shared = (lo_m[None, :] < hi_m[f, None] + LATERAL_MARGIN_M) & (
+        lo_m[f, None] < hi_m[None, :] + LATERAL_MARGIN_M
+    )
+    keep = shared & (ds > 0.0) & (ds < range_m)
+    rows, cols = keep.nonzero()
+    return rows, cols, ds[rows, cols]
 
 
 def min_per_row(rows: np.ndarray, values: np.ndarray, n_rows: int) -> np.ndarray:

@@ -103,6 +103,54 @@ def test_sorted_nearest_ahead_equals_the_pairwise_one(
     assert np.array_equal(ref[1], fast[1])
 
 
+@settings(max_examples=300, deadline=None)
+@given(
+    seed=st.integers(0, 10**6),
+    n=st.integers(0, 12),
+    nan_at=st.integers(-1, 30),
+    scalar_scale=st.booleans(),
+    accel=st.sampled_from([0.0, 8.0, -3.0]),
+)
+def test_slot_safe_over_floats_equals_the_numpy_one(
+    seed: int, n: int, nan_at: int, scalar_scale: bool, accel: float
+) -> None:
+    rng = np.random.default_rng(seed)
+    # Distances near the thresholds too (the close test, the safe range), and NaN anywhere.
+    values = rng.choice([0.0, 5.47, 59.99, 60.0, 300.0], 2 * n) * (rng.random(2 * n) < 0.2)
+    values = np.where(values == 0.0, rng.uniform(0.0, 90.0, 2 * n), values)
+    ahead, behind = values[:n], values[n:]
+    v = rng.uniform(0.0, 27.0, n)
+    for arr in (ahead, behind, v):
+        if 0 <= nan_at < arr.size and rng.random() < 0.5:
+            arr[nan_at] = np.nan
+    can_follow = rng.random(n) < 0.8
+    scale: np.ndarray | float = 1.02 if scalar_scale else rng.uniform(0.95, 1.05, n)
+    follower_accel = np.where(rng.random(n) < 0.5, 8.0, 0.0)
+    v_fast = float(rng.uniform(0.0, 27.0))
+    args = (ahead, behind, v, can_follow, v_fast, v_fast - 2.0, accel, follower_accel, 10, scale)
+    scales = (float(rng.uniform(1.0, 1.06)), float(rng.uniform(0.94, 1.0)))
+    assert sf.slot_safe(*args, scales) == sf.slot_safe_numpy(*args, scales)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 10**6), n=st.integers(0, 20), nan_at=st.integers(-1, 20))
+def test_safe_accels_over_floats_equal_the_numpy_caps(seed: int, n: int, nan_at: int) -> None:
+    rng = np.random.default_rng(seed)
+    v = rng.uniform(0.0, 27.0, n)
+    gap = rng.uniform(0.0, 70.0, n)  # from touching (no root: full brake) to free
+    lead_v = np.where(rng.random(n) < 0.3, 0.0, rng.uniform(0.0, 27.0, n))
+    lead_scale = rng.uniform(0.94, 1.0, n)
+    follow_scale = rng.uniform(1.0, 1.06, n)
+    if 0 <= nan_at < n:
+        v[nan_at] = np.nan
+    room = sf.room_m(gap, lead_v, lead_scale, follow_scale)
+    ref = sf.max_safe_accel(v, np.asarray(room), 10)
+    fast = sf.safe_accels_floats(
+        v.tolist(), gap.tolist(), lead_v.tolist(), lead_scale.tolist(), follow_scale.tolist(), 10
+    )
+    assert np.array_equal(np.array(fast, dtype=np.float64), ref, equal_nan=True)
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     seed=st.integers(0, 2**31 - 1),
@@ -157,3 +205,53 @@ def test_ego_stop_check_is_stricter_than_the_traffic_rule(
         assert sf.ego_can_stop_behind(gap + 1.0, lead_v, ego_v)
     # Standing still, the ego only needs the bumper gap.
     assert sf.ego_can_stop_behind(sf.CAR_LENGTH_M + sf.MIN_GAP_M, lead_v, 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 10**6),
+    n=st.integers(1, 60),
+    spread=st.sampled_from([6945.5, 600.0, 60.0, 5.0]),
+    coarse=st.booleans(),
+    edge=st.booleans(),
+)
+def test_pairs_ahead_over_floats_are_the_numpy_ones(
+    seed: int, n: int, spread: float, coarse: bool, edge: bool
+) -> None:
+    rng = np.random.default_rng(seed)
+    s = (rng.uniform(6900.0, 6900.0 + spread, n)) % 6945.5
+    if (
+        coarse
+    ):  # many equal s values (and gaps of exactly the range): equal gaps, gaps of exactly the range
+        s = np.round(s / 5.0) * 5.0 % 6945.5
+    if edge:  # values on and past the loop's ends (an ego s may sit there)
+        s[0] = 6945.5
+        s[-1] = -0.5 if n > 1 else s[-1]
+    lat = rng.choice([2.0, 6.0, 10.0], n)
+    target = np.where(rng.random(n) < 0.2, rng.choice([2.0, 6.0, 10.0], n), lat)
+    lo, hi = sf.corridor_lo_hi(lat, target)
+    followers = max(n - 1, 1)
+    ref = sf.pairs_ahead(s, lo, hi, followers, 6945.5, sorted_search=False)
+    fast = sf.pairs_ahead_floats(s.tolist(), lo.tolist(), hi.tolist(), followers, 6945.5)
+    ref_triples = sorted(zip(*(a.tolist() for a in ref), strict=True))
+    # The same pairs with the same gaps, bit for bit (== on floats; none is NaN).
+    assert ref_triples == sorted(zip(*fast, strict=True))
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 10**6), n=st.integers(1, 40), edge=st.booleans())
+def test_all_pairs_are_the_gathered_pairs_in_order(seed: int, n: int, edge: bool) -> None:
+    # pairs_ahead's matrix form against every pair gathered then filtered (_keep_pairs).
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(6800.0, 7000.0, n) % 6945.5
+    if edge:
+        s[0] = 6945.5
+        s[-1] = -0.5 if n > 1 else s[-1]
+    lat = rng.choice([2.0, 6.0, 10.0], n)
+    lo, hi = sf.corridor_lo_hi(lat, np.where(rng.random(n) < 0.3, 6.0, lat))
+    followers = max(n - 1, 1)
+    rows, cols = np.nonzero(np.ones((followers, n), dtype=bool))
+    ref = sf._keep_pairs(s, lo, hi, rows, cols, 6945.5, sf.SAFE_RANGE_M)
+    fast = sf.pairs_ahead(s, lo, hi, followers, 6945.5, sorted_search=False)
+    for a, b in zip(ref, fast, strict=True):
+        assert a.tobytes() == b.tobytes()
