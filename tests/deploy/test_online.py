@@ -217,9 +217,11 @@ def test_starting_from_a_model_copies_its_weights_and_explores_little(tmp_path: 
 
 def random_online_drive(out: Path, safety_check: bool) -> tuple[MockSim, OnlineLearner]:
     """100 s of epsilon = 1 decisions on the mock (3 ticks a frame, as `run_laps` drives it),
-    with a reconnect of the same car 40 s in."""
+    with a reconnect of the same car 40 s in. Dense traffic: since issue 9's fixes udacity
+    traffic no longer gives an unchecked random drive of 100 s the chance to collide (it did
+    not in 200 s), so the control arm below would prove nothing there."""
     learner = OnlineLearner(OnlineConfig(out=out, safety_check=safety_check, seed=2))
-    sim = MockSim(None, "udacity", 2)
+    sim = MockSim(None, "dense", 2)
     drive(learner.controller_factory(), sim, round(40.0 / 0.06), ticks=3)
     drive(learner.controller_factory(), sim, round(60.0 / 0.06), ticks=3)
     return sim, learner
@@ -230,8 +232,9 @@ def test_random_online_decisions_go_through_the_safety_check(tmp_path: Path) -> 
     # (never around it), also after a reconnect: no collision by the mock's ground truth...
     sim, learner = random_online_drive(tmp_path / "on", safety_check=True)
     assert learner.dqn.epsilon > 0.95 and learner.connections == 2
-    assert learner.episode.asked_changes > 25 and learner.episode.lane_changes > 10
-    assert learner.episode.vetoes > 0
+    # Many changes asked, several made, many refused (dense traffic: fewer openings).
+    assert learner.episode.asked_changes > 25 and learner.episode.lane_changes > 5
+    assert learner.episode.vetoes > 10
     assert sim.collisions == 0 and learner.episode.collision_decisions == 0
     # ...while the same drive without the check does collide (the scenario can catch it).
     unchecked, _ = random_online_drive(tmp_path / "off", safety_check=False)
