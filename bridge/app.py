@@ -30,7 +30,14 @@ from bridge.protocol import BridgeSession, SessionCounters
 from bridge.reasonlog import ReasonLog, excerpt
 from bridge.settings import BridgeSettings
 from bridge.view import ViewHub
-from bridge.view_web import VIEW_WS_PATH, info_document, is_view_path, serve_http, view_websocket
+from bridge.view_web import (
+    VIEW_WS_PATH,
+    info_document,
+    is_view_path,
+    refuse_websocket,
+    serve_http,
+    view_websocket,
+)
 from planner.controller import ControllerFactory
 
 logger = logging.getLogger("bridge")
@@ -161,19 +168,6 @@ class BridgeApp:
             head=scope["method"] == "HEAD",
         )
 
-    async def _refuse_websocket(self, scope: Scope, send: Send, status: int, text: str) -> None:
-        if "websocket.http.response" in scope.get("extensions", {}):
-            await send(
-                {
-                    "type": "websocket.http.response.start",
-                    "status": status,
-                    "headers": [(b"content-type", b"text/plain; charset=utf-8")],
-                }
-            )
-            await send({"type": "websocket.http.response.body", "body": text.encode()})
-        else:  # servers without the denial-response extension answer 403
-            await send({"type": "websocket.close", "code": 1008})
-
     async def _websocket(self, scope: Scope, receive: Receive, send: Send) -> None:
         message = await receive()
         if message["type"] != "websocket.connect":
@@ -184,7 +178,7 @@ class BridgeApp:
                 "refused:origin",
                 "refused a websocket with an Origin header (a browser page?): 403",
             )
-            await self._refuse_websocket(scope, send, 403, "origin not allowed\n")
+            await refuse_websocket(scope, send, 403, "origin not allowed\n")
             return
         if self.open_connections >= self.settings.max_connections:
             self.refused["capacity"] += 1
@@ -193,7 +187,7 @@ class BridgeApp:
                 f"refused a websocket: already {self.open_connections} open "
                 f"(max_connections={self.settings.max_connections}): 503",
             )
-            await self._refuse_websocket(scope, send, 503, "too many connections\n")
+            await refuse_websocket(scope, send, 503, "too many connections\n")
             return
         try:
             controller = self.controller_factory()
@@ -204,7 +198,7 @@ class BridgeApp:
                 f"could not make a controller ({type(error).__name__}: {excerpt(str(error))}): 500",
                 logging.ERROR,
             )
-            await self._refuse_websocket(scope, send, 500, "controller unavailable\n")
+            await refuse_websocket(scope, send, 500, "controller unavailable\n")
             return
         session = BridgeSession(
             controller,

@@ -137,6 +137,8 @@ async def serve_http(
 
 
 async def refuse_websocket(scope: Scope, send: Send, status: int, text: str) -> None:
+    """Refuse a websocket handshake with an HTTP status and a one-line body (the simulator's
+    endpoint and the view's share it)."""
     if "websocket.http.response" in scope.get("extensions", {}):
         await send(
             {
@@ -146,7 +148,7 @@ async def refuse_websocket(scope: Scope, send: Send, status: int, text: str) -> 
             }
         )
         await send({"type": "websocket.http.response.body", "body": text.encode()})
-    else:
+    else:  # servers without the denial-response extension answer 403
         await send({"type": "websocket.close", "code": 1008})
 
 

@@ -443,35 +443,6 @@ def _keep_pairs(
     return rows[keep], cols[keep], ds[keep]
 
 
-def nearest_ahead_sorted(
-    s_m: np.ndarray,
-    lo_m: np.ndarray,
-    hi_m: np.ndarray,
-    followers: int,
-    loop_m: float,
-    range_m: float = SAFE_RANGE_M,
-) -> tuple[np.ndarray, np.ndarray]:
-    """nearest_ahead, bit for bit, for many bodies: only the pairs within range_m in s (found
-    by sorting) are compared, instead of every pair. Same gaps (the same wrap_m of the same
-    difference), same ties (the lowest body index wins)."""
-    lead = np.full(followers, -1)
-    best = np.full(followers, np.inf)
-    rows, cols = _window_pairs(s_m, followers, loop_m, range_m)
-    if rows.size == 0:
-        return lead, best
-    rows, cols, ds = _keep_pairs(s_m, lo_m, hi_m, rows, cols, loop_m, range_m)
-    if rows.size == 0:
-        return lead, best
-    # Per follower the smallest gap, then the lowest body index (argmin's first occurrence).
-    pick = np.lexsort((cols, ds, rows))
-    rows, cols, ds = rows[pick], cols[pick], ds[pick]
-    first = np.ones(rows.size, dtype=bool)
-    first[1:] = rows[1:] != rows[:-1]
-    lead[rows[first]] = cols[first]
-    best[rows[first]] = ds[first]
-    return lead, best
-
-
 def pairs_ahead(
     s_m: np.ndarray,
     lo_m: np.ndarray,

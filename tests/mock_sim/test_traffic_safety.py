@@ -79,30 +79,6 @@ def test_nearest_ahead_respects_bands_and_the_loop() -> None:
     assert lead[0] == 1
 
 
-@settings(max_examples=150, deadline=None)
-@given(
-    seed=st.integers(0, 10**6),
-    n=st.integers(1, 250),
-    spread=st.sampled_from([6945.5, 600.0, 60.0, 5.0]),
-    coarse=st.booleans(),
-)
-def test_sorted_nearest_ahead_equals_the_pairwise_one(
-    seed: int, n: int, spread: float, coarse: bool
-) -> None:
-    rng = np.random.default_rng(seed)
-    s = (rng.uniform(6900.0, 6900.0 + spread, n)) % 6945.5
-    if coarse:  # many equal s values: ties must resolve the same way
-        s = np.round(s / 5.0) * 5.0 % 6945.5
-    lat = rng.choice([2.0, 6.0, 10.0], n)
-    target = np.where(rng.random(n) < 0.2, rng.choice([2.0, 6.0, 10.0], n), lat)
-    lo, hi = sf.corridor_lo_hi(lat, target)
-    followers = max(n - 1, 1)
-    ref = sf.nearest_ahead(s, lo, hi, followers, 6945.5)
-    fast = sf.nearest_ahead_sorted(s, lo, hi, followers, 6945.5)
-    assert np.array_equal(ref[0], fast[0])
-    assert np.array_equal(ref[1], fast[1])
-
-
 @settings(max_examples=300, deadline=None)
 @given(
     seed=st.integers(0, 10**6),
@@ -155,7 +131,7 @@ def test_safe_accels_over_floats_equal_the_numpy_caps(seed: int, n: int, nan_at:
 @given(
     seed=st.integers(0, 2**31 - 1),
     n=st.integers(1, 250),
-    spread=st.sampled_from([6945.5, 600.0, 60.0]),
+    spread=st.sampled_from([6945.5, 600.0, 60.0, 5.0]),
 )
 def test_sorted_pairs_ahead_are_the_pairwise_ones(seed: int, n: int, spread: float) -> None:
     rng = np.random.default_rng(seed)
