@@ -65,6 +65,8 @@ ABORT_MIN_S = 1.5  # shortest plan back across a line (a full change takes lane_
 ARRIVED_M = 0.8  # this close to the destination centre, a move is no longer watched
 CLOSE_FOLLOWER_M = 25.0  # a car this close behind, in our way, limits our braking
 BRAKING_LEADER_M = 60.0  # a braking car this close ahead lifts that limit
+# A simulator car's hardest braking: full brake 10 m/s^2 plus drag (mock_sim.traffic_safety).
+BRAKING_LEADER_DECEL_MPS2 = 13.0
 FloatArray = NDArray[np.float64]
 
 
@@ -424,14 +426,17 @@ class LaneChangeController:
         self._target_lane = target  # leaders in both lanes, as during the change
         leaders = self._leaders(car.s, 0.0)
         self._target_lane = saved
-        v_cap = self._tables.speed_cap_mps(car.s, cfg.cruise_speed_mps)
+        # The same speed limits as the path will get (_extend): a prediction that brakes
+        # harder than the controller may while the plan uses the acceleration budget sideways
+        # is not a prediction (random lap 4000010 collided mid-change braking at 3 m/s^2).
+        kappa, v_cap = self._path_limits(plan, plan.peak_curvature_per_m, car)
         times = np.arange(n + 1, dtype=np.float64) * PREDICTION_STEP_S
         close = self._close_follower()
         out = []
         braking = [(gap, v * LEADER_BRAKE_FACTOR) for gap, v in leaders]
         for name, ahead in (("nominal", leaders), ("leaders brake", braking)):
             v, _, dist = speed_profile(
-                car.v, car.a, n, ahead, v_cap, cfg, close_follower=close, step_s=PREDICTION_STEP_S
+                car.v, car.a, n, ahead, v_cap, cfg, kappa, close, step_s=PREDICTION_STEP_S
             )
             ds = np.concatenate([[0.0], dist])
             speeds = np.concatenate([[car.v], v])
@@ -485,8 +490,17 @@ class LaneChangeController:
                 and not self._cutting_in(c.id, c.d_m)
             ):
                 continue
-            out.append((c.gap_m + c.speed_mps * t_anchor_s + ahead, c.speed_mps))
+            gap = c.gap_m + c.speed_mps * t_anchor_s + ahead
+            out.append((gap, c.speed_mps))
+            if c.id in self._braking:
+                # A car braking hard may not stop braking (PROTOCOL.md §8: a follower brakes
+                # at full brake toward 45 % of its leader's speed, and a stopped leader stops
+                # it). Its rest point is followed too, as a car standing there: a lap collided
+                # mid-change following such a car at its current speed (random 4000010).
+                v = c.speed_mps
+                out.append((gap + v * v / (2.0 * BRAKING_LEADER_DECEL_MPS2), 0.0))
         out.sort()
+        # A car at rest at a gap is stricter than any car farther on, so three are enough.
         return out[:3]
 
     def _cutting_in(self, car_id: int, d_m: float) -> bool:
@@ -499,21 +513,28 @@ class LaneChangeController:
         d_pred = d_m + vd * CUT_IN_LOOKAHEAD_S
         return abs(d_pred - self._car.d) < self.config.follow_corridor_m
 
+    def _path_limits(self, plan: LateralPlan, peak: float, at: PointState) -> tuple[float, float]:
+        """(worst curvature ahead, speed cap) for driving `plan` (peak curvature `peak`) from
+        `at`: the road's over the next second plus the plan's peak while it is under way."""
+        cfg = self.config
+        v_cap = self._tables.speed_cap_mps(at.s, cfg.cruise_speed_mps)
+        kappa = self._tables.curvature_ahead(at.s, at.v)
+        if not plan.done_at(at.s):
+            kappa += peak
+            # The plan is in s: its lateral acceleration grows with v^2. A change sized for a
+            # low speed (a way back at 2 m/s) must not be driven faster than its budget allows
+            # while the car speeds up (hypothesis: 11.4 m/s^2 on a way back at 7 m/s).
+            if peak > 0.0:
+                lateral_room = cfg.accel_budget_mps2 - cfg.accel_noise_mps2
+                v_cap = min(v_cap, math.sqrt(lateral_room / peak))
+        return kappa, v_cap
+
     def _extend(self) -> Control:
         cfg = self.config
         anchor, keep = self._anchor()
         n_new = cfg.horizon_points - keep
-        v_cap = self._tables.speed_cap_mps(anchor.s, cfg.cruise_speed_mps)
         leaders = self._leaders(anchor.s, keep * DT_S)
-        kappa = self._tables.curvature_ahead(anchor.s, anchor.v)
-        if not self._plan.done_at(anchor.s):
-            kappa += self._plan_peak_curvature
-            # The plan is in s: its lateral acceleration grows with v^2. A change sized for a
-            # low speed (a way back at 2 m/s) must not be driven faster than its budget allows
-            # while the car speeds up (hypothesis: 11.4 m/s^2 on a way back at 7 m/s).
-            if self._plan_peak_curvature > 0.0:
-                lateral_room = cfg.accel_budget_mps2 - cfg.accel_noise_mps2
-                v_cap = min(v_cap, math.sqrt(lateral_room / self._plan_peak_curvature))
+        kappa, v_cap = self._path_limits(self._plan, self._plan_peak_curvature, anchor)
         close = self._close_follower()
         v, a, dist = speed_profile(anchor.v, anchor.a, n_new, leaders, v_cap, cfg, kappa, close)
         s_new, d_new, x_new, y_new = place_points(self.track, self._plan, anchor, dist)

@@ -95,10 +95,15 @@ def speed_profile(
     travelled = 0.0
     k = config.speed_gain_per_s
     a_max = config.max_accel_mps2
-    a_n = v0 * v0 * path_curvature_per_m + config.accel_noise_mps2
-    a_t_room = math.sqrt(max(config.accel_budget_mps2**2 - a_n * a_n, 0.0))
-    a_min = -max(config.comfort_decel_mps2, min(config.max_decel_mps2, a_t_room))
+    # The braking allowed beside the lateral acceleration v^2 kappa (plus rounding noise), at
+    # each step's own speed: braking frees room for more braking.
+    budget_sq = config.accel_budget_mps2**2
+    noise = config.accel_noise_mps2
+    max_decel = config.max_decel_mps2
     comfort = config.comfort_decel_mps2
+    bend = path_curvature_per_m > 0.0
+    a_n = v0 * v0 * path_curvature_per_m + noise
+    a_min = -max(comfort, min(max_decel, math.sqrt(max(budget_sq - a_n * a_n, 0.0))))
     neg_comfort = -comfort
     s0 = config.min_gap_m
     t_gap = config.time_gap_s
@@ -136,9 +141,15 @@ def speed_profile(
             if a_cmd < floor:
                 a_cmd = floor
             a_needed = 0.0
+        # Urgency is judged before the curvature limit: braking that a bend or a lane change
+        # caps at the comfortable rate is still wanted at once, not ramped in at 3 m/s^3.
+        urgent = a_cmd < neg_comfort or a < neg_comfort
+        if bend and i:
+            a_n = v * v * path_curvature_per_m + noise
+            a_min = -max(comfort, min(max_decel, math.sqrt(max(budget_sq - a_n * a_n, 0.0))))
         if a_cmd < a_min:
             a_cmd = a_min
-        jerk = jerk_emergency if (a_cmd < neg_comfort or a < neg_comfort) else jerk_normal
+        jerk = jerk_emergency if urgent else jerk_normal
         da = a_cmd - a
         a += jerk if da > jerk else (-jerk if da < -jerk else da)
         v_next = v + a * dt

@@ -29,15 +29,19 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-# The first range, 3_000_000 + i, was used while the check and the traffic were being fixed
-# (round two's sweeps and the dense diagnosis), so the sweep now runs on a range nobody looked at.
-SWEEP_SEED_BASE = 4_000_000
+# Each range is used once for a claim, then it is looked at: 3_000_000 + i while the check and
+# the traffic were being fixed (round two), 4_000_000 + i for round three's sweep, whose four
+# collisions were then traced and fixed (braking for a braking leader mid-change). The sweep
+# now runs on a range nobody has looked at; --seed-base picks another.
+SWEEP_SEED_BASE = 6_000_000
 DEFAULT_LAPS = {"random": 100, "adversarial": 100, "rule-based": 24, "rule-based-dqn": 24}
 MAX_SIM_S = 900.0
 REAL_MAP = Path(__file__).resolve().parents[1].parent / "shared" / "udacity" / "highway_map.csv"
 
 
-def lap_spec(policy: str, i: int, real_map: Path | None) -> dict[str, Any]:
+def lap_spec(
+    policy: str, i: int, real_map: Path | None, seed_base: int = SWEEP_SEED_BASE
+) -> dict[str, Any]:
     use_real = i % 2 == 0 and real_map is not None
     return {
         "policy": policy,
@@ -45,7 +49,7 @@ def lap_spec(policy: str, i: int, real_map: Path | None) -> dict[str, Any]:
         "map": str(real_map) if use_real else None,
         "traffic": "udacity" if (i // 2) % 2 == 0 else "dense",
         "ticks": 1 if (i // 4) % 2 == 0 else 3,
-        "seed": SWEEP_SEED_BASE + i,
+        "seed": seed_base + i,
     }
 
 
@@ -178,6 +182,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=None,
         help="comma-separated lap indices instead of 0..laps-1 (2,3,6,7: the dense cells)",
     )
+    parser.add_argument(
+        "--seed-base",
+        type=int,
+        default=SWEEP_SEED_BASE,
+        help=f"lap i runs on seed BASE + i (default: {SWEEP_SEED_BASE}, a range not tuned on)",
+    )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default: 1)")
     parser.add_argument("--real-map", type=Path, default=REAL_MAP, help="highway_map.csv")
     parser.add_argument("--out", type=Path, default=Path("runs/sweep_safety/laps.jsonl"))
@@ -194,10 +204,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ValueError:
             print(f"sweep: --indices must be integers, got {args.indices!r}", file=sys.stderr)
             return 2
-        specs = [lap_spec(p, i, real) for i in chosen for p in policies]
+        specs = [lap_spec(p, i, real, args.seed_base) for i in chosen for p in policies]
     else:
         specs = [
-            lap_spec(p, i, real)
+            lap_spec(p, i, real, args.seed_base)
             for i in range(max(counts.values(), default=0))
             for p in policies
             if i < counts[p]
