@@ -187,3 +187,61 @@ def test_a_change_turns_round_once_when_neither_way_is_safe(
     assert controller.stats.aborts == 1
     d = float(generated_track.to_frenet(sim.x, sim.y)[1][0])
     assert min(abs(d - 6.0), abs(d - 2.0)) < 0.5  # in a lane, not astride
+
+
+@pytest.mark.parametrize("brake_after_s", [0.3, 0.8, 1.3])
+@pytest.mark.parametrize("ticks", [1, 3])
+def test_a_leader_braking_hard_in_the_target_lane_mid_change_is_not_hit(
+    generated_track: Track, brake_after_s: float, ticks: int
+) -> None:
+    # Sweep lap random #10 (real map, dense, seed 4000010): mid-change to lane 0, a car 22 m
+    # ahead there braked at about 11 m/s^2 from 21.8 to 3 m/s. The lateral plan used the
+    # acceleration budget, so the path braked at 3 m/s^2, ramped in at the normal 3 m/s^3, and
+    # followed the car at its current speed: the ego hit it. Now a hard-braking car is followed
+    # to its rest point, urgent braking ramps at once, and braking frees its own room. A guard:
+    # without the turn-round of that lap the old controller passed this too (its smallest gap
+    # was 2.6 m against 4.7 m now at 22 m); the mechanism tests are in test_manoeuvre.py and
+    # below.
+    leader = Car(5, 322.0, 2.0, 21.8)
+    sim = EgoSim.at(generated_track, 300.0, 6.0, [leader])
+    controller = LaneChangeController(generated_track, _AskLeftOnce(), PlannerConfig())
+    first, worst, started_s = True, np.inf, None
+    while sim.ticks < 8.0 / DT_S:
+        control = controller.on_telemetry(sim.telemetry(19.7 if first else None))
+        first = False
+        sim.apply(control.next_x, control.next_y)
+        sim.advance(ticks)
+        t = sim.ticks * DT_S
+        if started_s is None and controller.lane_change_active:
+            started_s = t
+        if started_s is not None and t >= started_s + brake_after_s:
+            leader.speed_mps = max(3.0, leader.speed_mps - 11.0 * ticks * DT_S)
+        s, d = generated_track.to_frenet(sim.x, sim.y)
+        if abs(leader.d_m - float(d[0])) < CAR_WIDTH_M:
+            worst = min(worst, leader.s_m - float(s[0]) - CAR_LENGTH_M)
+    assert started_s is not None  # the change was taken (the car was far enough ahead)
+    assert worst > 0.5
+
+
+def test_a_car_seen_braking_hard_is_followed_to_its_rest_point(generated_track: Track) -> None:
+    # A car braking hard may go on braking to a stop (PROTOCOL.md §8); until it is seen to stop
+    # braking, the controller follows its rest point too, as a car standing there.
+    leader = Car(5, 325.0, 6.0, 20.0)
+    sim = EgoSim.at(generated_track, 300.0, 6.0, [leader])
+    controller = LaneChangeController(generated_track, KeepLanePolicy(), PlannerConfig())
+    first, braking_seen = True, False
+    while sim.ticks < 4.0 / DT_S:
+        control = controller.on_telemetry(sim.telemetry(20.0 if first else None))
+        first = False
+        if sim.ticks * DT_S >= 2.0:
+            leader.speed_mps = max(9.0, leader.speed_mps - 11.0 * DT_S)
+        if leader.id in controller._braking:
+            braking_seen = True
+            car = next(c for c in controller.scene.cars if c.id == leader.id)  # type: ignore[union-attr]
+            leaders = controller._leaders(controller._car.s, 0.0)
+            rest_m = car.gap_m + car.speed_mps**2 / (2.0 * 13.0)
+            assert any(v == 0.0 and abs(gap - rest_m) < 1e-9 for gap, v in leaders)
+        sim.apply(control.next_x, control.next_y)
+        sim.advance(1)
+    assert braking_seen
+    assert leader.id not in controller._braking  # it held 9 m/s for a while: not braking now

@@ -209,3 +209,43 @@ def test_close_follower_softens_needlessly_hard_braking() -> None:
     assert a_cap.min() >= -cfg.comfort_decel_mps2 - 1e-9
     t = np.arange(1, 101) * DT
     assert np.all(dist + cfg.car_length_m < 20.0 + 15.0 * t)
+
+
+def _curvature_leaving_comfort_only(cfg: PlannerConfig, v_mps: float) -> float:
+    """A path curvature at which, at v_mps, the budget leaves less than the comfortable
+    deceleration for braking (so the cap there is exactly comfort)."""
+    a_n = math.sqrt(cfg.accel_budget_mps2**2 - (0.5 * cfg.comfort_decel_mps2) ** 2)
+    return (a_n - cfg.accel_noise_mps2) / (v_mps * v_mps)
+
+
+def test_urgent_braking_under_a_curvature_cap_ramps_in_at_once() -> None:
+    # Mid-change (the plan's curvature in the budget) a car stands 30 m ahead: the wanted
+    # braking is far beyond comfort, the budget caps it at comfort. The cap must be reached at
+    # the emergency rate, not ramped in at the normal 3 m/s^3 (1 s to reach 3 m/s^2: random
+    # lap 4000010 hit a braking car that way).
+    cfg = PlannerConfig()
+    kappa = _curvature_leaving_comfort_only(cfg, 20.0)
+    _, acc, _ = speed_profile(20.0, 0.0, 50, [(30.0, 0.0)], cfg.cruise_speed_mps, cfg, kappa)
+    steps_to_cap = cfg.comfort_decel_mps2 / (cfg.emergency_jerk_mps3 * DT)
+    assert acc[math.ceil(steps_to_cap)] <= -cfg.comfort_decel_mps2 + 1e-9
+
+
+@settings(max_examples=60, deadline=None)
+@given(v0=st.floats(12.0, 22.0), extra_m=st.floats(0.0, 5.0))
+def test_braking_frees_room_for_more_braking_beside_a_curved_path(
+    v0: float, extra_m: float
+) -> None:
+    # The lateral acceleration of a curved path falls with v^2: as the car slows, the budget
+    # allows harder braking (the cap is judged at each step's speed, never above max_decel),
+    # and the total stays within the budget at every step. A car stands where stopping needs
+    # about 6 m/s^2, twice the comfort that the budget leaves at the start.
+    cfg = PlannerConfig()
+    gap_m = cfg.car_length_m + cfg.min_gap_m + v0 * v0 / 12.0 + extra_m
+    kappa = _curvature_leaving_comfort_only(cfg, v0)
+    v, acc, _ = speed_profile(v0, 0.0, 150, [(gap_m, 0.0)], cfg.cruise_speed_mps, cfg, kappa)
+    assert acc.min() < -cfg.comfort_decel_mps2 - 0.5
+    assert acc.min() >= -cfg.max_decel_mps2 - 1e-9
+    speeds = np.concatenate([[v0], v[:-1]])  # the speed each step's cap was judged at
+    a_n = speeds * speeds * kappa + cfg.accel_noise_mps2
+    hard = acc < -cfg.comfort_decel_mps2 - 1e-9
+    assert np.all(np.hypot(acc[hard], a_n[hard]) <= cfg.accel_budget_mps2 + 1e-6)
