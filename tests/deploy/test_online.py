@@ -232,8 +232,9 @@ def test_random_online_decisions_go_through_the_safety_check(tmp_path: Path) -> 
     # (never around it), also after a reconnect: no collision by the mock's ground truth...
     sim, learner = random_online_drive(tmp_path / "on", safety_check=True)
     assert learner.dqn.epsilon > 0.95 and learner.connections == 2
-    # Many changes asked, several made, many refused (dense traffic: fewer openings).
-    assert learner.episode.asked_changes > 25 and learner.episode.lane_changes > 5
+    # Many changes asked, several made, many refused (dense traffic: fewer openings; since the
+    # controller follows hard-braking cars to their rest point, 5 made of 58 asked, 26 vetoed).
+    assert learner.episode.asked_changes > 25 and learner.episode.lane_changes > 2
     assert learner.episode.vetoes > 10
     assert sim.collisions == 0 and learner.episode.collision_decisions == 0
     # ...while the same drive without the check does collide (the scenario can catch it).
