@@ -212,8 +212,12 @@ class LaneChangeController:
             self._reset(t)
             return
         self.sim_time_s += consumed * DT_S
-        for d in sent.d[: max(consumed, 0)].tolist():
-            self._straddle_steps = self._straddle_steps + 1 if in_straddle_band(d) else 0
+        # Counted in the d the simulator's lane monitor measures (planner/monitor_frenet.py).
+        monitor_d = self._tables.monitor_d
+        used = max(consumed, 0)
+        for s, d in zip(sent.block[2, :used].tolist(), sent.d[:used].tolist(), strict=True):
+            inside = in_straddle_band(monitor_d(s, d))
+            self._straddle_steps = self._straddle_steps + 1 if inside else 0
         if n_prev == 0:
             # Everything used: the car stops short of the last point (it is never driven to).
             car = n - 2 if n >= 2 else n - 1
@@ -234,7 +238,7 @@ class LaneChangeController:
         self._lane = lane_of(d)
         self._target_lane = self._lane
         self._lane_change_active = False
-        self._straddle_steps = 1 if in_straddle_band(d) else 0
+        self._straddle_steps = 1 if in_straddle_band(t.d_m) else 0  # the simulator's own d
         centre = lane_centre_m(self._lane)
         if abs(d - centre) < 1e-3:
             self._plan = LateralPlan.hold(centre, s)
@@ -267,6 +271,7 @@ class LaneChangeController:
                     if c.id not in ids
                 ]
                 side = {c.id for c in cars} - ids
+        nominal = scenarios[0][1]
         assessment = assess(
             scenarios,
             cars,
@@ -276,6 +281,7 @@ class LaneChangeController:
             self._straddle_steps,
             side,
             plan.d_end_m,
+            self._tables.monitor_d_many(self._car.s + nominal.ds_m, nominal.d_m),
         )
         self.observers.publish(
             "safety",

@@ -54,7 +54,9 @@ SPEED_CHANGE_MPS2 = 0.5  # |dv/dt| above which a car's speed is uncertain
 # simulator's differ by centimetres: keep a margin, and a wider band.
 STRADDLE_LIMIT_STEPS = 150
 STRADDLE_BUDGET_STEPS = 130
-STRADDLE_BANDS_M = ((3.15, 4.85), (7.15, 8.85))
+# The monitor's bands (3.2-4.8, 7.2-8.8), widened by the error of our estimate of its d
+# (planner/monitor_frenet.py: within 0.13 m on the real map), so a run is never cut short.
+STRADDLE_BANDS_M = ((3.05, 4.95), (7.05, 8.95))
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,7 +114,7 @@ def straddle_run(
     run = spent_steps
     longest = 0  # a run already over when the prediction starts is history, not a risk
     for d in np.asarray(d_m, dtype=np.float64).tolist():
-        if (3.15 < d < 4.85) or (7.15 < d < 8.85):
+        if (3.05 < d < 4.95) or (7.05 < d < 8.95):  # STRADDLE_BANDS_M
             run += steps_per_sample
             if run > longest:
                 longest = run
@@ -252,6 +254,7 @@ def assess(
     spent_straddle_steps: int = 0,
     contact_only_ids: Collection[int] = (),
     destination_m: float | None = None,
+    straddle_d_m: FloatArray | None = None,
 ) -> Assessment:
     """Margin of the ego trajectories against `cars`.
 
@@ -263,6 +266,8 @@ def assess(
     `destination_m`: the d the move ends at; a nominal prediction that stops (under 0.5 m/s)
     further than 0.3 m from it is refused by the straddle rule (stopped mid-move, the car
     sits astride or half out of its lane, where traffic behind cannot see it).
+    `straddle_d_m`: the nominal d as the simulator's lane monitor will measure it (its own
+    Frenet, planner/monitor_frenet.py), for the straddle rule; the nominal d if None.
     """
     vd = lateral_speeds or {}
     best: tuple[float, int | None, float | None, float, float, str] = (
@@ -294,7 +299,8 @@ def assess(
                 )
     _, nominal, nominal_v = scenarios[0]
     sample = max(1, round(float(nominal.times_s[1] - nominal.times_s[0]) / DT_S))
-    straddle = straddle_run(nominal.d_m, spent_straddle_steps, sample)
+    monitor_d = nominal.d_m if straddle_d_m is None else straddle_d_m
+    straddle = straddle_run(monitor_d, spent_straddle_steps, sample)
     stops_at = None
     if destination_m is not None:
         stuck = (nominal_v < STOPPED_MPS) & (np.abs(nominal.d_m - destination_m) > 0.3)

@@ -1,8 +1,9 @@
 """Per-map constants the controller reads every frame, built once per (track, config).
 
-The curve speed envelope (planner/speed.py) and the road's |curvature|, both on a 1 m table
-of s, are the same for every controller on a track: they are cached here (weakly, per Track
-object), so a new controller per lap or per episode does not rebuild them.
+The curve speed envelope (planner/speed.py), the road's |curvature| and the offset of the
+simulator's lane-monitor d from ours along each lane line (planner/monitor_frenet.py), all on
+a 1 m table of s, are the same for every controller on a track: they are cached here (weakly,
+per Track object), so a new controller per lap or per episode does not rebuild them.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.config import PlannerConfig
+from planner.monitor_frenet import monitor_d_m, road_directions
 from planner.speed import curve_speed_envelope
 from planner.track import Track
 
@@ -28,12 +30,26 @@ class MapTables:
     max_s: float
     envelope_mps: FloatArray  # allowed speed (curvature cap with braking lead-in)
     abs_curvature_per_m: FloatArray  # |road curvature|
+    # (2, n): the simulator's d minus ours on the lane lines d = 4 (row 0) and d = 8 (row 1)
+    monitor_offset_m: FloatArray
 
     def speed_cap_mps(self, s_m: float, cruise_mps: float) -> float:
         """The cruise speed, lowered where the road curves ahead of (unwrapped) s."""
         env = self.envelope_mps
         i = int(math.fmod(s_m, self.max_s)) % len(env)
         return min(cruise_mps, float(env[i]))
+
+    def monitor_d(self, s_m: float, d_m: float) -> float:
+        """Our (s, d) as the simulator's lane monitor will measure d (the nearer line's offset)."""
+        row = self.monitor_offset_m[0 if d_m < 6.0 else 1]
+        return d_m + float(row[int(math.fmod(s_m, self.max_s)) % len(row)])
+
+    def monitor_d_many(self, s_m: FloatArray, d_m: FloatArray) -> FloatArray:
+        """monitor_d of every (s_m[i], d_m[i])."""
+        table = self.monitor_offset_m
+        i = np.fmod(s_m, self.max_s).astype(np.int64) % table.shape[1]
+        result: FloatArray = d_m + np.where(d_m < 6.0, table[0, i], table[1, i])
+        return result
 
     def curvature_ahead(self, s_m: float, v_mps: float) -> float:
         """Worst |curvature| of the road over the next second (from the 1 m table)."""
@@ -57,7 +73,18 @@ def map_tables(track: Track, config: PlannerConfig) -> MapTables:
     tables = per_track.get(config)
     if tables is None:
         env = curve_speed_envelope(track, config)
-        kappa = np.abs(track.curvature(np.arange(len(env), dtype=np.float64)))
-        tables = MapTables(track.max_s, env, kappa)
+        s = np.arange(len(env), dtype=np.float64)
+        kappa = np.abs(track.curvature(s))
+        tables = MapTables(track.max_s, env, kappa, _monitor_offsets(track, s))
         per_track[config] = tables
     return tables
+
+
+def _monitor_offsets(track: Track, s_m: FloatArray) -> FloatArray:
+    """(2, len(s_m)): the simulator's d minus ours at (s, 4) and (s, 8)."""
+    directions = road_directions(track.waypoints_xy, track.waypoint_normals)
+    rows = []
+    for line_d in (4.0, 8.0):
+        x, y = track.to_xy(s_m, np.full_like(s_m, line_d))
+        rows.append(monitor_d_m(track.waypoints_xy, directions, x, y) - line_d)
+    return np.array(rows)

@@ -92,11 +92,17 @@ class Track:
     # The same coefficients per interval as rows, for the hot paths (one gather, 1-D maths):
     # x0 y0 x1 y1 x2 y2 x3 y3, then 2*x2 2*y2 3*x3 3*y3 6*x3 6*y3 (derivative factors).
     _rows: FloatArray = field(repr=False)  # (14, nk)
+    # The map's (dx, dy) right-vectors when read from a file: the simulator's own Frenet uses
+    # them (planner/monitor_frenet.py); None for a track built from bare points.
+    waypoint_normals: FloatArray | None = field(default=None, repr=False)
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
     def from_csv(cls, path: Path | str) -> Track:
-        return cls.from_waypoints(load_waypoints(Path(path))[:, :2], source=str(path))
+        rows = load_waypoints(Path(path))
+        track = cls.from_waypoints(rows[:, :2], source=str(path))
+        object.__setattr__(track, "waypoint_normals", rows[:, 3:5].copy())
+        return track
 
     @classmethod
     def from_waypoints(cls, xy: ArrayLike, source: str = "waypoints") -> Track:
