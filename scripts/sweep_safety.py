@@ -3,8 +3,9 @@ through the controller, on the settings a user meets.
 
 For each policy, lap i uses: the real map for even i, the generated track for odd i; udacity
 traffic for i // 2 even, dense for odd; 1 tick per frame for i // 4 even, 3 for odd; and
-simulator (and policy) seed SWEEP_SEED_BASE + i, a range that no test, evaluation, training or
-diagnosis uses. A lap passes when it completes with no collision and no monitor incident.
+simulator (and policy) seed SWEEP_SEED_BASE + i (--seed-base), a range that no test,
+evaluation, training or diagnosis uses. A lap passes when it completes with no collision and
+no monitor incident.
 
 Each collision is classified from the ground truth at its first tick: the ego mid-change, the
 ego running into a car ahead, or the ego rear-ended while keeping its lane (in dense traffic
@@ -30,10 +31,12 @@ from pathlib import Path
 from typing import Any
 
 # Each range is used once for a claim, then it is looked at: 3_000_000 + i while the check and
-# the traffic were being fixed (round two), 4_000_000 + i for round three's sweep, whose four
-# collisions were then traced and fixed (braking for a braking leader mid-change). The sweep
-# now runs on a range nobody has looked at; --seed-base picks another.
-SWEEP_SEED_BASE = 6_000_000
+# the traffic were being fixed (round two); 4_000_000 + i for round three's sweep, whose four
+# collisions were then traced and fixed (braking for a braking leader mid-change); 6_000_000 + i
+# for that fix's sweep, whose one incident (out_of_lane, random #24) was traced and fixed (the
+# straddle rule in the simulator's d). 7_000_000 + i is the final sweep of round four; a later
+# claim should pick a range nobody has looked at with --seed-base.
+SWEEP_SEED_BASE = 7_000_000
 DEFAULT_LAPS = {"random": 100, "adversarial": 100, "rule-based": 24, "rule-based-dqn": 24}
 MAX_SIM_S = 900.0
 REAL_MAP = Path(__file__).resolve().parents[1].parent / "shared" / "udacity" / "highway_map.csv"
