@@ -9,10 +9,11 @@ positions, never ground truth), stores it in the split replay and learns when du
 the next action epsilon-greedily and hands it to the controller, whose safety check may veto it
 (the rule-based DQN). Only the frames differ from the env: they arrive instead of being asked for.
 
-Where "store, maybe learn" runs (agent/online_worker.py): inline, on the frame's thread (the
-library default: deterministic), or in a background worker thread (`background=True`, what
-`serve --train` uses), so a frame never waits on a gradient step or a checkpoint; decisions then
-act with a copy of the network refreshed from the learner between frames.
+Where "store, maybe learn" runs (`learn_in`): "inline", on the frame's thread (the library
+default: deterministic; agent/online_worker.py), "thread", a worker thread of this process
+(agent/online_worker.py), or "process", a learner process (agent/online_process.py, what
+`serve --train` uses: frames never wait on a gradient step, a checkpoint or the GIL). With a
+worker, decisions act with a copy of the network refreshed from the learner between frames.
 
 One episode is one lap: the ego's telemetry s is unwrapped frame by frame (agent/lap_progress.py)
 and a lap ends when the car has driven max_s (less 10 m of slack) since the episode began; a
@@ -31,18 +32,17 @@ Invariants:
   the frame is still answered by the controller.
 - The per-frame work is the controller's plus an s difference; the DQN forward pass and the
   decision step happen only at decisions (about one per simulated second), the checkpoint at
-  episode ends (in the worker, with `background`).
+  episode ends (in the worker or the learner process, unless inline).
 """
 
 from __future__ import annotations
 
-import copy
 import logging
 import threading
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -52,7 +52,15 @@ from agent.decision_step import Observation, OpenDecision, close_decision
 from agent.dqn import DQN, DQNConfig, epsilon
 from agent.lap_progress import LAP_SLACK_M, MAX_S_JUMP_M, LapProgress
 from agent.network import ACTIONS
-from agent.online_records import METRIC_FIELDS, TRAIN_FIELDS, Episode, episode_row, save_run
+from agent.online_process import CHILD_NICE, ProcessLearning, ProcessStart, RemoteError
+from agent.online_records import (
+    METRIC_FIELDS,
+    SAMPLE_RNG,
+    TRAIN_FIELDS,
+    Episode,
+    EpisodeEnd,
+    Recorder,
+)
 from agent.online_worker import BackgroundLearning, InlineLearning
 from agent.replay import SplitReplayBuffer
 from agent.reward import PAPER_REWARD, DecisionPeriod, RewardConfig
@@ -83,7 +91,7 @@ METRICS = "metrics.csv"
 MODEL = "model.safetensors"
 CHECKPOINTS = "checkpoints"
 MAX_EPISODE_SIM_S = 900.0  # a lap takes about 330 s at 47 MPH; 900 s means the car is stuck
-SAMPLE_RNG = "sample_rng"  # trainer-record key of the background worker's sampling Generator
+LEARN_IN = ("inline", "thread", "process")
 
 
 class OnlineError(ValueError):
@@ -101,10 +109,12 @@ class OnlineConfig:
     max_steps: decisions per episode before it is truncated (None: a whole lap).
     max_sim_s: simulated seconds per episode before it is truncated.
     epsilon_start: None: the DQN config's (1.0), or 0.1 when starting from init_model.
-    torch_threads: set torch's intra-op threads (process-wide) when not None.
-    background: store and learn in a worker thread (frames never wait on a gradient step);
-        False: on the frame's thread, deterministic (exploration and replay sampling then share
-        one Generator, as in `lanechange train`).
+    torch_threads: set torch's intra-op threads (process-wide, and the learner process's)
+        when not None.
+    learn_in: where to store and learn: "inline" on the frame's thread, deterministic
+        (exploration and replay sampling then share one Generator, as in `lanechange train`);
+        "thread" in a worker thread; "process" in a learner process (frames never wait on a
+        gradient step). A worker samples the replay with its own Generator (seed [seed, 1]).
     """
 
     out: Path
@@ -118,7 +128,7 @@ class OnlineConfig:
     safety_check: bool = True
     device: str = "cpu"
     torch_threads: int | None = None  # the network is tiny: 1 is fastest beside a server
-    background: bool = False
+    learn_in: Literal["inline", "thread", "process"] = "inline"
     dqn: DQNConfig = field(default_factory=DQNConfig)
     reward: RewardConfig = PAPER_REWARD
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -181,15 +191,18 @@ class OnlineLearner:
         self.metrics_path = config.out / METRICS
         self.model_path = config.out / MODEL
         self._lock = threading.Lock()
-        self.rows: list[dict[str, Any]] = []
+        if config.learn_in not in LEARN_IN:
+            raise OnlineError(f"learn_in must be one of {', '.join(LEARN_IN)}")
         self.wall_before_s = 0.0
         self.started = time.perf_counter()
-        self.last_checkpoint: Path | None = None
-        self.last_save_s: float | None = None
+        self._found: Path | None = None  # the checkpoint this run resumes
         self._sample_state: dict[str, Any] | None = None
-        self._setup()
+        self.dqn: DQN
+        self.replay: SplitReplayBuffer
+        self.rng: np.random.Generator  # exploration (inline: replay sampling too)
+        rows = self._setup()
         self.progress = LapProgress(self.track.max_s)
-        self.episode = Episode(int(self.rows[-1]["episode"]) + 1 if self.rows else 0)
+        self.episode = Episode(int(rows[-1]["episode"]) + 1 if rows else 0)
         self._pending: OpenDecision | None = None
         self._period = DecisionPeriod()
         self._active_token = 0
@@ -197,31 +210,66 @@ class OnlineLearner:
         self._connection_starts = False
         self.connections = 0
         self.dropped_transitions = 0
-        self.episodes_ended = len(self.rows)  # on the frame side (rows follow in the worker)
+        self.episodes_ended = len(rows)  # on the frame side (rows follow on the learning side)
         self._errors: dict[str, int] = {}
         self._errors_lock = threading.Lock()
         self.steps = self.dqn.steps  # transitions handed to the learning side (epsilon's step)
-        if config.background:
-            sample_rng = np.random.default_rng([config.seed, 1])
-            if self._sample_state is not None:
-                sample_rng.bit_generator.state = self._sample_state
-            self.learning_side: InlineLearning = BackgroundLearning(
-                self.dqn, self.replay, sample_rng, self._learn_error
+        self.learning_side = self._learning_side(rows)
+
+    def _learning_side(self, rows: list[dict[str, Any]]) -> InlineLearning | ProcessLearning:
+        cfg = self.config
+        paths = (self.root, self.metrics_path, self.model_path)
+        recorder = Recorder(rows, self._describe(), paths, self._found)
+        if cfg.learn_in == "inline":
+            return InlineLearning(self.dqn, self.replay, self.rng, self._learn_error, recorder)
+        sample_rng = np.random.default_rng([cfg.seed, 1])
+        if self._sample_state is not None:
+            sample_rng.bit_generator.state = self._sample_state
+        if cfg.learn_in == "thread":
+            return BackgroundLearning(
+                self.dqn, self.replay, sample_rng, self._learn_error, recorder
             )
-        else:
-            self.learning_side = InlineLearning(self.dqn, self.replay, self.rng, self._learn_error)
+        threads = cfg.torch_threads or torch.get_num_threads()
+        start = ProcessStart.of(
+            self.dqn,
+            cfg.seed,
+            self._found,
+            sample_rng,
+            recorder,
+            len(self.replay),
+            threads,
+            CHILD_NICE,
+        )
+        self.replay = SplitReplayBuffer(1)  # the learner process holds the replay
+        return ProcessLearning(start, self.dqn, self._learn_error)
 
     @property
     def learning(self) -> bool:
-        """False after the DQN diverged: the car keeps driving greedily, no more updates."""
+        """False after the DQN diverged (or the learner process died): the car keeps driving
+        greedily, no more updates."""
         return self.learning_side.learning
 
+    @property
+    def rows(self) -> list[dict[str, Any]]:
+        """The metrics rows of the episodes saved so far (a resumed run's included)."""
+        return self.learning_side.rows
+
+    @property
+    def last_checkpoint(self) -> Path | None:
+        return self.learning_side.last_checkpoint
+
+    @property
+    def last_save_s(self) -> float | None:
+        return self.learning_side.last_save_s
+
     def close(self) -> None:
-        """Finish the queued learning work (the background worker) and stop it."""
+        """Finish the queued learning work (a worker's or the learner process's) and stop it."""
         self.learning_side.close()
 
     # ---- set-up --------------------------------------------------------------------------
-    def _setup(self) -> None:
+    def _setup(self) -> list[dict[str, Any]]:
+        """The DQN, replay and exploration Generator, fresh or from the checkpoint to resume;
+        returns the rows of the episodes saved so far."""
         cfg = self.config
         try:
             checkpoint.clean_stale(self.root)
@@ -237,12 +285,12 @@ class OnlineLearner:
             self.dqn, self.replay = dqn, replay
             self.rng = checkpoint.restore_rng(state)
             trainer = state["trainer"]
-            self.rows = list(trainer.get("online_metrics") or trainer["metrics"])
+            rows = list(trainer.get("online_metrics") or trainer["metrics"])
             self.wall_before_s = float(trainer["wall_s"])
             self._sample_state = trainer.get(SAMPLE_RNG)
-            self.last_checkpoint = found
-            log.info("online learning resumes %s (episode %d)", found, len(self.rows) + 1)
-            return
+            self._found = found
+            log.info("online learning resumes %s (episode %d)", found, len(rows) + 1)
+            return rows
         dqn_config = cfg.dqn
         epsilon_start = cfg.epsilon_start
         if epsilon_start is None and cfg.init_model is not None:
@@ -266,6 +314,7 @@ class OnlineLearner:
             cfg.out.mkdir(parents=True, exist_ok=True)
         except OSError as error:
             raise OnlineError(f"cannot create {cfg.out}: {error.strerror or error}") from error
+        return []
 
     # ---- connections ---------------------------------------------------------------------
     def controller_factory(self) -> OnlineController:
@@ -375,7 +424,7 @@ class OnlineLearner:
         assert transition.outcome is not None
         episode.collision_decisions += int(transition.outcome.collision)
         self.steps += 1
-        self.learning_side.submit(transition, episode.losses)
+        self.learning_side.submit(transition)
 
     # ---- episode ends --------------------------------------------------------------------
     def _end_episode(self, scene: Scene, reason: str, obs: Observation | None = None) -> None:
@@ -383,57 +432,17 @@ class OnlineLearner:
             self._close(obs if obs is not None else encode(scene), terminated=reason == "lap")
         self._period.reset()
         episode = self.episode
-        wall_s = time.perf_counter() - episode.started_wall
         self.episode = Episode(episode.index + 1, connections=1)
         self.episodes_ended += 1
-        rng = copy.deepcopy(self.rng)  # exploration's state now, for the checkpoint
-        self.learning_side.call(lambda: self._record(episode, reason, wall_s, rng))
-
-    def _record(
-        self, episode: Episode, reason: str, wall_s: float, rng: np.random.Generator
-    ) -> None:
-        """Episode-end job of the learning side: the row, the checkpoint, the log line."""
-        row = episode_row(episode, reason, wall_s, self.dqn, self.replay)
-        self.rows.append(row)
-        saved = time.perf_counter()
-        try:
-            self._save(rng)
-        except Exception as error:  # a full disk must not stop the car
-            self._learn_error(error)
-        self.last_save_s = round(time.perf_counter() - saved, 3)
-        log.info(
-            "episode %d ended (%s): %d decisions, reward %.2f, %.1f MPH over %.0f m, "
-            "%d lane changes, %d vetoes, %d collision decisions, epsilon %.3f, loss %s, "
-            "%d updates; saved in %.2f s",
-            row["episode"],
+        now = time.perf_counter()
+        end = EpisodeEnd(
+            episode,
             reason,
-            row["steps"],
-            row["reward_sum"],
-            row["avg_speed_mph"],
-            row["distance_m"],
-            row["lane_changes"],
-            row["vetoes"],
-            row["collision_decisions"],
-            row["epsilon"],
-            row["loss_mean"] if row["loss_mean"] != "" else "-",
-            row["updates"],
-            self.last_save_s,
+            wall_s=now - episode.started_wall,
+            run_wall_s=self.wall_before_s + now - self.started,
+            rng_state=dict(self.rng.bit_generator.state),  # exploration's state now
         )
-
-    def _save(self, rng: np.random.Generator) -> None:
-        extra: dict[str, Any] = {}
-        if self.config.background:
-            extra[SAMPLE_RNG] = self.learning_side.sample_rng.bit_generator.state
-        self.last_checkpoint = save_run(
-            self.rows,
-            self.dqn,
-            self.replay,
-            rng,
-            self.wall_before_s + time.perf_counter() - self.started,
-            self._describe(),
-            extra,
-            (self.root, self.metrics_path, self.model_path),
-        )
+        self.learning_side.end_episode(end)
 
     def _describe(self) -> dict[str, Any]:
         described = asdict(self.config)
@@ -443,12 +452,16 @@ class OnlineLearner:
         return described
 
     def _learn_error(self, error: Exception) -> None:
-        kind = type(error).__name__
+        """Count an error of the learning work; log the first of each kind (the learner
+        process's come as RemoteError, with the kind and traceback from there)."""
+        kind = error.kind if isinstance(error, RemoteError) else type(error).__name__
         with self._errors_lock:
             seen = self._errors.get(kind, 0)
             self._errors[kind] = seen + 1
-        if seen == 0:
-            log.exception("online learning error (%s); the car keeps driving", kind)
+        if seen == 0 and isinstance(error, RemoteError):
+            log.error("online learning error (%s); the car keeps driving\n%s", kind, error.details)
+        elif seen == 0:
+            log.error("online learning error (%s); the car keeps driving", kind, exc_info=error)
 
     # ---- figures -------------------------------------------------------------------------
     def health(self) -> dict[str, Any]:
@@ -456,9 +469,11 @@ class OnlineLearner:
         episode = self.episode
         side = self.learning_side
         updates_ms = list(side.update_ms)
+        counters = side.counters()
         return {
             "learning": {
                 "active": self.learning,
+                "stopped": side.stopped,
                 "mode": side.mode,
                 "episode": episode.index,
                 "episode_decisions": episode.steps,
@@ -466,10 +481,10 @@ class OnlineLearner:
                 "lap_m": round(self.track.max_s, 1),
                 "episodes_done": self.episodes_ended,
                 "episodes_saved": len(self.rows),
-                "total_steps": self.dqn.steps,
-                "updates": self.dqn.updates,
+                "total_steps": counters["steps"],
+                "updates": counters["updates"],
                 "epsilon": round(epsilon(self.steps, self.dqn.config), 4),
-                "replay_size": len(self.replay),
+                "replay_size": counters["replay"],
                 "queued": side.queue_size(),
                 "update_ms_p50": _percentile(updates_ms, 50),
                 "update_ms_p99": _percentile(updates_ms, 99),

@@ -2,8 +2,9 @@
 
 `InlineLearning` runs `store_and_learn` (agent/decision_step.py) and the episode-end jobs at
 once, on the caller's thread: deterministic, the library default and what the tests compare
-with the in-process env. `BackgroundLearning` (what `serve --train` uses) hands them to one
-worker thread through a queue, so a frame never waits on a gradient step or a checkpoint:
+with the in-process env. `BackgroundLearning` hands them to one worker thread through a queue,
+so a frame never waits on a gradient step or a checkpoint (but the worker's Python work holds
+the GIL; agent/online_process.py's learner process, what `serve --train` uses, does not):
 
 - the worker owns the training side: the DQN's online and target nets, the optimizer, the
   replay and its own sampling Generator; jobs run in the order they were handed over, so an
@@ -13,6 +14,11 @@ worker thread through a queue, so a frame never waits on a gradient step or a ch
   never written to while the worker steps (torch releases the GIL inside its kernels);
 - a learning error is reported once per kind and learning goes on; `TrainingDiverged` stops
   learning (the car keeps driving greedily).
+
+The interface `OnlineLearner` uses (all three sides): `submit(transition)`,
+`end_episode(EpisodeEnd)` (the row and checkpoint, after everything submitted before it),
+`refresh()`, `greedy(obs)`, `drain()`, `close()`, `queue_size()`, `counters()`, `update_ms`,
+`learning`, `mode`, and the episode-end results `rows`, `last_checkpoint`, `last_save_s`.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,11 +38,11 @@ import torch
 
 from agent.decision_step import Observation, Transition, store_and_learn
 from agent.dqn import DQN, TrainingDiverged
+from agent.online_records import SAMPLE_RNG, EpisodeEnd, Recorder, Saved, log_episode
 from agent.replay import NStepAccumulator, SplitReplayBuffer
 
 log = logging.getLogger("agent.online")
 
-Job = Callable[[], None]
 DRAIN_TIMEOUT_S = 60.0
 # The worker's Python work between torch kernels holds the GIL; a waiting frame thread gets it
 # after at most this long (CPython's default is 5 ms, a whole frame budget).
@@ -64,14 +71,34 @@ class InlineLearning:
         replay: SplitReplayBuffer,
         rng: np.random.Generator,
         report_error: Callable[[Exception], None],
+        recorder: Recorder,
     ) -> None:
         self.dqn = dqn
         self.replay = replay
         self.sample_rng = rng
         self.learning = True  # False after the DQN diverged: keep driving, stop updating
+        self.stopped: str | None = None  # why learning stopped
         self.report_error = report_error
+        self.recorder = recorder
         self.update_ms: list[float] = []
+        self.losses: list[float] = []  # the current episode's, moved into its EpisodeEnd
         self.nstep = NStepAccumulator(dqn.config.n_step, dqn.config.gamma)
+
+    @property
+    def rows(self) -> list[dict[str, Any]]:
+        return self.recorder.rows
+
+    @property
+    def last_checkpoint(self) -> Path | None:
+        return self.recorder.last_checkpoint
+
+    @property
+    def last_save_s(self) -> float | None:
+        return self.recorder.last_save_s
+
+    def counters(self) -> dict[str, int]:
+        """The learning side's DQN step and update counts and replay size (for /healthz)."""
+        return {"steps": self.dqn.steps, "updates": self.dqn.updates, "replay": len(self.replay)}
 
     @property
     def acting(self) -> Any:
@@ -81,13 +108,13 @@ class InlineLearning:
     def greedy(self, obs: Observation) -> int:
         return int(self.acting.greedy(obs))
 
-    def submit(self, transition: Transition, losses: list[float]) -> None:
-        """Store the transition and learn when due; the loss goes to `losses`."""
-        self._learn(transition, losses)
+    def submit(self, transition: Transition) -> None:
+        """Store the transition and learn when due (the loss goes to the episode's losses)."""
+        self._learn(transition)
 
-    def call(self, job: Job) -> None:
-        """Run an episode-end job after everything submitted before it."""
-        self._run_job(job)
+    def end_episode(self, end: EpisodeEnd) -> None:
+        """The episode's row and checkpoint, after everything submitted before it."""
+        self._record(end)
 
     def refresh(self) -> None:
         """Bring `acting` up to the newest weights (nothing to do inline)."""
@@ -102,7 +129,7 @@ class InlineLearning:
         return 0
 
     # ---- the work itself (the worker's thread in BackgroundLearning) ----------------------
-    def _learn(self, transition: Transition, losses: list[float]) -> None:
+    def _learn(self, transition: Transition) -> None:
         updates = self.dqn.updates
         started = time.perf_counter()
         try:
@@ -110,8 +137,7 @@ class InlineLearning:
                 self.dqn, self.replay, self.sample_rng, transition, self.learning, self.nstep
             )
         except TrainingDiverged as error:
-            self.learning = False
-            log.error("online learning stopped: %s; still driving greedily", error)
+            self._stop(f"online learning stopped: {error}")
             return
         except Exception as error:
             self.report_error(error)
@@ -121,14 +147,32 @@ class InlineLearning:
             del self.update_ms[:-UPDATE_WINDOW]
             self._published()
         if loss is not None:
-            losses.append(loss)
+            self.losses.append(loss)
 
-    def _run_job(self, job: Job) -> None:
-        self.nstep.clear()  # episode-end jobs: a lap cut short leaves no n-step sum pending
+    def _record(self, end: EpisodeEnd) -> None:
+        self.nstep.clear()  # a lap cut short leaves no n-step sum pending
+        end.episode.losses, self.losses = self.losses, []
         try:
-            job()
+            saved = self.recorder.record(end, self.dqn, self.replay, self._extra())
         except Exception as error:
             self.report_error(error)
+            return
+        self._saved(saved)
+
+    def _stop(self, why: str) -> None:
+        self.learning = False
+        self.stopped = why
+        log.error("%s; still driving greedily", why)
+
+    def _saved(self, saved: Saved) -> None:
+        if saved.error is not None:
+            self.report_error(saved.error)
+        log_episode(saved.row, saved.save_s)
+
+    def _extra(self) -> dict[str, Any]:
+        """The checkpoint's trainer-record additions (inline: none; the sampling Generator is
+        the exploration one, saved as numpy_rng)."""
+        return {}
 
     def _published(self) -> None:
         """New weights exist (BackgroundLearning publishes them for `acting`)."""
@@ -137,7 +181,7 @@ class InlineLearning:
 class BackgroundLearning(InlineLearning):
     """Store and learn in one worker thread; decisions act with a refreshed copy."""
 
-    mode = "background"
+    mode = "thread"
 
     def __init__(
         self,
@@ -145,8 +189,9 @@ class BackgroundLearning(InlineLearning):
         replay: SplitReplayBuffer,
         sample_rng: np.random.Generator,
         report_error: Callable[[Exception], None],
+        recorder: Recorder,
     ) -> None:
-        super().__init__(dqn, replay, sample_rng, report_error)
+        super().__init__(dqn, replay, sample_rng, report_error, recorder)
         self._acting = _Acting(copy.deepcopy(dqn.online).requires_grad_(False), dqn.device)
         self._weights: tuple[int, dict[str, torch.Tensor]] | None = None
         self._version = 0
@@ -161,11 +206,11 @@ class BackgroundLearning(InlineLearning):
     def acting(self) -> Any:
         return self._acting
 
-    def submit(self, transition: Transition, losses: list[float]) -> None:
-        self._queue.put((transition, losses))
+    def submit(self, transition: Transition) -> None:
+        self._queue.put(transition)
 
-    def call(self, job: Job) -> None:
-        self._queue.put(job)
+    def end_episode(self, end: EpisodeEnd) -> None:
+        self._queue.put(end)
 
     def refresh(self) -> None:
         weights = self._weights  # one read: the worker replaces the tuple, never edits it
@@ -189,6 +234,9 @@ class BackgroundLearning(InlineLearning):
     def queue_size(self) -> int:
         return self._queue.qsize()
 
+    def _extra(self) -> dict[str, Any]:
+        return {SAMPLE_RNG: self.sample_rng.bit_generator.state}
+
     def _published(self) -> None:
         self._version += 1
         state = {k: v.detach().clone() for k, v in self.dqn.online.state_dict().items()}
@@ -200,9 +248,11 @@ class BackgroundLearning(InlineLearning):
             if item is None:
                 return
             try:
-                if callable(item):
-                    self._run_job(item)
+                if isinstance(item, EpisodeEnd):
+                    self._record(item)
+                elif callable(item):
+                    item()  # drain's marker
                 else:
-                    self._learn(*item)
+                    self._learn(item)
             except Exception:  # never let the worker die: the queue would grow for ever
                 log.exception("online learning worker error; it goes on")

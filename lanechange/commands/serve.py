@@ -44,7 +44,9 @@ line every 30 s (decisions, lane changes, vetoes, frame latency p50/p99).
 
 Online learning (--train --out DIR): the rule-based DQN learns from the connected simulator:
 epsilon-greedy decisions through the safety check, the paper's reward computed from telemetry,
-the same DQN and split replay as `lanechange train`, one gradient step per decision. One episode
+the same DQN and split replay as `lanechange train`, one gradient step per decision, taken in a
+separate learner process (frames never wait on it; if it dies, the car drives on greedily and
+/healthz says learning stopped). One episode
 is one lap (from the telemetry's s); after each lap DIR gets an atomic checkpoint
 (checkpoints/), a metrics.csv row and model.safetensors (+ .json), which `serve --policy
 rule-based-dqn --model DIR/model.safetensors` drives with. The simulator may disconnect and
@@ -184,7 +186,7 @@ def _online_learner(args: argparse.Namespace) -> OnlineLearner:
         max_steps=args.max_steps,
         epsilon_start=args.epsilon_start,
         torch_threads=1,
-        background=True,  # gradient steps and checkpoints off the event loop
+        learn_in="process",  # gradient steps and checkpoints off the event loop and its GIL
     )
     try:
         return OnlineLearner(config)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from agent import checkpoint
 from agent.decision_step import Transition, store_and_learn
 from agent.dqn import DQN, DQNConfig
 from agent.env import EnvConfig, LaneChangeEnv
@@ -45,18 +46,18 @@ def env_transitions(
 
 
 def online_transitions(
-    out: Path, traffic: str, seed: int, ticks: int, config: DQNConfig, background: bool
+    out: Path, traffic: str, seed: int, ticks: int, config: DQNConfig, learn_in: str
 ) -> tuple[list[Transition], OnlineLearner]:
     """The same world driven frame by frame through an OnlineLearner's controller."""
     learner = OnlineLearner(
-        OnlineConfig(out=out, seed=seed, dqn=config, max_steps=DECISIONS, background=background)
+        OnlineConfig(out=out, seed=seed, dqn=config, max_steps=DECISIONS, learn_in=learn_in)  # type: ignore[arg-type]
     )
     recorded: list[Transition] = []
     submit = learner.learning_side.submit
 
-    def record(transition: Transition, losses: list[float]) -> None:
+    def record(transition: Transition) -> None:
         recorded.append(transition)
-        submit(transition, losses)
+        submit(transition)
 
     learner.learning_side.submit = record  # type: ignore[method-assign]
     controller = learner.controller_factory()
@@ -90,7 +91,7 @@ def test_env_and_online_learning_make_the_same_transitions_and_weights(
 ) -> None:
     config = DQNConfig(learning_starts=8, batch_size=8, replay_capacity=500, epsilon_decay=0.95)
     env_side, env_dqn = env_transitions(traffic, seed, ticks, config)
-    online_side, learner = online_transitions(tmp_path, traffic, seed, ticks, config, False)
+    online_side, learner = online_transitions(tmp_path, traffic, seed, ticks, config, "inline")
     assert_same(env_side, online_side)
     assert rewards_vary(env_side)  # greedy and random actions, several reward cases
     assert learner.dqn.updates == env_dqn.updates > 0
@@ -98,17 +99,31 @@ def test_env_and_online_learning_make_the_same_transitions_and_weights(
         assert torch.equal(learner.dqn.online.state_dict()[name], value), name
 
 
-def test_background_learning_makes_the_same_transitions_and_weights(tmp_path: Path) -> None:
+@pytest.mark.parametrize("learn_in", ["thread", "process"])
+def test_worker_learning_makes_the_same_transitions_and_weights(
+    tmp_path: Path, learn_in: str
+) -> None:
     # Pure exploration: the actions do not depend on how far the worker's weights have got; the
-    # worker then stores and learns the same transitions in the same order.
+    # worker (thread or learner process) then stores and learns the same transitions in the
+    # same order, sampling the replay with its own Generator.
     config = DQNConfig(learning_starts=8, batch_size=8, replay_capacity=500, epsilon_min=1.0)
     env_side, env_dqn = env_transitions("udacity", 5, 10, config, split_rng=True)
-    online_side, learner = online_transitions(tmp_path, "udacity", 5, 10, config, True)
+    online_side, learner = online_transitions(tmp_path, "udacity", 5, 10, config, learn_in)
     assert_same(env_side, online_side)
-    assert learner.learning_side.mode == "background"
-    assert learner.dqn.steps == env_dqn.steps == DECISIONS and learner.dqn.updates > 0
+    assert learner.learning_side.mode == learn_in
+    counters = learner.learning_side.counters()
+    assert counters["steps"] == env_dqn.steps == DECISIONS
+    assert counters["updates"] == env_dqn.updates > 0
     rows: list[dict[str, Any]] = learner.rows
     assert [r["end_reason"] for r in rows] == ["decision cap"]
     assert rows[0]["total_steps"] == DECISIONS and (tmp_path / "metrics.csv").is_file()
+    # The episode-end checkpoint (written by the worker) holds the env's weights.
+    found = checkpoint.latest(tmp_path / "checkpoints")
+    assert found is not None and learner.last_checkpoint == found
+    saved, _, _ = checkpoint.load(found)
     for name, value in env_dqn.online.state_dict().items():
-        assert torch.equal(learner.dqn.online.state_dict()[name], value), name
+        assert torch.equal(saved.online.state_dict()[name], value), name
+    learner.learning_side.refresh()  # and decisions now act with them
+    acting = learner.learning_side.acting.online.state_dict()
+    for name, value in env_dqn.online.state_dict().items():
+        assert torch.equal(acting[name], value), name

@@ -1,4 +1,4 @@
-"""Online learning in the background worker (`serve --train`): frames never wait on a gradient
+"""Online learning in the worker thread (`learn_in="thread"`): frames never wait on a gradient
 step, and nothing submitted is lost or reordered."""
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ def drive(controller: Any, sim: MockSim, frames: int, ticks: int = 10) -> None:
 
 
 def test_decisions_go_on_while_a_gradient_step_is_stuck(tmp_path: Path) -> None:
-    learner = OnlineLearner(OnlineConfig(out=tmp_path, dqn=SMALL_DQN, background=True))
+    learner = OnlineLearner(OnlineConfig(out=tmp_path, dqn=SMALL_DQN, learn_in="thread"))
     entered, release = threading.Event(), threading.Event()
     update = learner.dqn.update
 
@@ -54,7 +54,7 @@ def test_decisions_go_on_while_a_gradient_step_is_stuck(tmp_path: Path) -> None:
 
 
 def test_acting_uses_a_copy_refreshed_from_the_learner(tmp_path: Path) -> None:
-    learner = OnlineLearner(OnlineConfig(out=tmp_path, dqn=SMALL_DQN, background=True))
+    learner = OnlineLearner(OnlineConfig(out=tmp_path, dqn=SMALL_DQN, learn_in="thread"))
     acting = learner.learning_side.acting.online
     assert acting is not learner.dqn.online
     drive(learner.controller_factory(), MockSim(None, "udacity", 2), 150)
@@ -64,5 +64,5 @@ def test_acting_uses_a_copy_refreshed_from_the_learner(tmp_path: Path) -> None:
     for name, value in learner.dqn.online.state_dict().items():
         assert torch.equal(acting.state_dict()[name], value), name
     health = learner.health()["learning"]
-    assert health["mode"] == "background" and health["update_ms_p50"] is not None
+    assert health["mode"] == "thread" and health["update_ms_p50"] is not None
     learner.close()
