@@ -52,7 +52,7 @@ from agent.decision_step import Observation, OpenDecision, close_decision
 from agent.dqn import DQN, DQNConfig, epsilon
 from agent.lap_progress import LAP_SLACK_M, MAX_S_JUMP_M, LapProgress
 from agent.network import ACTIONS
-from agent.online_process import CHILD_NICE, ProcessLearning, ProcessStart, RemoteError
+from agent.online_process import ProcessLearning, ProcessStart, RemoteError
 from agent.online_records import (
     METRIC_FIELDS,
     SAMPLE_RNG,
@@ -238,7 +238,6 @@ class OnlineLearner:
             recorder,
             len(self.replay),
             threads,
-            CHILD_NICE,
         )
         self.replay = SplitReplayBuffer(1)  # the learner process holds the replay
         return ProcessLearning(start, self.dqn, self._learn_error)

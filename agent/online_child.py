@@ -20,9 +20,7 @@ file descriptors whose lifetime the sender must manage).
 
 from __future__ import annotations
 
-import contextlib
 import multiprocessing
-import os
 import queue
 import traceback
 from dataclasses import dataclass
@@ -67,7 +65,6 @@ class ProcessStart:
     paths: tuple[Path, Path, Path]
     replay_size: int
     torch_threads: int
-    nice: int
 
     @classmethod
     def of(
@@ -79,7 +76,6 @@ class ProcessStart:
         recorder: Recorder,
         replay_size: int,
         torch_threads: int,
-        nice: int,
     ) -> ProcessStart:
         fresh = found is None
         return cls(
@@ -95,7 +91,6 @@ class ProcessStart:
             paths=recorder.paths,
             replay_size=replay_size,
             torch_threads=torch_threads,
-            nice=nice,
         )
 
     def build(self) -> tuple[DQN, SplitReplayBuffer, np.random.Generator]:
@@ -158,9 +153,6 @@ class _ChildLearning(InlineLearning):
 
 def child_main(start: ProcessStart, inbox: Any, outbox: Any) -> None:
     """The learner process's loop: until the inbox says stop (None) or the parent is gone."""
-    if start.nice:
-        with contextlib.suppress(OSError):
-            os.nice(start.nice)  # the frames' process (and the simulator) come first
     torch.set_num_threads(start.torch_threads)
     try:
         side = _ChildLearning(start, outbox)

@@ -16,7 +16,12 @@ gradient step nor the GIL it holds between torch kernels ever delays a frame:
 - `close()` drains, asks the child to stop and joins it with a timeout (then terminates it).
 
 The child is started with the "forkserver" method (never fork: the parent runs threads and
-torch); the fork server preloads the child's modules, so a second learner starts fast.
+torch); the fork server preloads the child's modules, so a second learner starts fast. As with
+any spawned child, a script that creates a learner must guard its entry point with
+`if __name__ == "__main__":` (the child imports the parent's main module). The child runs at
+the parent's priority: a niced learner (we tried nice 5) took no gradient step at all in a 30 s
+benchmark on the loaded 2-core machine, and the frames do not need it, since they never wait
+on the child.
 """
 
 from __future__ import annotations
@@ -37,16 +42,16 @@ from agent.decision_step import Observation, Transition
 from agent.dqn import DQN
 from agent.online_child import ProcessStart, Weights, child_main
 from agent.online_records import EpisodeEnd, log_episode
-from agent.online_worker import DRAIN_TIMEOUT_S, UPDATE_WINDOW, _Acting
+from agent.online_worker import DRAIN_TIMEOUT_S, UPDATE_WINDOW, Acting
 
 __all__ = ["ProcessLearning", "ProcessStart", "RemoteError"]
 
 log = logging.getLogger("agent.online")
 
-START_METHOD = "forkserver"
+# Never fork (the parent runs threads and torch); forkserver where the platform has it.
+START_METHOD = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
 POLL_S = 0.2  # how often the receiver looks whether the child is still alive
 JOIN_TIMEOUT_S = 10.0
-CHILD_NICE = 5  # the learner yields the CPU to the frames (and to a simulator on this machine)
 
 
 class RemoteError(Exception):
@@ -78,7 +83,7 @@ class ProcessLearning:
         self.last_checkpoint: Path | None = start.checkpoint
         self.last_save_s: float | None = None
         self._counters = {"steps": dqn.steps, "updates": dqn.updates, "replay": start.replay_size}
-        self._acting = _Acting(copy.deepcopy(dqn.online).requires_grad_(False), dqn.device)
+        self._acting = Acting(copy.deepcopy(dqn.online).requires_grad_(False), dqn.device)
         self._weights: tuple[int, Weights] | None = None
         self._version = 0
         self._loaded = 0

@@ -50,7 +50,7 @@ SWITCH_INTERVAL_S = 0.0005
 UPDATE_WINDOW = 1000  # gradient-step durations kept for /healthz
 
 
-class _Acting:
+class Acting:
     """The network decisions are made with, with DQN's greedy rule."""
 
     greedy = DQN.greedy  # the same argmax (and NaN guard) as training's acting
@@ -192,7 +192,7 @@ class BackgroundLearning(InlineLearning):
         recorder: Recorder,
     ) -> None:
         super().__init__(dqn, replay, sample_rng, report_error, recorder)
-        self._acting = _Acting(copy.deepcopy(dqn.online).requires_grad_(False), dqn.device)
+        self._acting = Acting(copy.deepcopy(dqn.online).requires_grad_(False), dqn.device)
         self._weights: tuple[int, dict[str, torch.Tensor]] | None = None
         self._version = 0
         self._loaded = 0

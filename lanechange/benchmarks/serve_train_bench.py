@@ -2,15 +2,18 @@
 while the DQN learns.
 
 The server is `lanechange serve --train`'s composition (OnlineLearner with torch threads 1 and
-learning in a background worker, behind the ops monitor) in a `BackgroundServer`; the client is
+learning in a learner process, behind the ops monitor) in a `BackgroundServer`; the client is
 a separate process (it must not share the server's GIL): a mock simulator world that sends each
 telemetry frame in 1016-byte fragments, waits for the control, applies it and advances 1 tick
 (lock-step, as the real simulator at 50 frames a second). Learning starts after 8 decisions
 (the default waits for 200, too long for a benchmark), one gradient step per decision after.
 Round trips are timed from the first fragment sent to the control received, after a warm-up of
 20 simulated seconds (so the gradient steps are running); `updates` says how many gradient steps
-the server took. `serve_train_frame_ms_inline` is the same with learning on the event loop (the
-previous behaviour), for comparison.
+the server took (`queued`: transitions still waiting for the learner when the client stopped).
+For comparison, `serve_train_frame_ms_thread` learns in a worker thread of the server (the
+previous `serve --train`) and `serve_train_frame_ms_inline` on the event loop (the first one);
+`serve_train_frame_ms_no_updates` is the process mode with no gradient step at all (learning
+never starts): the floor that learning adds to, on this machine at this load.
 
 Run alone: `python -m lanechange.benchmarks.serve_train_bench [--quick]`.
 """
@@ -29,6 +32,7 @@ from typing import Any
 
 WARMUP_FRAMES = 1000  # 20 s of simulated time at 1 tick a frame
 LEARNING_STARTS = 8
+NEVER = 10**9  # learning_starts of the baseline: transitions go to the learner, no updates
 _MODULE = "lanechange.benchmarks.serve_train_bench"
 
 
@@ -70,7 +74,7 @@ async def _client(url: str, frames: int) -> list[float]:
     return samples
 
 
-def _measure(frames: int, background: bool) -> dict[str, Any]:
+def _measure(frames: int, learn_in: str, learning_starts: int = LEARNING_STARTS) -> dict[str, Any]:
     from agent.dqn import DQNConfig
     from agent.online import OnlineConfig, OnlineLearner
     from bridge.ops import OpsMonitor
@@ -84,8 +88,8 @@ def _measure(frames: int, background: bool) -> dict[str, Any]:
             OnlineConfig(
                 out=Path(folder),
                 torch_threads=1,
-                background=background,
-                dqn=DQNConfig(learning_starts=LEARNING_STARTS),
+                learn_in=learn_in,  # type: ignore[arg-type]
+                dqn=DQNConfig(learning_starts=learning_starts),
             )
         )
         ops = OpsMonitor(summary_every_s=None)
@@ -103,13 +107,14 @@ def _measure(frames: int, background: bool) -> dict[str, Any]:
                     check=False,
                 )
                 health = server.app.health()
+                learning = health.get("learning", {})
         finally:
             learner.close()
     if done.returncode != 0:
         raise RuntimeError(f"serve_train client failed: {done.stderr.strip()[-300:]}")
     result = _percentiles(json.loads(done.stdout))
-    learning = health.get("learning", {})
     result["updates"] = learning.get("updates")
+    result["queued"] = learning.get("queued")
     result["update_ms_p50"] = learning.get("update_ms_p50")
     result["server_frame_latency_p99_ms"] = health.get("frame_latency_p99_ms")
     return result
@@ -122,9 +127,11 @@ def run(quick: bool) -> dict[str, Any]:
             f"lock-step, 1 tick a frame, udacity traffic, generated map, learning from "
             f"decision {LEARNING_STARTS}, {WARMUP_FRAMES} warm-up frames"
         ),
-        "serve_train_frame_ms": _measure(frames, background=True),
+        "serve_train_frame_ms": _measure(frames, "process"),
     }
-    figures["serve_train_frame_ms_inline"] = _measure(frames, background=False)
+    figures["serve_train_frame_ms_thread"] = _measure(frames, "thread")
+    figures["serve_train_frame_ms_inline"] = _measure(frames, "inline")
+    figures["serve_train_frame_ms_no_updates"] = _measure(frames, "process", NEVER)
     return figures
 
 

@@ -22,7 +22,7 @@ import torch
 from agent import checkpoint
 from agent.decision_step import Transition
 from agent.dqn import DQNConfig
-from agent.online import SAMPLE_RNG, OnlineConfig, OnlineLearner
+from agent.online import SAMPLE_RNG, OnlineConfig, OnlineError, OnlineLearner
 from agent.online_process import ProcessLearning
 from agent.sim_telemetry import sim_telemetry
 from bridge.ops import OpsMonitor
@@ -114,6 +114,32 @@ def test_a_process_checkpoint_resumes_in_thread_mode_and_back(tmp_path: Path) ->
     assert [r["episode"] for r in again.rows] == [0, 1, 2, 3]
 
 
+def test_decisions_go_on_while_the_learner_process_is_stopped(tmp_path: Path) -> None:
+    # SIGSTOP stands for a gradient step that takes for ever: the frames must not notice.
+    learner = OnlineLearner(config(tmp_path / "run", seed=2))
+    side = process_side(learner)
+    controller = learner.controller_factory()
+    sim = MockSim(None, "udacity", 4)
+    drive(controller, sim, 60)
+    side.drain()
+    pid = side.pid
+    assert pid is not None
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        decisions = controller.inner.stats.decisions
+        drive(controller, sim, 100)  # 20 s more with the learner frozen
+        assert controller.inner.stats.decisions >= decisions + 10
+        assert side.queue_size() >= 10  # the transitions wait, the frames do not
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    side.drain()
+    counters = side.counters()
+    assert counters["steps"] == counters["replay"] == learner.steps  # nothing lost
+    assert side.queue_size() == 0 and learner.learning and counters["updates"] > 0
+    learner.close()
+    assert gone(pid)
+
+
 def bad_transition() -> Transition:
     """A transition the replay refuses (a grid of the wrong size)."""
     obs = {"grid": np.zeros(7, dtype=np.float32), "vector": np.zeros(3, dtype=np.float32)}
@@ -199,3 +225,8 @@ def test_healthz_shows_the_learner_process_and_frame_latency(tmp_path: Path) -> 
     assert learning["last_save_s"] is not None and learning["queued"] == 0
     assert learning["updates"] > 0 and learning["replay_size"] == learning["total_steps"] > 0
     assert learning["errors"] == {}
+
+
+def test_an_unknown_learning_mode_is_refused_in_one_line(tmp_path: Path) -> None:
+    with pytest.raises(OnlineError, match="learn_in must be one of inline, thread, process"):
+        OnlineLearner(config(tmp_path / "run", "gpu"))
