@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import multiprocessing
 import queue
+import signal
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -153,6 +154,10 @@ class _ChildLearning(InlineLearning):
 
 def child_main(start: ProcessStart, inbox: Any, outbox: Any) -> None:
     """The learner process's loop: until the inbox says stop (None) or the parent is gone."""
+    # The frame side decides when learning stops (after the queued work, its close()): a Ctrl-C
+    # or a SIGTERM sent to the whole process group must not kill the learner before that.
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
     torch.set_num_threads(start.torch_threads)
     try:
         side = _ChildLearning(start, outbox)
