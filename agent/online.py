@@ -174,7 +174,10 @@ class OnlineController:
 
 
 class OnlineLearner:
-    """The DQN, its replay and the episode bookkeeping, shared by all connections."""
+    """The DQN, its replay and the episode bookkeeping, shared by all connections.
+
+    With a learner process (`learn_in="process"`), `dqn` is only the start it was handed and
+    the learning side's `counters()`, `rows` and checkpoints say where learning stands."""
 
     def __init__(self, config: OnlineConfig, track: Track | None = None) -> None:
         self.config = config

@@ -18,10 +18,11 @@ gradient step nor the GIL it holds between torch kernels ever delays a frame:
 The child is started with the "forkserver" method (never fork: the parent runs threads and
 torch); the fork server preloads the child's modules, so a second learner starts fast. As with
 any spawned child, a script that creates a learner must guard its entry point with
-`if __name__ == "__main__":` (the child imports the parent's main module). The child runs at
-the parent's priority: a niced learner (we tried nice 5) took no gradient step at all in a 30 s
-benchmark on the loaded 2-core machine, and the frames do not need it, since they never wait
-on the child.
+`if __name__ == "__main__":` (the child imports the parent's main module). The child ignores
+SIGINT and SIGTERM (a Ctrl-C reaches the whole process group): this side stops it, after the
+queued work; it also stops when this process is gone. It runs at this process's priority: a
+learner niced 5 more (under the benchmark's nice 10, on the loaded 2-core machine) took no
+gradient step at all in a 30 s benchmark, and the frames do not need it: they never wait on it.
 """
 
 from __future__ import annotations
