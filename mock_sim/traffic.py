@@ -63,7 +63,7 @@ from mock_sim.traffic_config import (
     parking_positions,
     traffic_config,
 )
-from mock_sim.traffic_spawn import TrafficSpawning
+from mock_sim.traffic_lanes import TrafficLanes
 from mock_sim.traffic_state import append1 as _append1
 from mock_sim.traffic_state import lane_index
 
@@ -92,7 +92,7 @@ __all__ = [
 ]
 
 
-class Traffic(TrafficSpawning):
+class Traffic(TrafficLanes):
     """The traffic state; `step` advances one tick, `sense` refreshes decisions."""
 
     # -- sensing ----------------------------------------------------------------------------
@@ -241,135 +241,3 @@ class Traffic(TrafficSpawning):
         cars = act.tolist() if not every else None
         for r, cap in best.items():
             safe[r if cars is None else cars[r]] = cap
-
-    def _lane_decisions(
-        self,
-        tick: int,
-        act: np.ndarray,
-        blocked: np.ndarray,
-        ego: tuple[float, float, float],
-        s_all: np.ndarray,
-        lat_all: np.ndarray,
-        scales: tuple[np.ndarray, np.ndarray] | None,
-    ) -> None:
-        cfg, t = self.config, self.track
-        ego_s, ego_d, _ = ego
-        to_wp = (1.0 - self.f[act]) * self.length[act]
-        settled = np.abs(self.lat_target[act] - self.lat[act]) < 1e-9
-        cand = (
-            blocked
-            & settled
-            & (self.v[act] * MPS_TO_MPH > cfg.min_change_speed_mph)
-            & (tick - self.last_change_tick[act] >= cfg.lane_change_min_steps)
-            & (to_wp < cfg.waypoint_zone_m)
-        )
-        if not cand.any():
-            return
-        if scales is None:
-            scales = self.s_scales()
-        # Frenet of every active car, approximated on its chord (the lane test needs s and d).
-        j = (self.k - 1) % self.n_wp
-        car_s = t.s_cum[j] + self.f * t.seg_len[j]
-        car_d = self.lat
-        bodies = self._bodies(ego, s_all, lat_all, scales[1])
-        # The cars in each lane, once: no car's lat changes in this loop (only lat_target).
-        in_lane = {c: self.active & (np.abs(car_d - c) <= 2.0) for c in (2.0, 6.0, 10.0)}
-        gap_m, ego_gap_m = cfg.lane_clear_gap_m, cfg.ego_clear_gap_m
-        for i in act[cand]:
-            lane = round(float(self.lat[i] - 2.0) / 4.0)
-            options = (1,) if lane in (0, 2) else (0, 2)
-            chosen = None
-            s_i = car_s[i]
-            for target in options:
-                centre = 2.0 + 4.0 * target
-                # The ego's 20 m test first: it is the cheap one (the result is their "and").
-                if abs(ego_d - centre) <= 3.0 and abs(ego_s - s_i) <= ego_gap_m:
-                    continue
-                near = in_lane[centre].copy()
-                near[i] = False
-                clear = bool((np.abs(car_s[near] - s_i) > gap_m).all())
-                if clear and not self._target_lane_safe(int(i), centre, bodies, scales):
-                    clear = False
-                if clear:
-                    chosen = centre
-                    break
-            if chosen is None:
-                self.clear_steps[i] = 0
-                continue
-            self.clear_steps[i] += SENSE_TICKS
-            if self.clear_steps[i] > cfg.lane_clear_steps:
-                self.lat_target[i] = chosen
-                self.last_change_tick[i] = tick
-                self.clear_steps[i] = 0
-                self.changing = True
-                lo, hi = bodies[1], bodies[2]
-                lo[i] = min(lat_all[i], chosen) - HALF_WIDTH_M  # it now holds both lanes
-                hi[i] = max(lat_all[i], chosen) + HALF_WIDTH_M
-
-    def _bodies(
-        self,
-        ego: tuple[float, float, float],
-        s_all: np.ndarray,
-        lat_all: np.ndarray,
-        lead_scale: np.ndarray,
-    ) -> tuple[np.ndarray, ...]:
-        """Every car then the ego as bodies for _target_lane_safe: (present, band lo, band hi,
-        s, v, s per metre as leader, acceleration as follower)."""
-        ego_s, ego_d, ego_v = ego
-        lo, hi = safety.corridor_lo_hi(lat_all, self.lat_target)
-        # Traffic behind may speed up for the block; the ego is taken to hold its speed.
-        follower_accel = np.full(self.n + 1, ACCEL_FULL_MPS2)
-        follower_accel[-1] = 0.0
-        return (
-            _append1(self.active, True),
-            _append1(lo, ego_d - EGO_HALF_WIDTH_M),
-            _append1(hi, ego_d + EGO_HALF_WIDTH_M),
-            _append1(s_all, ego_s),
-            _append1(self.v, ego_v),
-            _append1(lead_scale, 1.0),
-            follower_accel,
-        )
-
-    def _target_lane_safe(
-        self,
-        i: int,
-        centre: float,
-        bodies: tuple[np.ndarray, ...],
-        scales: tuple[np.ndarray, np.ndarray],
-    ) -> bool:
-        """Departure from PROTOCOL.md §8 (whose clear test is a fixed 20 m gap in s): the lane
-        is also refused when car i, moving in, could not stop behind a body ahead in it, or a
-        body behind in it, the ego included, could not stop for car i (traffic_safety): a car
-        never cuts in where the ego, braking as its controller can (after a reaction time, not
-        at once: traffic_safety.ego_can_stop_behind), would hit it. Bands use lat_target, so a
-        car already changing lanes holds both of its lanes."""
-        present, lo, hi, s_b, v_b, sc_b, follower_accel = bodies
-        m = safety.LATERAL_MARGIN_M
-        band = present & (lo < centre + HALF_WIDTH_M + m) & (centre - HALF_WIDTH_M < hi + m)
-        band[i] = False
-        loop = self.track.max_s
-        s_i = float(s_b[i])
-        v_i = float(self.v[i])
-        follow_scale, lead_scale = scales
-        ego = s_b.size - 1  # the ego is the last body
-        if band[ego]:
-            ego_behind_m = s_i - float(s_b[ego])  # wrap_m on one float (the same bits)
-            if ego_behind_m < 0.0:
-                ego_behind_m += loop
-            if ego_behind_m < safety.SAFE_RANGE_M and not safety.ego_can_stop_behind(
-                ego_behind_m, v_i, float(v_b[ego]), float(lead_scale[i])
-            ):
-                return False
-        return safety.slot_safe(
-            safety.wrap_m(s_b[band] - s_i, loop),
-            safety.wrap_m(s_i - s_b[band], loop),
-            v_b[band],
-            np.ones(int(band.sum()), dtype=bool),
-            v_i,
-            v_i,
-            ACCEL_FULL_MPS2,
-            follower_accel[band],
-            SENSE_TICKS,
-            sc_b[band],
-            (float(follow_scale[i]), float(lead_scale[i])),
-        )

@@ -286,9 +286,38 @@ def _slot_safe_floats(
     scale: np.ndarray | float,
     new_scales: tuple[float, float],
 ) -> bool:
-    """slot_safe_numpy over plain floats: the same operations in the same order per body (so
-    the same bits), NaN handled as numpy's minimum/maximum do (max(x, 0.0) returns a NaN x)."""
-    ahead, behind = ahead_m.tolist(), behind_m.tolist()
+    """slot_safe_lists on the arrays' values (a scalar scale or follower_accel repeated)."""
+    size = ahead_m.size
+    new = (v_new_fast_mps, v_new_slow_mps, new_accel_mps2)
+    return slot_safe_lists(
+        ahead_m.tolist(),
+        behind_m.tolist(),
+        v_mps.tolist(),
+        can_follow.tolist(),
+        *new,
+        _as_floats(follower_accel_mps2, size),
+        ticks,
+        _as_floats(scale, size),
+        new_scales,
+    )
+
+
+def slot_safe_lists(
+    ahead: list[float],
+    behind: list[float],
+    v: list[float],
+    follows: list[bool],
+    v_new_fast_mps: float,
+    v_new_slow_mps: float,
+    new_accel_mps2: float,
+    accels: list[float],
+    ticks: int,
+    lead_scale: list[float],
+    new_scales: tuple[float, float],
+) -> bool:
+    """slot_safe_numpy over plain floats (one value per body in every list): the same
+    operations in the same order per body (so the same bits), NaN handled as numpy's
+    minimum/maximum do (max(x, 0.0) returns a NaN x)."""
     size = len(ahead)
     if not size:
         return True
@@ -302,8 +331,6 @@ def _slot_safe_floats(
             close = True
     if close and not has_nan:
         return False
-    v = v_mps.tolist()
-    lead_scale = _as_floats(scale, size)
     follow_new, lead_new = float(new_scales[0]), float(new_scales[1])
     t = ticks * DT_S
     two_b = 2.0 * BRAKE_GUARANTEED_MPS2
@@ -320,8 +347,6 @@ def _slot_safe_floats(
     # The new car as leader at v_new_slow: its stop distance is the same for every follower.
     vs = v_new_slow_mps
     lead_travel = lead_new * max(vs * vs / (2.0 * LEADER_BRAKE_MPS2) - vs * DT_S, 0.0)
-    follows = can_follow.tolist()
-    accels = _as_floats(follower_accel_mps2, size)
     for b, vb, ok_follow, acc in zip(behind, v, follows, accels, strict=True):
         if b < SAFE_RANGE_M and ok_follow:
             room = (b - CAR_LENGTH_M - MIN_GAP_M + lead_travel) / follow_new
