@@ -56,24 +56,16 @@ class TrafficLanes(TrafficSpawning):
             return
         if scales is None:
             scales = self.s_scales()
+        if act.size < FLOAT_LANE_CARS:
+            self._decide_floats(tick, act[cand].tolist(), ego, s_all, lat_all, scales)
+            return
         # Frenet of every active car, approximated on its chord (the lane test needs s and d).
         j = (self.k - 1) % self.n_wp
         car_s = t.s_cum[j] + self.f * t.seg_len[j]
         car_d = self.lat
-        floats = act.size < FLOAT_LANE_CARS
-        bodies_f: tuple[list[float], ...] = ()
-        bodies_a: tuple[np.ndarray, ...] = ()
+        bodies = self._bodies(ego, s_all, lat_all, scales[1])
         # The cars in each lane, once: no car's lat changes in this loop (only lat_target).
-        if floats:
-            bodies_f = self._bodies_floats(ego, s_all, lat_all, scales[1])
-            car_s_l: list[float] = car_s.tolist()
-            lane_cars = {
-                c: np.flatnonzero(self.active & (np.abs(car_d - c) <= 2.0)).tolist()
-                for c in LANE_CENTRES_M
-            }
-        else:
-            bodies_a = self._bodies(ego, s_all, lat_all, scales[1])
-            in_lane = {c: self.active & (np.abs(car_d - c) <= 2.0) for c in LANE_CENTRES_M}
+        in_lane = {c: self.active & (np.abs(car_d - c) <= 2.0) for c in LANE_CENTRES_M}
         gap_m, ego_gap_m = cfg.lane_clear_gap_m, cfg.ego_clear_gap_m
         for i in act[cand].tolist():
             lane = round(float(self.lat[i] - 2.0) / 4.0)
@@ -85,37 +77,93 @@ class TrafficLanes(TrafficSpawning):
                 # The ego's 20 m test first: it is the cheap one (the result is their "and").
                 if abs(ego_d - centre) <= 3.0 and abs(ego_s - s_i) <= ego_gap_m:
                     continue
-                if floats:
-                    s_f = car_s_l[i]
-                    # All of (|s_k - s_i| > gap) for the other cars in the lane (NaN: not clear).
-                    clear = all(abs(car_s_l[k] - s_f) > gap_m for k in lane_cars[centre] if k != i)
-                    if clear and not self._target_lane_safe_floats(i, centre, bodies_f, scales):
-                        clear = False
-                else:
-                    near = in_lane[centre].copy()
-                    near[i] = False
-                    clear = bool((np.abs(car_s[near] - s_i) > gap_m).all())
-                    if clear and not self._target_lane_safe(i, centre, bodies_a, scales):
-                        clear = False
+                near = in_lane[centre].copy()
+                near[i] = False
+                clear = bool((np.abs(car_s[near] - s_i) > gap_m).all())
+                if clear and not self._target_lane_safe(i, centre, bodies, scales):
+                    clear = False
                 if clear:
                     chosen = centre
                     break
-            if chosen is None:
-                self.clear_steps[i] = 0
-                continue
-            self.clear_steps[i] += SENSE_TICKS
-            if self.clear_steps[i] > cfg.lane_clear_steps:
-                self.lat_target[i] = chosen
-                self.last_change_tick[i] = tick
-                self.clear_steps[i] = 0
-                self.changing = True
-                # It now holds both lanes.
-                lo_i = float(min(lat_all[i], chosen) - HALF_WIDTH_M)
-                hi_i = float(max(lat_all[i], chosen) + HALF_WIDTH_M)
-                if floats:
-                    bodies_f[1][i], bodies_f[2][i] = lo_i, hi_i
-                else:
-                    bodies_a[1][i], bodies_a[2][i] = lo_i, hi_i
+            if self._count_clear(tick, i, chosen):
+                assert chosen is not None
+                lo, hi = bodies[1], bodies[2]
+                lo[i] = min(lat_all[i], chosen) - HALF_WIDTH_M  # it now holds both lanes
+                hi[i] = max(lat_all[i], chosen) + HALF_WIDTH_M
+
+    def _count_clear(self, tick: int, i: int, chosen: float | None) -> bool:
+        """§8's clear count of car i: reset when no lane is clear, else counted up; once it
+        passes lane_clear_steps car i starts moving to `chosen` (returns True)."""
+        cfg = self.config
+        if chosen is None:
+            self.clear_steps[i] = 0
+            return False
+        self.clear_steps[i] += SENSE_TICKS
+        if self.clear_steps[i] > cfg.lane_clear_steps:
+            self.lat_target[i] = chosen
+            self.last_change_tick[i] = tick
+            self.clear_steps[i] = 0
+            self.changing = True
+            return True
+        return False
+
+    def _decide_floats(
+        self,
+        tick: int,
+        cands: list[int],
+        ego: tuple[float, float, float],
+        s_all: np.ndarray,
+        lat_all: np.ndarray,
+        scales: tuple[np.ndarray, np.ndarray],
+    ) -> None:
+        """The loop of _lane_decisions over plain floats, for few cars: the same tests in the
+        same order, the lane lists, bodies and bands built only when first needed."""
+        cfg, t = self.config, self.track
+        ego_s, ego_d, _ = ego
+        j = (self.k - 1) % self.n_wp
+        car_s: list[float] = (t.s_cum[j] + self.f * t.seg_len[j]).tolist()
+        car_d: list[float] = self.lat.tolist()
+        active: list[bool] = self.active.tolist()
+        lane_cars: dict[float, list[int]] = {}
+        bands: dict[float, list[int]] = {}
+        bodies: tuple[list[float], ...] = ()
+        gap_m, ego_gap_m = cfg.lane_clear_gap_m, cfg.ego_clear_gap_m
+        for i in cands:
+            lane = round((car_d[i] - 2.0) / 4.0)
+            options = (1,) if lane in (0, 2) else (0, 2)
+            chosen = None
+            s_i = car_s[i]
+            for target in options:
+                centre = 2.0 + 4.0 * target
+                # The ego's 20 m test first: it is the cheap one (the result is their "and").
+                if abs(ego_d - centre) <= 3.0 and abs(ego_s - s_i) <= ego_gap_m:
+                    continue
+                members = lane_cars.get(centre)
+                if members is None:
+                    members = lane_cars[centre] = [
+                        k
+                        for k, (on, d) in enumerate(zip(active, car_d, strict=True))
+                        if on and abs(d - centre) <= 2.0
+                    ]
+                # All of (|s_k - s_i| > gap) for the other cars in the lane (NaN: not clear).
+                if not all(abs(car_s[k] - s_i) > gap_m for k in members if k != i):
+                    continue
+                if not bodies:
+                    bodies = self._bodies_floats(ego, s_all, lat_all, scales[1])
+                band = bands.get(centre)
+                if band is None:
+                    band = bands[centre] = self._band_floats(centre, bodies)
+                if self._target_lane_safe_floats(i, centre, bodies, scales, band):
+                    chosen = centre
+                    break
+            if self._count_clear(tick, i, chosen):
+                assert chosen is not None
+                if not bodies:
+                    bodies = self._bodies_floats(ego, s_all, lat_all, scales[1])
+                # It now holds both lanes (as in _lane_decisions); the bands change with it.
+                bodies[1][i] = float(min(lat_all[i], chosen) - HALF_WIDTH_M)
+                bodies[2][i] = float(max(lat_all[i], chosen) + HALF_WIDTH_M)
+                bands.clear()
 
     def _bodies(
         self,
@@ -212,24 +260,33 @@ class TrafficLanes(TrafficSpawning):
             (float(follow_scale[i]), float(lead_scale[i])),
         )
 
+    @staticmethod
+    def _band_floats(centre: float, bodies: tuple[list[float], ...]) -> list[int]:
+        """The bodies whose lateral band meets lane `centre`'s (the band of _target_lane_safe,
+        car i not yet left out), in body order: the ego, if there, last."""
+        present, lo, hi = bodies[0], bodies[1], bodies[2]
+        m = safety.LATERAL_MARGIN_M
+        lo_limit = centre + HALF_WIDTH_M + m
+        hi_limit = centre - HALF_WIDTH_M
+        return [
+            k for k in range(len(lo)) if present[k] and lo[k] < lo_limit and hi_limit < hi[k] + m
+        ]
+
     def _target_lane_safe_floats(
         self,
         i: int,
         centre: float,
         bodies: tuple[list[float], ...],
         scales: tuple[np.ndarray, np.ndarray],
+        band: list[int] | None = None,
     ) -> bool:
-        """_target_lane_safe over the plain floats of _bodies_floats: the same band, the same
-        ego test and the same slot_safe arithmetic (safety.slot_safe_lists), body by body."""
-        present, lo, hi, s_b, v_b, sc_b, follower_accel = bodies
-        m = safety.LATERAL_MARGIN_M
-        lo_limit = centre + HALF_WIDTH_M + m
-        hi_limit = centre - HALF_WIDTH_M
-        band = [
-            k
-            for k in range(len(s_b))
-            if present[k] and lo[k] < lo_limit and hi_limit < hi[k] + m and k != i
-        ]
+        """_target_lane_safe over the plain floats of _bodies_floats (band: _band_floats of
+        centre): the same ego test and the same slot_safe arithmetic (safety.slot_safe_lists),
+        body by body. Bodies 60 m or more away both ways are left out: slot_safe ignores them
+        (only a NaN distance, which is kept, could matter)."""
+        _, _, _, s_b, v_b, sc_b, follower_accel = bodies
+        if band is None:
+            band = self._band_floats(centre, bodies)
         loop = self.track.max_s
         s_i = s_b[i]
         v_i = v_b[i]
@@ -243,30 +300,40 @@ class TrafficLanes(TrafficSpawning):
                 ego_behind_m, v_i, v_b[ego], float(lead_scale[i])
             ):
                 return False
-        ahead, behind = [], []
+        far = safety.SAFE_RANGE_M
+        ahead: list[float] = []
+        behind: list[float] = []
+        v_near: list[float] = []
+        accels: list[float] = []
+        sc_near: list[float] = []
         for k in band:
-            d = s_b[k] - s_i
-            ahead.append(d + loop if d < 0.0 else d)
-            d = s_i - s_b[k]
-            behind.append(d + loop if d < 0.0 else d)
+            if k == i:
+                continue
+            s_k = s_b[k]
+            a = s_k - s_i
+            if a < 0.0:
+                a += loop
+            b = s_i - s_k
+            if b < 0.0:
+                b += loop
+            if a >= far and b >= far:
+                continue
+            ahead.append(a)
+            behind.append(b)
+            v_near.append(v_b[k])
+            accels.append(follower_accel[k])
+            sc_near.append(sc_b[k])
         new_scales = (float(follow_scale[i]), float(lead_scale[i]))
-        v_band = [v_b[k] for k in band]
-        accels = [follower_accel[k] for k in band]
-        sc_band = [sc_b[k] for k in band]
-        common = (v_i, v_i, ACCEL_FULL_MPS2)
-        if len(band) > safety.SMALL_SLOT_BODIES:  # slot_safe's own choice of form
-            return safety.slot_safe_numpy(
-                np.array(ahead),
-                np.array(behind),
-                np.array(v_band),
-                np.ones(len(band), dtype=bool),
-                *common,
-                np.array(accels),
-                SENSE_TICKS,
-                np.array(sc_band),
-                new_scales,
-            )
-        follows = [True] * len(band)
         return safety.slot_safe_lists(
-            ahead, behind, v_band, follows, *common, accels, SENSE_TICKS, sc_band, new_scales
+            ahead,
+            behind,
+            v_near,
+            [True] * len(ahead),
+            v_i,
+            v_i,
+            ACCEL_FULL_MPS2,
+            accels,
+            SENSE_TICKS,
+            sc_near,
+            new_scales,
         )
