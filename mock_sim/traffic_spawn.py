@@ -13,6 +13,7 @@ from mock_sim.traffic_config import (
     ACCEL_FULL_MPS2,
     DT_S,
     EGO_HALF_WIDTH_M,
+    FLOAT_SPAWN_CARS,
     HALF_WIDTH_M,
     MPS_TO_MPH,
     SENSE_TICKS,
@@ -128,6 +129,8 @@ class TrafficSpawning(TrafficState):
         # Departure from PROTOCOL.md §8 ("rejected if any other car is within 6 m; the ego is
         # not checked"): a spot is also refused when the new car (at its top speed) could not
         # stop behind a body ahead of it, ego included, or a car behind could not stop for it.
+        if ox.size < FLOAT_SPAWN_CARS:
+            return self._try_spots_lazily(i, wps, clear, others, n_behind, n_ahead, ego)
         safe = self._spawn_spots_safe(others, wps, lats, n_behind, ego)
         clear = [
             [c and ok for c, ok in zip(row_c, row_ok, strict=True)]
@@ -153,6 +156,150 @@ class TrafficSpawning(TrafficState):
             self._place(i, int(wps[row]), 2.0 + 4.0 * lane, vmax_mph)
             return True
         return False
+
+    def _try_spots_lazily(
+        self,
+        i: int,
+        wps: np.ndarray,
+        clear: list[list[bool]],
+        others: np.ndarray,
+        n_behind: int,
+        n_ahead: int,
+        ego: tuple[float, float, float],
+    ) -> bool:
+        """The tries of _spawn with each spot's braking-rule test made only when a try picks
+        it (over plain floats, _spot_safe_floats): the same draws, the same spot taken. Once a
+        try has failed, every clear spot is judged: if none is free, the rest of the tries
+        are skipped as _spawn skips them (their draws' effect on the stream only)."""
+        cfg, rng = self.config, self.rng
+        skippable = n_behind == n_ahead == 2
+        spots = [(r, lane) for r, row in enumerate(clear) for lane, c in enumerate(row) if c]
+        if not spots and skippable and skip_failed_tries(rng, cfg.spawn_tries):
+            return False
+        wp_list: list[int] = wps.tolist()
+        bodies: tuple[list[float], ...] = ()
+        known: dict[tuple[int, int], bool] = {}
+
+        def free(row: int, lane: int) -> bool:
+            nonlocal bodies
+            found = known.get((row, lane))
+            if found is None:
+                if not bodies:
+                    bodies = self._spot_bodies(others, ego)
+                found = self._spot_safe_floats(bodies, wp_list[row], lane, row < n_behind, ego)
+                known[(row, lane)] = found
+            return found
+
+        judged_all = False
+        integers, random = rng.integers, rng.random
+        for k in range(cfg.spawn_tries):
+            lane = int(integers(3))
+            if random() < 0.5:
+                row = int(integers(0, n_behind))
+                vmax_mph = 50.0 + 10.0 * float(random())
+            else:
+                row = n_behind + int(integers(0, n_ahead))
+                vmax_mph = 50.0 - 10.0 * float(random())
+            if clear[row][lane] and free(row, lane):
+                self._place(i, wp_list[row], 2.0 + 4.0 * lane, vmax_mph)
+                return True
+            if not judged_all:
+                judged_all = True
+                left = cfg.spawn_tries - k - 1
+                none_free = not any(free(r, la) for r, la in spots)
+                if none_free and skippable and (left == 0 or skip_failed_tries(rng, left)):
+                    return False
+        return False
+
+    def _spot_bodies(
+        self, others: np.ndarray, ego: tuple[float, float, float]
+    ) -> tuple[list[float], ...]:
+        """The bodies of _spawn_spots_safe as plain floats: (s, band lo, band hi, v, s per
+        metre as leader, 1.0 for traffic / 0.0 for the ego), the ego last if it is known."""
+        s_all, lat_all = self.current_s_lat()
+        lo, hi = safety.corridor_lo_hi(lat_all[others], self.lat_target[others])
+        s_b: list[float] = s_all[others].tolist()
+        lo_b: list[float] = lo.tolist()
+        hi_b: list[float] = hi.tolist()
+        v_b: list[float] = self.v[others].tolist()
+        sc_b: list[float] = self.s_scales()[1][others].tolist()
+        traffic = [1.0] * len(s_b)
+        ego_s, ego_d, ego_v = ego
+        if math.isfinite(ego_s) and math.isfinite(ego_d):
+            s_b.append(ego_s)
+            lo_b.append(ego_d - EGO_HALF_WIDTH_M)
+            hi_b.append(ego_d + EGO_HALF_WIDTH_M)
+            v_b.append(ego_v)
+            sc_b.append(1.0)
+            traffic.append(0.0)
+        return s_b, lo_b, hi_b, v_b, sc_b, traffic
+
+    def _spot_safe_floats(
+        self,
+        bodies: tuple[list[float], ...],
+        wp: int,
+        lane: int,
+        behind_row: bool,
+        ego: tuple[float, float, float],
+    ) -> bool:
+        """One spot's answer of _spawn_spots_safe (waypoint wp, lane 0..2, behind_row: one of
+        the offsets behind the ego), over plain floats: the bodies in its band, those with a
+        NaN or 60 m or more away both ways left out (slots_safe ignores them), judged by
+        safety.slot_safe_lists (slots_safe's arithmetic), then the ego's own test."""
+        t = self.track
+        loop = t.max_s
+        spot_s = t.s_cum_l[wp]
+        spot_lat = 2.0 + 4.0 * lane
+        m = safety.LATERAL_MARGIN_M
+        spot_hi = spot_lat + HALF_WIDTH_M + m
+        spot_lo = spot_lat - HALF_WIDTH_M
+        v_fast = (60.0 if behind_row else 50.0) / MPS_TO_MPH
+        v_slow = (50.0 if behind_row else 40.0) / MPS_TO_MPH
+        far = safety.SAFE_RANGE_M
+        ahead: list[float] = []
+        behind: list[float] = []
+        v_near: list[float] = []
+        sc_near: list[float] = []
+        follows: list[bool] = []
+        for s_k, lo_k, hi_k, v_k, sc_k, traffic_k in zip(*bodies, strict=True):
+            if not (lo_k < spot_hi and spot_lo < hi_k + m):
+                continue
+            a = s_k - spot_s
+            if a < 0.0:
+                a += loop
+            b = spot_s - s_k
+            if b < 0.0:
+                b += loop
+            if not (a < far or b < far):  # far both ways, or NaN
+                continue
+            ahead.append(a)
+            behind.append(b)
+            v_near.append(v_k)
+            sc_near.append(sc_k)
+            follows.append(traffic_k == 1.0)
+        ok = safety.slot_safe_lists(
+            ahead,
+            behind,
+            v_near,
+            follows,
+            v_fast,
+            v_slow,
+            0.0,  # spawned at top speed: it cannot speed up
+            [ACCEL_FULL_MPS2] * len(ahead),
+            SENSE_TICKS,
+            sc_near,
+            (self.scale_hi, self.scale_lo),
+        )
+        ego_s, ego_d, ego_v = ego
+        if ok and math.isfinite(ego_s) and math.isfinite(ego_d):
+            # As in _spawn_spots_safe: the ego behind the spot in its band must be able to stop.
+            in_band = ego_d - EGO_HALF_WIDTH_M < spot_hi and spot_lo < ego_d + EGO_HALF_WIDTH_M + m
+            behind_m = spot_s - ego_s
+            if behind_m < 0.0:
+                behind_m += loop
+            if in_band and behind_m < safety.SAFE_RANGE_M:
+                ok = safety.ego_can_stop_behind(behind_m, v_slow, ego_v, self.scale_lo)
+        return ok
 
     def _spawn_spots_safe(
         self,
