@@ -134,6 +134,32 @@ def car_corners(x: float, y: float, heading_rad: float) -> tuple[float, ...]:
     )
 
 
+def apart_across(
+    ego_x: float,
+    ego_y: float,
+    cos_yaw: float,
+    sin_yaw: float,
+    x: float,
+    y: float,
+    ux: float,
+    uy: float,
+) -> bool:
+    """A cheap sufficient test that the ego's box (car_corners at its yaw) and a car's box
+    (car_corners at (x, y), heading the unit vector (ux, uy)) do not touch: they are apart
+    along the ego's lateral axis by more than 1e-6 m, far beyond rounding, so corners_overlap
+    finds them apart too (tests/mock_sim/test_monitors.py checks it). It rejects the cars in
+    the next lane, most of those that the broad phase lets through."""
+    if not 0.99 < ux * ux + uy * uy < 1.01:  # not a unit heading: no claim
+        return False
+    lateral = abs(cos_yaw * (y - ego_y) - sin_yaw * (x - ego_x))
+    sin_d = abs(cos_yaw * uy - sin_yaw * ux)
+    cos_d = abs(cos_yaw * ux + sin_yaw * uy)
+    # The ego's half width, then the car's half extent across the ego's axis plus how far
+    # its box's back offset moves it across.
+    hw, hl = CAR_WIDTH_M / 2.0, CAR_LENGTH_M / 2.0
+    return lateral > hw * (1.0 + cos_d) + (hl + BOX_BACK_OFFSET_M) * sin_d + 1e-6
+
+
 def corners_overlap(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
     """boxes_overlap on car_corners tuples, in plain float arithmetic.
 

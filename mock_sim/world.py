@@ -19,6 +19,7 @@ from mock_sim.monitors import (
     CAR_LENGTH_M,
     INCIDENT_NAMES,
     EgoMonitor,
+    apart_across,
     car_corners,
     corners_overlap,
 )
@@ -167,14 +168,20 @@ class World:
         near = tr.cars_within(self.x, self.y, _BROAD_PHASE_M)
         if not near:
             return None
-        ego_box = car_corners(self.x, self.y, self.yaw_rad)
+        x, y, yaw = self.x, self.y, self.yaw_rad
+        cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+        ego_box: tuple[float, ...] = ()
         j_next = tr.j_next
         for i, cx, cy in near:
             if j_next[i]:
-                heading = math.atan2(float(tr.uy2[i]), float(tr.ux2[i]))
+                ux, uy = float(tr.ux2[i]), float(tr.uy2[i])
             else:
-                heading = math.atan2(float(tr.uy[i]), float(tr.ux[i]))
-            if corners_overlap(ego_box, car_corners(cx, cy, heading)):
+                ux, uy = float(tr.ux[i]), float(tr.uy[i])
+            if apart_across(x, y, cos_yaw, sin_yaw, cx, cy, ux, uy):
+                continue  # corners_overlap would say so too, at a multiple of the cost
+            if not ego_box:
+                ego_box = car_corners(x, y, yaw)
+            if corners_overlap(ego_box, car_corners(cx, cy, math.atan2(uy, ux))):
                 return int(i)
         return None
 

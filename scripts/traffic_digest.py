@@ -10,8 +10,9 @@ and compare the printed hashes.
 
 Each run drives the LaneKeeper ego (lane 1, 20 m/s) with `ticks_per_frame` ticks between
 controls; after every tick x, y, v, lat, lat_target and active of every car are hashed as
-IEEE-754 doubles. The matrix: udacity 12 and 200 cars, dense 24 and 200 cars, scattered and
-parked starts, 1 and 3 ticks per frame, several seeds.
+IEEE-754 doubles, with the id of the car the ego touches (World._colliding_car), if any.
+The matrix: udacity 12 and 200 cars, dense 24 and 200 cars, scattered and parked starts,
+1 and 3 ticks per frame, several seeds.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import itertools
+import struct
 import sys
 from pathlib import Path
 
@@ -45,16 +47,18 @@ def run_digest(
     seed: int,
     tpf: int,
     ticks: int,
-) -> str:
-    """sha256 (first 16 hex digits) of the traffic state after each of `ticks` ticks."""
+) -> tuple[str, int]:
+    """(sha256, first 16 hex digits, of the traffic state and the ego's contact after each
+    of `ticks` ticks; the number of ticks the ego touched a car)."""
     from mock_sim.api import MockSim
     from mock_sim.driver import LaneKeeper
 
     sim = MockSim(map_path, profile, seed, n_cars=n_cars, start=start)
     keeper = LaneKeeper(sim.track, laps=ticks * 20.0 * 0.02 / sim.track.max_s + 0.2)
-    tr = sim.world.traffic
+    world = sim.world
+    tr = world.traffic
     digest = hashlib.sha256()
-    consumed = 0
+    consumed = contact_ticks = 0
     while sim.ticks < ticks:
         x, y = keeper.points(consumed)
         sim.apply_control(x, y)
@@ -64,8 +68,12 @@ def run_digest(
                 [tr.x, tr.y, tr.v, tr.lat, tr.lat_target, tr.active.astype(np.float64)]
             )
             digest.update(np.ascontiguousarray(state, dtype=np.float64).tobytes())
+            # The ego's contact of this tick (World._colliding_car): the car's id, or -1.
+            touching = world.monitor.flags.collision and world.last_collider is not None
+            contact_ticks += touching
+            digest.update(struct.pack("<q", world.last_collider if touching else -1))
         consumed += tpf
-    return digest.hexdigest()[:16]
+    return digest.hexdigest()[:16], contact_ticks
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,9 +90,12 @@ def main(argv: list[str] | None = None) -> int:
     map_path = args.map if args.map.is_file() else None
     total = hashlib.sha256()
     for (profile, n_cars, start), tpf, seed in itertools.product(SCENES, (1, 3), range(args.seeds)):
-        h = run_digest(map_path, profile, n_cars, start, seed, tpf, args.ticks)
+        h, contact = run_digest(map_path, profile, n_cars, start, seed, tpf, args.ticks)
         total.update(h.encode())
-        print(f"{profile} {n_cars} {start} tpf={tpf} seed={seed} {h}", flush=True)
+        print(
+            f"{profile} {n_cars} {start} tpf={tpf} seed={seed} {h} contact_ticks={contact}",
+            flush=True,
+        )
     print(f"all {total.hexdigest()[:16]}")
     return 0
 

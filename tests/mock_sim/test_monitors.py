@@ -157,3 +157,38 @@ def test_unrolled_corners_overlap_equals_the_loop_and_boxes_overlap(
     fast = corners_overlap(a, b)
     assert fast == _corners_overlap_loop(a, b)
     assert fast == boxes_overlap(car_box(1000.0, 2000.0, h1), car_box(1000.0 + x, 2000.0 + y, h2))
+
+
+@settings(max_examples=600, deadline=None)
+@given(
+    x=st.floats(-6.0, 6.0),
+    y=st.floats(-6.0, 6.0),
+    yaw=st.floats(-4.0, 4.0),
+    heading=st.floats(-4.0, 4.0),
+    graze=st.floats(-1e-5, 1e-5),
+)
+def test_apart_across_only_where_the_boxes_do_not_touch(
+    x: float, y: float, yaw: float, heading: float, graze: float
+) -> None:
+    # World._colliding_car skips corners_overlap where apart_across holds: it must never
+    # hold for touching boxes. Half the cases put the car at the edge of the test's reach
+    # (graze m beyond it), where a wrong bound would show.
+    ego_x, ego_y = 1000.0, 2000.0
+    c, s = math.cos(yaw), math.sin(yaw)
+    ux, uy = math.cos(heading), math.sin(heading)
+    if graze > 0.0:  # move the car across the ego's axis to just past the bound
+        sin_d, cos_d = abs(c * uy - s * ux), abs(c * ux + s * uy)
+        reach = 1.215 * (1.0 + cos_d) + (2.235 + 0.157) * sin_d + graze
+        along = c * x + s * y
+        x, y = along * c - reach * s, along * s + reach * c
+    apart = monitors.apart_across(ego_x, ego_y, c, s, ego_x + x, ego_y + y, ux, uy)
+    boxes = car_corners(ego_x, ego_y, yaw), car_corners(ego_x + x, ego_y + y, heading)
+    if apart:
+        assert not corners_overlap(*boxes)
+
+
+def test_apart_across_rejects_the_next_lane_and_not_a_zero_heading() -> None:
+    # A car 4 m to the side, parallel: apart; at 2.4 m (boxes 2.43 m wide touch): not claimed.
+    assert monitors.apart_across(0.0, 0.0, 1.0, 0.0, 1.0, 4.0, 1.0, 0.0)
+    assert not monitors.apart_across(0.0, 0.0, 1.0, 0.0, 1.0, 2.4, 1.0, 0.0)
+    assert not monitors.apart_across(0.0, 0.0, 1.0, 0.0, 1.0, 4.0, 0.0, 0.0)
