@@ -43,13 +43,20 @@ class TrafficLanes(TrafficSpawning):
     ) -> None:
         cfg, t = self.config, self.track
         ego_s, ego_d, _ = ego
-        to_wp = (1.0 - self.f[act]) * self.length[act]
-        settled = np.abs(self.lat_target[act] - self.lat[act]) < 1e-9
+        # With every car active (the usual case) plain rows replace the fancy-indexed copies.
+        every = act.size == self.n
+        f, length, lat, lat_target = self.f, self.length, self.lat, self.lat_target
+        v, last_change = self.v, self.last_change_tick
+        if not every:
+            f, length, lat, lat_target = f[act], length[act], lat[act], lat_target[act]
+            v, last_change = v[act], last_change[act]
+        to_wp = (1.0 - f) * length
+        settled = np.abs(lat_target - lat) < 1e-9
         cand = (
             blocked
             & settled
-            & (self.v[act] * MPS_TO_MPH > cfg.min_change_speed_mph)
-            & (tick - self.last_change_tick[act] >= cfg.lane_change_min_steps)
+            & (v * MPS_TO_MPH > cfg.min_change_speed_mph)
+            & (tick - last_change >= cfg.lane_change_min_steps)
             & (to_wp < cfg.waypoint_zone_m)
         )
         if not cand.any():
@@ -120,7 +127,7 @@ class TrafficLanes(TrafficSpawning):
         same order, the lane lists, bodies and bands built only when first needed."""
         cfg, t = self.config, self.track
         ego_s, ego_d, _ = ego
-        j = (self.k - 1) % self.n_wp
+        j = self._prev_wp[self.k]  # (k - 1) % n_wp
         car_s: list[float] = (t.s_cum[j] + self.f * t.seg_len[j]).tolist()
         car_d: list[float] = self.lat.tolist()
         active: list[bool] = self.active.tolist()
