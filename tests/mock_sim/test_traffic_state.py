@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mock_sim import traffic, traffic_safety, traffic_state
+from mock_sim import traffic, traffic_lanes, traffic_safety, traffic_spawn, traffic_state
 from mock_sim.api import MockSim
 from mock_sim.driver import LaneKeeper
 from mock_sim.traffic_state import append1
@@ -57,6 +57,8 @@ def _state_digest(monkeypatch: pytest.MonkeyPatch, vector_only: bool, profile: s
         monkeypatch.setattr(traffic, "SMALL_BRAKE_PAIRS", -1)
         monkeypatch.setattr(traffic, "FLOAT_SEARCH_CARS", 0)
         monkeypatch.setattr(traffic_safety, "SMALL_SLOT_BODIES", -1)
+        monkeypatch.setattr(traffic_lanes, "FLOAT_LANE_CARS", 0)
+        monkeypatch.setattr(traffic_spawn, "FLOAT_SPAWN_CARS", 0)
         monkeypatch.setattr(
             traffic_state.TrafficState,
             "_refresh_chord_one",
