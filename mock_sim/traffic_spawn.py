@@ -20,6 +20,10 @@ from mock_sim.traffic_config import (
 )
 from mock_sim.traffic_state import TrafficState, append1
 
+# Failed tries after which _try_spots_lazily judges every clear spot (to skip the rest when
+# none is free): a try costs a fraction of a spot's judgement.
+_JUDGE_ALL_AFTER = 5
+
 
 class TrafficSpawning(TrafficState):
     """TrafficState plus putting cars on the road."""
@@ -168,8 +172,8 @@ class TrafficSpawning(TrafficState):
         ego: tuple[float, float, float],
     ) -> bool:
         """The tries of _spawn with each spot's braking-rule test made only when a try picks
-        it (over plain floats, _spot_safe_floats): the same draws, the same spot taken. Once a
-        try has failed, every clear spot is judged: if none is free, the rest of the tries
+        it (over plain floats, _spot_safe_floats): the same draws, the same spot taken. After a
+        few failed tries every clear spot is judged: if none is free, the rest of the tries
         are skipped as _spawn skips them (their draws' effect on the stream only)."""
         cfg, rng = self.config, self.rng
         skippable = n_behind == n_ahead == 2
@@ -203,7 +207,7 @@ class TrafficSpawning(TrafficState):
             if clear[row][lane] and free(row, lane):
                 self._place(i, wp_list[row], 2.0 + 4.0 * lane, vmax_mph)
                 return True
-            if not judged_all:
+            if not judged_all and (k >= _JUDGE_ALL_AFTER or len(known) == len(spots)):
                 judged_all = True
                 left = cfg.spawn_tries - k - 1
                 none_free = not any(free(r, la) for r, la in spots)
