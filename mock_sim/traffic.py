@@ -27,9 +27,9 @@ cars make numpy's per-call cost dominate, a plain-float form does the same arith
 same order (the same bits: tests/mock_sim/test_traffic_state.py runs both forms).
 
 The state and its per-tick plan live in mock_sim.traffic_state, spawning in
-mock_sim.traffic_spawn, the profiles in mock_sim.traffic_config; this module senses and decides
-(raycast, braking caps, lane changes), and is the public face: Traffic, TrafficConfig,
-TRAFFIC_PROFILES and traffic_config are imported from here.
+mock_sim.traffic_spawn, lane changes in mock_sim.traffic_lanes, the profiles in
+mock_sim.traffic_config; this module senses (raycast, braking caps) and is the public face:
+Traffic, TrafficConfig, TRAFFIC_PROFILES and traffic_config are imported from here.
 """
 
 from __future__ import annotations

@@ -28,8 +28,9 @@ LANE_CHANGE_RATE_MPS = 1.6  # lateral speed while changing lanes [UNCONF]
 EGO_HALF_WIDTH_M = HALF_WIDTH_M + 0.5  # the ego's lateral band (it may be yawed)
 FLOAT_SEARCH_CARS = 20  # below this many active cars the braking-rule search runs over floats
 SORTED_SEARCH_CARS = 80  # from this many active cars the sorted band search is the cheaper one
-FLOAT_LANE_CARS = 400  # below this many active cars the lane-change tests run over floats
-FLOAT_SPAWN_CARS = 400  # below this many other cars a spawn judges its spots over floats
+FLOAT_LANE_CARS = 400  # below this many active cars the lane-change tests run over floats (they
+# skip far bodies: cheaper than numpy up to 200 cars and beyond)
+FLOAT_SPAWN_CARS = 400  # below this many other cars a spawn judges its spots over floats, lazily
 SMALL_BRAKE_PAIRS = 24  # up to this many braking-rule pairs the caps are computed over floats
 FEW_CROSSINGS = 4  # up to this many cars reaching a waypoint in a block are moved one by one
 

@@ -3,10 +3,10 @@ may move to which lane, judged every sense (mock_sim.traffic).
 
 The decision per candidate car: the ego's 20 m test, §8's clear test (no other car in the
 target lane within the profile's gap in s), then the braking rule's refusals
-(_target_lane_safe). Two forms of the last two tests: numpy arrays (the reference, and the
-cheaper one for many cars) and plain floats (FLOAT_LANE_CARS: for the few cars where numpy's
-per-call cost dominates), with the same arithmetic in the same order, so the same answers
-(tests/mock_sim/test_traffic_lanes.py compares them).
+(_target_lane_safe). Two forms of the last two tests: numpy arrays (the reference) and plain
+floats (below FLOAT_LANE_CARS active cars, the usual case: numpy's per-call cost dominates a
+lane test, and the float form leaves out the bodies too far away to matter), with the same
+arithmetic in the same order, so the same answers (tests/mock_sim/test_traffic_lanes.py).
 """
 
 from __future__ import annotations

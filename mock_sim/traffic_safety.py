@@ -261,7 +261,18 @@ def slot_safe(
     args = (v_new_fast_mps, v_new_slow_mps, new_accel_mps2, follower_accel_mps2, ticks)
     if ahead_m.size > SMALL_SLOT_BODIES:
         return slot_safe_numpy(ahead_m, behind_m, v_mps, can_follow, *args, scale, new_scales)
-    return _slot_safe_floats(ahead_m, behind_m, v_mps, can_follow, *args, scale, new_scales)
+    size = ahead_m.size
+    return slot_safe_lists(
+        ahead_m.tolist(),
+        behind_m.tolist(),
+        v_mps.tolist(),
+        can_follow.tolist(),
+        *args[:3],
+        _as_floats(follower_accel_mps2, size),
+        ticks,
+        _as_floats(scale, size),
+        new_scales,
+    )
 
 
 def _as_floats(value: np.ndarray | float, size: int) -> list[float]:
@@ -271,35 +282,6 @@ def _as_floats(value: np.ndarray | float, size: int) -> list[float]:
         return values
     broadcast: list[float] = np.broadcast_to(value, (size,)).tolist()
     return broadcast
-
-
-def _slot_safe_floats(
-    ahead_m: np.ndarray,
-    behind_m: np.ndarray,
-    v_mps: np.ndarray,
-    can_follow: np.ndarray,
-    v_new_fast_mps: float,
-    v_new_slow_mps: float,
-    new_accel_mps2: float,
-    follower_accel_mps2: float | np.ndarray,
-    ticks: int,
-    scale: np.ndarray | float,
-    new_scales: tuple[float, float],
-) -> bool:
-    """slot_safe_lists on the arrays' values (a scalar scale or follower_accel repeated)."""
-    size = ahead_m.size
-    new = (v_new_fast_mps, v_new_slow_mps, new_accel_mps2)
-    return slot_safe_lists(
-        ahead_m.tolist(),
-        behind_m.tolist(),
-        v_mps.tolist(),
-        can_follow.tolist(),
-        *new,
-        _as_floats(follower_accel_mps2, size),
-        ticks,
-        _as_floats(scale, size),
-        new_scales,
-    )
 
 
 def slot_safe_lists(
