@@ -4,6 +4,8 @@ with the braking rule's refusals (mock_sim.traffic_safety), and the scattered st
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -146,15 +148,8 @@ class TrafficSpawning(TrafficState):
         none_free = not any(any(row) for row in clear)
         if none_free and n_behind == n_ahead == 2 and skip_failed_tries(rng, cfg.spawn_tries):
             return False
-        # rng.choice(seq) draws exactly integers(0, len(seq)); the cheaper call keeps the stream.
         for _ in range(cfg.spawn_tries):
-            lane = int(integers(3))
-            if random() < 0.5:
-                row = int(integers(0, n_behind))
-                vmax_mph = 50.0 + 10.0 * float(random())
-            else:
-                row = n_behind + int(integers(0, n_ahead))
-                vmax_mph = 50.0 - 10.0 * float(random())
+            lane, row, vmax_mph = _draw_try(integers, random, n_behind, n_ahead)
             if not clear[row][lane]:
                 continue
             self._place(i, int(wps[row]), 2.0 + 4.0 * lane, vmax_mph)
@@ -197,13 +192,7 @@ class TrafficSpawning(TrafficState):
         judged_all = False
         integers, random = rng.integers, rng.random
         for k in range(cfg.spawn_tries):
-            lane = int(integers(3))
-            if random() < 0.5:
-                row = int(integers(0, n_behind))
-                vmax_mph = 50.0 + 10.0 * float(random())
-            else:
-                row = n_behind + int(integers(0, n_ahead))
-                vmax_mph = 50.0 - 10.0 * float(random())
+            lane, row, vmax_mph = _draw_try(integers, random, n_behind, n_ahead)
             if clear[row][lane] and free(row, lane):
                 self._place(i, wp_list[row], 2.0 + 4.0 * lane, vmax_mph)
                 return True
@@ -387,3 +376,15 @@ class TrafficSpawning(TrafficState):
             )
             self._spot_cache[key] = found
         return found
+
+
+def _draw_try(
+    integers: Callable[..., Any], random: Callable[[], float], n_behind: int, n_ahead: int
+) -> tuple[int, int, float]:
+    """One spawn try's draws, in the simulator's order (PROTOCOL.md §8): the lane, then behind
+    or ahead of the ego, the offset row and the max speed (MPH; faster behind, slower ahead).
+    rng.choice(seq) draws exactly integers(0, len(seq)); the cheaper call keeps the stream."""
+    lane = int(integers(3))
+    if random() < 0.5:
+        return lane, int(integers(0, n_behind)), 50.0 + 10.0 * float(random())
+    return lane, n_behind + int(integers(0, n_ahead)), 50.0 - 10.0 * float(random())

@@ -91,7 +91,6 @@ class LaneChangeController:
 
     def __post_init__(self) -> None:
         self._tables = map_tables(self.track, self.config)
-        self._plan_peak_curvature = 0.0
         self._sent: SentPath | None = None
         self._remaining = SentPath.empty()
         self._car = PointState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -246,7 +245,6 @@ class LaneChangeController:
             self._plan = LateralPlan.between(
                 s, d, 0.0, 0.0, s + self.config.recentre_distance_m, centre
             )
-        self._plan_peak_curvature = self._plan.peak_curvature_per_m
         self.stats.resets += 1
 
     def _assess(
@@ -327,7 +325,6 @@ class LaneChangeController:
             if less_dangerous(alt, current) and (self._turns == 0 or alt.safe):
                 self._turns += 1
                 self._plan = alt_plan
-                self._plan_peak_curvature = alt_plan.peak_curvature_per_m
                 self._target_lane = other
                 self._change_end_s = self.sim_time_s + cfg.lane_change_max_s
                 self.stats.aborts += 1
@@ -351,7 +348,6 @@ class LaneChangeController:
         )
         if plan is not None:
             self._plan = plan
-            self._plan_peak_curvature = plan.peak_curvature_per_m
 
     # ---- deciding -----------------------------------------------------------------------
     def _anchor(self) -> tuple[PointState, int]:
@@ -396,7 +392,6 @@ class LaneChangeController:
             else:
                 taken = asked
                 self._plan = candidate
-                self._plan_peak_curvature = candidate.peak_curvature_per_m
                 self._target_lane = target
                 self._change_lanes = (lane, target)
                 self._turns = 0
@@ -435,7 +430,7 @@ class LaneChangeController:
         # The same speed limits as the path will get (_extend): a prediction that brakes
         # harder than the controller may while the plan uses the acceleration budget sideways
         # is not a prediction (random lap 4000010 collided mid-change braking at 3 m/s^2).
-        kappa, v_cap = self._path_limits(plan, plan.peak_curvature_per_m, car)
+        kappa, v_cap = self._path_limits(plan, car)
         times = np.arange(n + 1, dtype=np.float64) * PREDICTION_STEP_S
         close = self._close_follower()
         out = []
@@ -519,12 +514,13 @@ class LaneChangeController:
         d_pred = d_m + vd * CUT_IN_LOOKAHEAD_S
         return abs(d_pred - self._car.d) < self.config.follow_corridor_m
 
-    def _path_limits(self, plan: LateralPlan, peak: float, at: PointState) -> tuple[float, float]:
-        """(worst curvature ahead, speed cap) for driving `plan` (peak curvature `peak`) from
-        `at`: the road's over the next second plus the plan's peak while it is under way."""
+    def _path_limits(self, plan: LateralPlan, at: PointState) -> tuple[float, float]:
+        """(worst curvature ahead, speed cap) for driving `plan` from `at`: the road's over
+        the next second plus the plan's peak while it is under way."""
         cfg = self.config
         v_cap = self._tables.speed_cap_mps(at.s, cfg.cruise_speed_mps)
         kappa = self._tables.curvature_ahead(at.s, at.v)
+        peak = plan.peak_curvature_per_m
         if not plan.done_at(at.s):
             kappa += peak
             # The plan is in s: its lateral acceleration grows with v^2. A change sized for a
@@ -540,7 +536,7 @@ class LaneChangeController:
         anchor, keep = self._anchor()
         n_new = cfg.horizon_points - keep
         leaders = self._leaders(anchor.s, keep * DT_S)
-        kappa, v_cap = self._path_limits(self._plan, self._plan_peak_curvature, anchor)
+        kappa, v_cap = self._path_limits(self._plan, anchor)
         close = self._close_follower()
         v, a, dist = speed_profile(anchor.v, anchor.a, n_new, leaders, v_cap, cfg, kappa, close)
         s_new, d_new, x_new, y_new = place_points(self.track, self._plan, anchor, dist)

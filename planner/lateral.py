@@ -25,6 +25,8 @@ class LateralPlan:
     coef: tuple[float, float, float, float, float, float]  # d(u) = sum coef[k] u^k, u in [0, 1]
     # d past s1: the polynomial at u = 1, evaluated once the way `d` evaluates it (same bits).
     _d_past_end: float = field(init=False, repr=False, compare=False)
+    # max |d''(s)| over the plan (sampled): every plan made is asked for it, often per frame.
+    _peak_curvature: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         c0, c1, c2, c3, c4, c5 = self.coef
@@ -32,6 +34,12 @@ class LateralPlan:
         object.__setattr__(
             self, "_d_past_end", c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
         )
+        peak = 0.0
+        if self.s1_m > self.s0_m:
+            us = np.linspace(0.0, 1.0, 21)
+            duu = 2 * c2 + us * (6 * c3 + us * (12 * c4 + us * 20 * c5))
+            peak = float(np.abs(duu).max()) / (self.length_m * self.length_m)
+        object.__setattr__(self, "_peak_curvature", peak)
 
     @classmethod
     def hold(cls, d_m: float, s_m: float) -> LateralPlan:
@@ -86,12 +94,7 @@ class LateralPlan:
     @property
     def peak_curvature_per_m(self) -> float:
         """max |d''(s)| over the plan (sampled), the lane change's own path curvature."""
-        if self.s1_m <= self.s0_m:
-            return 0.0
-        u = np.linspace(0.0, 1.0, 21)
-        _, _, c2, c3, c4, c5 = self.coef
-        duu = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))
-        return float(np.abs(duu).max()) / (self.length_m * self.length_m)
+        return self._peak_curvature
 
     def done_at(self, s_m: float) -> bool:
         return s_m >= self.s1_m
