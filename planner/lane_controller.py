@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from planner.actions import Action, Policy
 from planner.config import PlannerConfig
+from planner.cut_ins import potential_cut_ins
 from planner.lane_change_plan import lane_change_plan as _plan_change
 from planner.lane_change_plan import less_dangerous, shortened_change
 from planner.lateral import LateralPlan
@@ -39,10 +40,24 @@ from planner.map_tables import map_tables
 from planner.messages import Control, Telemetry
 from planner.observer import Publisher
 from planner.records import ControllerStats, Decision
-from planner.safety import EgoPrediction, SafetyVerdict, cars_to_check, predict_ego
+from planner.safety import (
+    EgoPrediction,
+    SafetyVerdict,
+    cars_to_check,
+    lateral_destination_m,
+    predict_ego,
+)
 from planner.scene import LANE_COUNT, Scene, build_scene, lane_centre_m, lane_of
 from planner.sent_path import PointState, SentPath, matches, search_match
 from planner.speed import speed_profile
+from planner.stop_room import (
+    HARDEST_BRAKE_MPS2,
+    STOP_REACTION_S,
+    brake_trigger,
+    braked_speed_mps,
+    equivalent_leader,
+    stop_margin_m,
+)
 from planner.track import MAP_MISMATCH_M, Track
 from planner.traffic_history import TrafficHistory
 from planner.trajectory import place_points
@@ -65,8 +80,7 @@ ABORT_MIN_S = 1.5  # shortest plan back across a line (a full change takes lane_
 ARRIVED_M = 0.8  # this close to the destination centre, a move is no longer watched
 CLOSE_FOLLOWER_M = 25.0  # a car this close behind, in our way, limits our braking
 BRAKING_LEADER_M = 60.0  # a braking car this close ahead lifts that limit
-# A simulator car's hardest braking: full brake 10 m/s^2 plus drag (mock_sim.traffic_safety).
-BRAKING_LEADER_DECEL_MPS2 = 13.0
+BRAKING_LEADER_DECEL_MPS2 = HARDEST_BRAKE_MPS2  # a simulator car's hardest braking
 FloatArray = NDArray[np.float64]
 
 
@@ -257,8 +271,12 @@ class LaneChangeController:
         scenarios = self._predict_scenarios(plan, target)
         cars = []
         side: set[int] = set()
+        speeds: dict[int, float] = self._lateral_speed
         if self.safety_check:
-            speeds = self._lateral_speed
+            # Cars that may start cutting in before they see us count as cutting in already.
+            starts = potential_cut_ins(self.scene, target, self._car.d, speeds)
+            if starts:
+                speeds = {**speeds, **starts}
             corridor = self.config.follow_corridor_m
             cars = cars_to_check(self.scene, target, corridor, speeds)
             if leaving is not None and leaving != target:
@@ -274,7 +292,7 @@ class LaneChangeController:
             scenarios,
             cars,
             threshold_m,
-            self._lateral_speed,
+            speeds,
             self._uncertain,
             self._straddle_steps,
             side,
@@ -291,7 +309,7 @@ class LaneChangeController:
                 threshold_m=threshold_m,
                 ego=scenarios[0][1],
                 cars=cars,
-                lateral_speeds=self._lateral_speed,
+                lateral_speeds=speeds,
                 verdict=_as_verdict(assessment),
             ),
         )
@@ -383,6 +401,9 @@ class LaneChangeController:
                 if not verdict.safe:
                     vetoed = True
                     reason = verdict.reason()
+                elif self.safety_check:
+                    reason = self._no_room_to_stop(candidate, target)
+                    vetoed = bool(reason)
             if vetoed:
                 self.stats.vetoes += 1
                 # Debug only: the serve command's ops log already writes one line per decision.
@@ -445,6 +466,66 @@ class LaneChangeController:
             if not leaders:
                 break  # nobody ahead to brake
         return out
+
+    def _no_room_to_stop(self, plan: LateralPlan, target: int) -> str:
+        """Why the ego, driving `plan`, could not stop behind a car ahead in `target` lane that
+        may brake fully during the change (planner/stop_room.py); '' when it could for all.
+        The ego drives on for STOP_REACTION_S, then follows the braking car as the controller
+        would (its equivalent leader), with the braking the path allows beside the plan.
+        Sweep laps adversarial 7000062 and 7000098 changed lanes behind such a car, which then
+        braked at 11 m/s^2 mid-change."""
+        scene = self.scene
+        assert scene is not None
+        cfg = self.config
+        car = self._car
+        speeds = self._lateral_speed
+        v_start = max(car.v, cfg.lane_change_min_speed_mps)
+        horizon_s = plan.length_m / v_start + cfg.lane_change_slack_s
+        ahead = [
+            c for c in cars_to_check(scene, target, cfg.follow_corridor_m, speeds) if c.gap_m > 0.0
+        ]
+        if not ahead:
+            return ""
+        n = max(1, round(cfg.safety_horizon_s / PREDICTION_STEP_S))
+        react = min(n, max(1, round(STOP_REACTION_S / PREDICTION_STEP_S)))
+        saved = self._target_lane
+        self._target_lane = target  # leaders in both lanes, as during the change
+        leaders = self._leaders(car.s, 0.0)
+        self._target_lane = saved
+        kappa, v_cap = self._path_limits(plan, car)
+        close = self._close_follower()
+        times = np.arange(n + 1, dtype=np.float64) * PREDICTION_STEP_S
+        v1, a1, d1 = speed_profile(
+            car.v, car.a, react, leaders, v_cap, cfg, kappa, close, step_s=PREDICTION_STEP_S
+        )
+        moved = float(d1[-1])
+        t_react = react * PREDICTION_STEP_S
+        later = [(gap + v_l * t_react - moved, v_l) for gap, v_l in leaders]
+        for c in ahead:
+            trigger = brake_trigger(c, scene.cars, speeds, horizon_s)
+            if trigger is None:
+                continue
+            floor = braked_speed_mps(trigger, trigger.id in self._braking)
+            gap_eq, v_eq = equivalent_leader(c.gap_m + c.speed_mps * t_react, c.speed_mps, floor)
+            _, _, d2 = speed_profile(
+                float(v1[-1]),
+                float(a1[-1]),
+                n - react,
+                [*later, (gap_eq - moved, v_eq)],
+                v_cap,
+                cfg,
+                kappa,
+                close,
+                step_s=PREDICTION_STEP_S,
+            )
+            ds = np.concatenate(([0.0], d1, moved + d2))
+            margin, at = stop_margin_m(c.gap_m, c.speed_mps, floor, times, ds, cfg.car_length_m)
+            if margin < 0.0:
+                return (
+                    f"car {c.id} {c.gap_m:.1f} m ahead in lane {target} may brake fully for car "
+                    f"{trigger.id}: no room to stop ({margin:.1f} m short at t+{at:.1f} s)"
+                )
+        return ""
 
     def _close_follower(self) -> bool:
         """A car close behind, laterally in our way (it would hit us if we braked hard), and
@@ -511,7 +592,11 @@ class LaneChangeController:
         vd = self._lateral_speed.get(car_id, 0.0)
         if abs(vd) < CUT_IN_MIN_LATERAL_MPS:
             return False
-        d_pred = d_m + vd * CUT_IN_LOOKAHEAD_S
+        # No further than the lane it is moving to: a car crossing from lane 0 to lane 1 is
+        # no cut-in for a car in lane 2 (a dense lap stopped dead for one, and the restart
+        # from rest flagged max_accel: rule-based 1006003).
+        dest = lateral_destination_m(d_m, vd)
+        d_pred = min(max(d_m + vd * CUT_IN_LOOKAHEAD_S, min(d_m, dest)), max(d_m, dest))
         return abs(d_pred - self._car.d) < self.config.follow_corridor_m
 
     def _path_limits(self, plan: LateralPlan, at: PointState) -> tuple[float, float]:
