@@ -24,6 +24,11 @@ MAX_LENGTHEN_S = 0.5  # the most a plan is lengthened for its lateral accelerati
 SWITCH_GAIN_M = 1.0  # both ways out unsafe: switch only for this much more predicted margin
 SWITCH_GAIN_STEPS = 10  # (or, both collision-safe, this many fewer steps astride)
 DT_S = 0.02
+# Both ways out unsafe after a turn: the other way is still taken when the way we head for
+# conflicts within IMMINENT_S and the other way only IMMINENT_GAIN_S later or more (random lap
+# 7000063: a car cut into the lane a way back headed for, alongside; braking could not help).
+IMMINENT_S = 1.0
+IMMINENT_GAIN_S = 1.0
 
 
 def lane_change_plan(
@@ -111,3 +116,13 @@ def less_dangerous(alt: Assessment, current: Assessment) -> bool:
     if not current.collision_safe or not alt.collision_safe:
         return alt.margin_m > current.margin_m + SWITCH_GAIN_M
     return alt.straddle_steps < current.straddle_steps - SWITCH_GAIN_STEPS
+
+
+def sooner_danger(alt: Assessment, current: Assessment) -> bool:
+    """The way we head for conflicts within IMMINENT_S and the other way clearly later: a
+    conflict seconds away (often a speculative follower at 60 MPH) leaves time to re-plan,
+    one under a second away does not. Worst margins alone missed this (both about -6 m)."""
+    if current.collision_safe:
+        return False
+    soon = current.first_conflict_s
+    return soon <= IMMINENT_S and alt.first_conflict_s >= soon + IMMINENT_GAIN_S

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from planner.actions import Action, Policy
 from planner.config import PlannerConfig
 from planner.lane_change_plan import lane_change_plan as _plan_change
-from planner.lane_change_plan import less_dangerous, shortened_change
+from planner.lane_change_plan import less_dangerous, shortened_change, sooner_danger
 from planner.lateral import LateralPlan
 from planner.manoeuvre import Assessment, assess, in_straddle_band
 from planner.map_tables import map_tables
@@ -62,6 +62,7 @@ LEADER_BRAKE_FACTOR = 0.8  # the "leaders brake" scenario: cars ahead at this sh
 CUT_IN_MIN_LATERAL_MPS = 0.4  # a car in the next lane moving sideways faster than this
 CUT_IN_LOOKAHEAD_S = 2.0  # and heading into our corridor within this time is followed
 ABORT_MIN_S = 1.5  # shortest plan back across a line (a full change takes lane_change_min_s)
+MAX_TURNS = 3  # turns of one change; beyond the first, only to a safe or much later danger
 ARRIVED_M = 0.8  # this close to the destination centre, a move is no longer watched
 CLOSE_FOLLOWER_M = 25.0  # a car this close behind, in our way, limits our braking
 BRAKING_LEADER_M = 60.0  # a braking car this close ahead lifts that limit
@@ -322,7 +323,14 @@ class LaneChangeController:
             # The first turn may take the less dangerous way; after that only a safe one. Both
             # ways unsafe, each turn made the other look better and the car swung between the
             # lanes until the straddle monitor flagged it (real map, lap 1005014: 5 turns).
-            if less_dangerous(alt, current) and (self._turns == 0 or alt.safe):
+            # Any turn (up to MAX_TURNS) may also flee a conflict under a second away for one
+            # clearly later (`sooner_danger`): random lap 7000063 sat on a way back into a car
+            # cutting in alongside, both ways "unsafe" by their worst margins.
+            if (
+                alt.safe
+                or (self._turns == 0 and less_dangerous(alt, current))
+                or (self._turns < MAX_TURNS and sooner_danger(alt, current))
+            ):
                 self._turns += 1
                 self._plan = alt_plan
                 self._target_lane = other

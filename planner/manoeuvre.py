@@ -71,6 +71,8 @@ class Assessment:
     scenario: str  # "nominal" or "leaders brake"
     straddle_steps: int  # longest predicted run astride a lane line, spent steps included
     stops_at_m: float | None = None  # d where the ego is predicted to stop short of its lane
+    # The earliest predicted time of any margin below zero (inf: none): how soon it bites.
+    first_conflict_s: float = math.inf
 
     @property
     def straddle_ok(self) -> bool:
@@ -279,12 +281,16 @@ def assess(
         scenarios[0][0],
     )
     table = _Cars.of(cars, vd, uncertain_ids, contact_only_ids) if cars else None
+    first_conflict = math.inf
     for index, (name, ego, ego_v) in enumerate(scenarios):
         if table is None:
             break
         margin, dist, required = _margins(
             ego, ego_v, table, index == 0, threshold_m, followers_only=index > 0
         )
+        bites = np.flatnonzero((margin < 0.0).any(axis=0))
+        if len(bites):
+            first_conflict = min(first_conflict, float(ego.times_s[int(bites[0])]))
         # Each car's worst moment, then the worst car (the first one on ties, as car by car).
         worst = np.argmin(margin, axis=1).tolist()
         for j, k in enumerate(worst):
@@ -306,4 +312,6 @@ def assess(
         stuck = (nominal_v < STOPPED_MPS) & (np.abs(nominal.d_m - destination_m) > 0.3)
         if stuck.any():
             stops_at = float(nominal.d_m[int(np.argmax(stuck))])
-    return Assessment(best[0], best[1], best[2], best[3], best[4], best[5], straddle, stops_at)
+    return Assessment(
+        best[0], best[1], best[2], best[3], best[4], best[5], straddle, stops_at, first_conflict
+    )
