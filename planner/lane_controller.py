@@ -338,13 +338,15 @@ class LaneChangeController:
                 self.stats.aborts += 1
                 log.info(
                     "lane change to lane %d aborted at t=%.2f s (d %.2f m), heading for lane "
-                    "%d: %s; the way back: %s",
+                    "%d: %s; the way back: %s (first conflicts t+%.2f s / t+%.2f s)",
                     heading,
                     self.sim_time_s,
                     self._car.d,
                     other,
                     current.reason(),
                     alt.reason() or "safe",
+                    current.first_conflict_s,
+                    alt.first_conflict_s,
                 )
         self._bound_change_time()
 

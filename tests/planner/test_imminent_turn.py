@@ -1,0 +1,145 @@
+"""Regression for random lap #63 of the soundness sweep (generated track, dense, 3 ticks a
+frame, seed 7000063): mid-abort, a car from the far lane cut into the lane the way back headed
+for, alongside and braking, and the ego side-swiped it.
+
+Root cause: both ways out were "unsafe" by their worst margins over the 5 s horizon (the way
+back -5.8 m, a car cutting in; going on -9.6 m, a held-up car behind at an assumed 60 MPH,
+4.8 s away), and after one turn only a safe way was taken. Braking could not help: with the
+whole 8 m/s^2 allowed from the abort on (no lateral budget taken) the lap still collided, 0.06 s
+later; the cut-in car was alongside. Now a turn also flees a conflict predicted within 1 s for
+a way whose first conflict is at least 1 s later (planner/lane_change_plan.py `sooner_danger`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from planner.actions import Action
+from planner.config import PlannerConfig
+from planner.lane_change_plan import sooner_danger
+from planner.lane_controller import LaneChangeController
+from planner.lateral import LateralPlan
+from planner.limits import DT_S, monitor_all_phases
+from planner.manoeuvre import Assessment, assess
+from planner.safety import EgoPrediction
+from planner.scene import SceneCar
+from planner.track import Track
+from tests.planner.harness import Car, EgoSim
+
+CAR_LENGTH_M = 4.47
+CAR_WIDTH_M = 2.43
+
+
+class _AskRightOnce:
+    """Asks for one change to the right (lane 1 -> 2), then keeps its lane."""
+
+    def __init__(self) -> None:
+        self.asked = False
+
+    def act(self, scene: object) -> Action:
+        if self.asked:
+            return Action.KEEP
+        self.asked = True
+        return Action.RIGHT
+
+
+def _lap63_scene(
+    track: Track, ticks: int, monkeypatch: pytest.MonkeyPatch
+) -> tuple[float, LaneChangeController, EgoSim]:
+    """The lap's scene, scripted: (smallest bumper gap to the cut-in car while the two overlap
+    laterally, the controller, the sim). The ego at 22 m/s changes from lane 1 to lane 2.
+    Stub: past d 8.5, every check of the way into lane 2 gets the lap's verdict on it (unsafe,
+    first conflict 4.5 s away: the lap's held-up car behind taken to speed up to 60 MPH), so
+    the change aborts and going on stays "unsafe"; the way back is judged for real. A car 14 m
+    ahead in lane 0 at our speed then brakes at 11 m/s^2 to 9.5 m/s and, 0.5 s after the
+    abort, moves into lane 1 at 1.6 m/s (the ego is then over 3 m from lane 1's centre:
+    traffic sees the lane free, PROTOCOL.md §8), speeding up again at 6 m/s^2 to 15 m/s."""
+    cutter = Car(15, 314.0, 2.0, 22.0)
+    sim = EgoSim.at(track, 300.0, 6.0, [cutter])
+    controller = LaneChangeController(track, _AskRightOnce(), PlannerConfig())
+    real_assess = controller._assess
+
+    def assess(
+        plan: LateralPlan, target: int, threshold_m: float, leaving: int | None = None
+    ) -> Assessment:
+        result = real_assess(plan, target, threshold_m, leaving)
+        if target != 2 or not controller.lane_change_active or controller._car.d < 8.5:
+            return result
+        late = 4.5
+        return replace(
+            result, margin_m=-5.0, car_id=13, at_time_s=late, distance_m=1.0, first_conflict_s=late
+        )
+
+    monkeypatch.setattr(controller, "_assess", assess)
+    first, worst = True, np.inf
+    aborted_at = None
+    slowed = False
+    while sim.ticks < 8.0 / DT_S:
+        control = controller.on_telemetry(sim.telemetry(22.0 if first else None))
+        first = False
+        sim.apply(control.next_x, control.next_y)
+        sim.advance(ticks)
+        t = sim.ticks * DT_S
+        s_arr, d_arr = track.to_frenet(sim.x, sim.y)
+        s, d = float(s_arr[0]), float(d_arr[0])
+        if aborted_at is None and controller.stats.aborts:
+            aborted_at = t
+        if aborted_at is not None:
+            if not slowed:
+                cutter.speed_mps = max(9.5, cutter.speed_mps - 11.0 * ticks * DT_S)
+                slowed = cutter.speed_mps <= 9.5
+            else:
+                cutter.speed_mps = min(15.0, cutter.speed_mps + 6.0 * ticks * DT_S)
+            if t >= aborted_at + 0.5:
+                cutter.d_m = min(6.0, cutter.d_m + 1.6 * ticks * DT_S)
+        if abs(cutter.d_m - d) < CAR_WIDTH_M:
+            worst = min(worst, abs(cutter.s_m - s) - CAR_LENGTH_M)
+    assert aborted_at is not None  # the scene played out
+    return float(worst), controller, sim
+
+
+@pytest.mark.parametrize("ticks", [1, 3])
+def test_mid_abort_a_car_cutting_in_alongside_is_fled_by_the_other_way(
+    generated_track: Track, ticks: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    worst, controller, sim = _lap63_scene(generated_track, ticks, monkeypatch)
+    assert worst > 0.5
+    assert controller.stats.aborts == 2  # the abort, then on again into lane 2
+    assert controller.lane == 2 and not controller.lane_change_active
+    report = monitor_all_phases(sim.visited_x, sim.visited_y, from_rest=False)
+    assert report.accel_ok, report.max_accel_mps2
+    assert report.jerk_ok, report.max_jerk_mps3
+    _, d = generated_track.to_frenet(np.array(sim.visited_x), np.array(sim.visited_y))
+    run = longest = 0
+    for astride in ((d > 3.2) & (d < 4.8)) | ((d > 7.2) & (d < 8.8)):
+        run = run + 1 if astride else 0
+        longest = max(longest, run)
+    assert longest <= 150  # the straddle monitor
+
+
+def _verdict(margin_m: float, first_conflict_s: float) -> Assessment:
+    return Assessment(margin_m, 1, 1.0, 1.0, 6.0, "nominal", 0, None, first_conflict_s)
+
+
+def test_sooner_danger_flees_only_an_imminent_conflict_for_a_clearly_later_one() -> None:
+    assert sooner_danger(_verdict(-9.6, 3.2), _verdict(-5.8, 0.6))  # lap 63 at t = 32.24 s
+    assert not sooner_danger(_verdict(-9.6, 3.2), _verdict(-5.8, 1.5))  # not imminent
+    assert not sooner_danger(_verdict(-9.6, 1.2), _verdict(-5.8, 0.6))  # not clearly later
+    assert not sooner_danger(_verdict(-9.6, 3.2), _verdict(1.0, math.inf))  # heading is safe
+
+
+def test_the_first_conflict_is_the_earliest_negative_margin() -> None:
+    # A car 30 m ahead in our lane, stopped; the ego at 10 m/s straight on: the distance falls
+    # below the 6.5 m threshold once the ego has driven 23.5 m, after 2.35 s.
+    times = np.arange(51) * 0.1
+    ego = EgoPrediction(times, 10.0 * times, np.full(51, 6.0))
+    car = SceneCar(4, 1, 330.0, 6.0, 30.0, 0.0, -10.0)
+    verdict = assess([("nominal", ego, np.full(51, 10.0))], [car], 6.5)
+    assert verdict.first_conflict_s == pytest.approx(2.4)  # the first sample past 2.35 s
+    assert verdict.at_time_s == pytest.approx(3.0)  # the worst moment (contact) is later
+    clear = assess([("nominal", ego, np.full(51, 10.0))], [], 6.5)
+    assert clear.first_conflict_s == math.inf
