@@ -34,21 +34,22 @@ CAR_LENGTH_M = 4.47
 CAR_WIDTH_M = 2.43
 
 
-class _AskRightOnce:
-    """Asks for one change to the right (lane 1 -> 2), then keeps its lane."""
+class _AskOnce:
+    """Asks for one change (`action`), then keeps its lane."""
 
-    def __init__(self) -> None:
+    def __init__(self, action: Action) -> None:
+        self.action = action
         self.asked = False
 
     def act(self, scene: object) -> Action:
         if self.asked:
             return Action.KEEP
         self.asked = True
-        return Action.RIGHT
+        return self.action
 
 
 def _lap63_scene(
-    track: Track, ticks: int, monkeypatch: pytest.MonkeyPatch
+    track: Track, ticks: int, monkeypatch: pytest.MonkeyPatch, side: int = 1
 ) -> tuple[float, LaneChangeController, EgoSim]:
     """The lap's scene, scripted: (smallest bumper gap to the cut-in car while the two overlap
     laterally, the controller, the sim). The ego at 22 m/s changes from lane 1 to lane 2.
@@ -57,17 +58,21 @@ def _lap63_scene(
     the change aborts and going on stays "unsafe"; the way back is judged for real. A car 14 m
     ahead in lane 0 at our speed then brakes at 11 m/s^2 to 9.5 m/s and, 0.5 s after the
     abort, moves into lane 1 at 1.6 m/s (the ego is then over 3 m from lane 1's centre:
-    traffic sees the lane free, PROTOCOL.md §8), speeding up again at 6 m/s^2 to 15 m/s."""
-    cutter = Car(15, 314.0, 2.0, 22.0)
+    traffic sees the lane free, PROTOCOL.md §8), speeding up again at 6 m/s^2 to 15 m/s.
+    `side` -1: the mirror image (a change to lane 0, the car cutting in from lane 2)."""
+    target = 1 + side
+    cutter = Car(15, 314.0, 6.0 - 4.0 * side, 22.0)
     sim = EgoSim.at(track, 300.0, 6.0, [cutter])
-    controller = LaneChangeController(track, _AskRightOnce(), PlannerConfig())
+    action = Action.RIGHT if side > 0 else Action.LEFT
+    controller = LaneChangeController(track, _AskOnce(action), PlannerConfig())
     real_assess = controller._assess
 
     def assess(
-        plan: LateralPlan, target: int, threshold_m: float, leaving: int | None = None
+        plan: LateralPlan, lane: int, threshold_m: float, leaving: int | None = None
     ) -> Assessment:
-        result = real_assess(plan, target, threshold_m, leaving)
-        if target != 2 or not controller.lane_change_active or controller._car.d < 8.5:
+        result = real_assess(plan, lane, threshold_m, leaving)
+        past = (controller._car.d - 6.0) * side > 2.5
+        if lane != target or not controller.lane_change_active or not past:
             return result
         late = 4.5
         return replace(
@@ -95,21 +100,25 @@ def _lap63_scene(
             else:
                 cutter.speed_mps = min(15.0, cutter.speed_mps + 6.0 * ticks * DT_S)
             if t >= aborted_at + 0.5:
-                cutter.d_m = min(6.0, cutter.d_m + 1.6 * ticks * DT_S)
+                step = 1.6 * ticks * DT_S
+                cutter.d_m = (
+                    min(6.0, cutter.d_m + step) if side > 0 else max(6.0, cutter.d_m - step)
+                )
         if abs(cutter.d_m - d) < CAR_WIDTH_M:
             worst = min(worst, abs(cutter.s_m - s) - CAR_LENGTH_M)
     assert aborted_at is not None  # the scene played out
     return float(worst), controller, sim
 
 
+@pytest.mark.parametrize("side", [1, -1])
 @pytest.mark.parametrize("ticks", [1, 3])
 def test_mid_abort_a_car_cutting_in_alongside_is_fled_by_the_other_way(
-    generated_track: Track, ticks: int, monkeypatch: pytest.MonkeyPatch
+    generated_track: Track, ticks: int, side: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    worst, controller, sim = _lap63_scene(generated_track, ticks, monkeypatch)
+    worst, controller, sim = _lap63_scene(generated_track, ticks, monkeypatch, side)
     assert worst > 0.5
-    assert controller.stats.aborts == 2  # the abort, then on again into lane 2
-    assert controller.lane == 2 and not controller.lane_change_active
+    assert controller.stats.aborts == 2  # the abort, then on again into the far lane
+    assert controller.lane == 1 + side and not controller.lane_change_active
     report = monitor_all_phases(sim.visited_x, sim.visited_y, from_rest=False)
     assert report.accel_ok, report.max_accel_mps2
     assert report.jerk_ok, report.max_jerk_mps3
