@@ -24,7 +24,7 @@ MAX_LENGTHEN_S = 0.5  # the most a plan is lengthened for its lateral accelerati
 SWITCH_GAIN_M = 1.0  # both ways out unsafe: switch only for this much more predicted margin
 SWITCH_GAIN_STEPS = 10  # (or, both collision-safe, this many fewer steps astride)
 DT_S = 0.02
-# Both ways out unsafe after a turn: the other way is still taken when the way we head for
+# Both ways out unsafe: the other way is taken (even after a turn) when the way we head for
 # conflicts within IMMINENT_S and the other way only IMMINENT_GAIN_S later or more (random lap
 # 7000063: a car cut into the lane a way back headed for, alongside; braking could not help).
 IMMINENT_S = 1.0
