@@ -33,7 +33,7 @@ from planner.actions import Action, Policy
 from planner.config import PlannerConfig
 from planner.cut_ins import potential_cut_ins
 from planner.lane_change_plan import lane_change_plan as _plan_change
-from planner.lane_change_plan import less_dangerous, shortened_change
+from planner.lane_change_plan import less_dangerous, shortened_change, sooner_danger
 from planner.lateral import LateralPlan
 from planner.manoeuvre import Assessment, assess, in_straddle_band
 from planner.map_tables import map_tables
@@ -77,6 +77,7 @@ LEADER_BRAKE_FACTOR = 0.8  # the "leaders brake" scenario: cars ahead at this sh
 CUT_IN_MIN_LATERAL_MPS = 0.4  # a car in the next lane moving sideways faster than this
 CUT_IN_LOOKAHEAD_S = 2.0  # and heading into our corridor within this time is followed
 ABORT_MIN_S = 1.5  # shortest plan back across a line (a full change takes lane_change_min_s)
+MAX_TURNS = 3  # turns of one change fleeing an imminent conflict (a safe way is always taken)
 ARRIVED_M = 0.8  # this close to the destination centre, a move is no longer watched
 CLOSE_FOLLOWER_M = 25.0  # a car this close behind, in our way, limits our braking
 BRAKING_LEADER_M = 60.0  # a braking car this close ahead lifts that limit
@@ -340,7 +341,14 @@ class LaneChangeController:
             # The first turn may take the less dangerous way; after that only a safe one. Both
             # ways unsafe, each turn made the other look better and the car swung between the
             # lanes until the straddle monitor flagged it (real map, lap 1005014: 5 turns).
-            if less_dangerous(alt, current) and (self._turns == 0 or alt.safe):
+            # Any turn (up to MAX_TURNS) may also flee a conflict under a second away for one
+            # clearly later (`sooner_danger`): random lap 7000063 sat on a way back into a car
+            # cutting in alongside, both ways "unsafe" by their worst margins.
+            if (
+                alt.safe
+                or (self._turns == 0 and less_dangerous(alt, current))
+                or (self._turns < MAX_TURNS and sooner_danger(alt, current))
+            ):
                 self._turns += 1
                 self._plan = alt_plan
                 self._target_lane = other
@@ -348,13 +356,15 @@ class LaneChangeController:
                 self.stats.aborts += 1
                 log.info(
                     "lane change to lane %d aborted at t=%.2f s (d %.2f m), heading for lane "
-                    "%d: %s; the way back: %s",
+                    "%d: %s; the way back: %s (first conflicts t+%.2f s / t+%.2f s)",
                     heading,
                     self.sim_time_s,
                     self._car.d,
                     other,
                     current.reason(),
                     alt.reason() or "safe",
+                    current.first_conflict_s,
+                    alt.first_conflict_s,
                 )
         self._bound_change_time()
 
