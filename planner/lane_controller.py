@@ -32,6 +32,8 @@ from numpy.typing import NDArray
 from planner.actions import Action, Policy
 from planner.config import PlannerConfig
 from planner.cut_ins import potential_cut_ins
+from planner.ego_prediction import Scenario, no_room_to_stop, predict_scenarios
+from planner.following import close_follower, leaders_ahead, path_limits
 from planner.lane_change_plan import lane_change_plan as _plan_change
 from planner.lane_change_plan import less_dangerous, shortened_change, sooner_danger
 from planner.lateral import LateralPlan
@@ -40,24 +42,10 @@ from planner.map_tables import map_tables
 from planner.messages import Control, Telemetry
 from planner.observer import Publisher
 from planner.records import ControllerStats, Decision
-from planner.safety import (
-    EgoPrediction,
-    SafetyVerdict,
-    cars_to_check,
-    lateral_destination_m,
-    predict_ego,
-)
+from planner.safety import SafetyVerdict, cars_to_check
 from planner.scene import LANE_COUNT, Scene, build_scene, lane_centre_m, lane_of
 from planner.sent_path import PointState, SentPath, matches, search_match
 from planner.speed import speed_profile
-from planner.stop_room import (
-    HARDEST_BRAKE_MPS2,
-    STOP_REACTION_S,
-    brake_trigger,
-    braked_speed_mps,
-    equivalent_leader,
-    stop_margin_m,
-)
 from planner.track import MAP_MISMATCH_M, Track
 from planner.traffic_history import TrafficHistory
 from planner.trajectory import place_points
@@ -71,17 +59,10 @@ DT_S = 0.02
 MPH_TO_MPS = 0.44704
 MAP_CHECK_EVERY = 10
 MISMATCH_FRAMES = 3  # consecutive checks off the map before MapMismatchError (glitch proof)
-PREDICTION_STEP_S = 0.1  # the check's time step (the path's is 0.02 s)
 RECHECK_S = 0.1  # a move under way is re-checked this often (traffic senses every 0.2 s)
-LEADER_BRAKE_FACTOR = 0.8  # the "leaders brake" scenario: cars ahead at this share of speed
-CUT_IN_MIN_LATERAL_MPS = 0.4  # a car in the next lane moving sideways faster than this
-CUT_IN_LOOKAHEAD_S = 2.0  # and heading into our corridor within this time is followed
 ABORT_MIN_S = 1.5  # shortest plan back across a line (a full change takes lane_change_min_s)
 MAX_TURNS = 3  # turns of one change fleeing an imminent conflict (a safe way is always taken)
 ARRIVED_M = 0.8  # this close to the destination centre, a move is no longer watched
-CLOSE_FOLLOWER_M = 25.0  # a car this close behind, in our way, limits our braking
-BRAKING_LEADER_M = 60.0  # a braking car this close ahead lifts that limit
-BRAKING_LEADER_DECEL_MPS2 = HARDEST_BRAKE_MPS2  # a simulator car's hardest braking
 FloatArray = NDArray[np.float64]
 
 
@@ -446,116 +427,52 @@ class LaneChangeController:
         decision = self.last_decision
         self.observers.publish("decision", lambda: decision_snapshot(decision))
 
-    def _predict_scenarios(
-        self, plan: LateralPlan, target: int
-    ) -> list[tuple[str, EgoPrediction, FloatArray]]:
-        """The ego's predicted trajectories along `plan`: driven with the speed the controller
-        would plan behind the cars ahead in both lanes, as they go now and as they brake."""
-        cfg = self.config
-        n = max(1, round(cfg.safety_horizon_s / PREDICTION_STEP_S))
+    def _predict_scenarios(self, plan: LateralPlan, target: int) -> list[Scenario]:
+        """The ego's predicted trajectories along `plan` (planner/ego_prediction.py), behind
+        the cars ahead in both lanes, under the path's own limits."""
         car = self._car
-        saved = self._target_lane
-        self._target_lane = target  # leaders in both lanes, as during the change
-        leaders = self._leaders(car.s, 0.0)
-        self._target_lane = saved
-        # The same speed limits as the path will get (_extend): a prediction that brakes
-        # harder than the controller may while the plan uses the acceleration budget sideways
-        # is not a prediction (random lap 4000010 collided mid-change braking at 3 m/s^2).
         kappa, v_cap = self._path_limits(plan, car)
-        times = np.arange(n + 1, dtype=np.float64) * PREDICTION_STEP_S
-        close = self._close_follower()
-        out = []
-        braking = [(gap, v * LEADER_BRAKE_FACTOR) for gap, v in leaders]
-        for name, ahead in (("nominal", leaders), ("leaders brake", braking)):
-            v, _, dist = speed_profile(
-                car.v, car.a, n, ahead, v_cap, cfg, kappa, close, step_s=PREDICTION_STEP_S
-            )
-            ds = np.concatenate([[0.0], dist])
-            speeds = np.concatenate([[car.v], v])
-            out.append((name, predict_ego(plan, car.s, times, ds), speeds))
-            if not leaders:
-                break  # nobody ahead to brake
-        return out
+        return predict_scenarios(
+            plan,
+            car,
+            self._leaders_toward(target),
+            kappa,
+            v_cap,
+            self._close_follower(),
+            self.config,
+        )
 
     def _no_room_to_stop(self, plan: LateralPlan, target: int) -> str:
-        """Why the ego, driving `plan`, could not stop behind a car ahead in `target` lane that
-        may brake fully during the change (planner/stop_room.py); '' when it could for all.
-        The ego drives on for STOP_REACTION_S, then follows the braking car as the controller
-        would (its equivalent leader), with the braking the path allows beside the plan.
-        Sweep laps adversarial 7000062 and 7000098 changed lanes behind such a car, which then
-        braked at 11 m/s^2 mid-change."""
-        scene = self.scene
-        assert scene is not None
-        cfg = self.config
+        """The start rule for a car ahead in `target` lane that may brake fully
+        (planner/ego_prediction.py `no_room_to_stop`); '' when there is room."""
+        assert self.scene is not None
         car = self._car
-        speeds = self._lateral_speed
-        v_start = max(car.v, cfg.lane_change_min_speed_mps)
-        horizon_s = plan.length_m / v_start + cfg.lane_change_slack_s
-        ahead = [
-            c for c in cars_to_check(scene, target, cfg.follow_corridor_m, speeds) if c.gap_m > 0.0
-        ]
-        if not ahead:
-            return ""
-        n = max(1, round(cfg.safety_horizon_s / PREDICTION_STEP_S))
-        react = min(n, max(1, round(STOP_REACTION_S / PREDICTION_STEP_S)))
-        saved = self._target_lane
-        self._target_lane = target  # leaders in both lanes, as during the change
-        leaders = self._leaders(car.s, 0.0)
-        self._target_lane = saved
         kappa, v_cap = self._path_limits(plan, car)
-        close = self._close_follower()
-        times = np.arange(n + 1, dtype=np.float64) * PREDICTION_STEP_S
-        v1, a1, d1 = speed_profile(
-            car.v, car.a, react, leaders, v_cap, cfg, kappa, close, step_s=PREDICTION_STEP_S
+        return no_room_to_stop(
+            plan,
+            target,
+            self.scene,
+            car,
+            self._leaders_toward(target),
+            kappa,
+            v_cap,
+            self._close_follower(),
+            self._braking,
+            self._lateral_speed,
+            self.config,
         )
-        moved = float(d1[-1])
-        t_react = react * PREDICTION_STEP_S
-        later = [(gap + v_l * t_react - moved, v_l) for gap, v_l in leaders]
-        for c in ahead:
-            trigger = brake_trigger(c, scene.cars, speeds, horizon_s)
-            if trigger is None:
-                continue
-            floor = braked_speed_mps(trigger, trigger.id in self._braking)
-            gap_eq, v_eq = equivalent_leader(c.gap_m + c.speed_mps * t_react, c.speed_mps, floor)
-            _, _, d2 = speed_profile(
-                float(v1[-1]),
-                float(a1[-1]),
-                n - react,
-                [*later, (gap_eq - moved, v_eq)],
-                v_cap,
-                cfg,
-                kappa,
-                close,
-                step_s=PREDICTION_STEP_S,
-            )
-            ds = np.concatenate(([0.0], d1, moved + d2))
-            margin, at = stop_margin_m(c.gap_m, c.speed_mps, floor, times, ds, cfg.car_length_m)
-            if margin < 0.0:
-                return (
-                    f"car {c.id} {c.gap_m:.1f} m ahead in lane {target} may brake fully for car "
-                    f"{trigger.id}: no room to stop ({margin:.1f} m short at t+{at:.1f} s)"
-                )
-        return ""
+
+    def _leaders_toward(self, target: int) -> list[tuple[float, float]]:
+        """The leaders from the car now, in both lanes, as during a change toward `target`."""
+        saved = self._target_lane
+        self._target_lane = target
+        leaders = self._leaders(self._car.s, 0.0)
+        self._target_lane = saved
+        return leaders
 
     def _close_follower(self) -> bool:
-        """A car close behind, laterally in our way (it would hit us if we braked hard), and
-        no car ahead in our way braking hard: the limit on our braking assumes leaders hold
-        their speed, and a leader braking at a simulator car's 10 m/s^2 (PROTOCOL.md §8's
-        unit bug) must be answered at once (a dense lap hit one with the limit on)."""
-        if self.scene is None:
-            return False
-        limit = self.config.follow_corridor_m
-        cars = self.scene.cars
-        if any(
-            0.0 < c.gap_m < BRAKING_LEADER_M
-            and c.id in self._braking
-            and abs(c.d_m - self._car.d) < limit
-            for c in cars
-        ):
-            return False
-        return any(
-            -CLOSE_FOLLOWER_M < c.gap_m < 0.0 and abs(c.d_m - self._car.d) < limit for c in cars
-        )
+        """A close follower limits our braking (planner/following.py `close_follower`)."""
+        return close_follower(self.scene, self._car.d, self._braking, self.config)
 
     def _lane_change_plan(self, target: int, min_duration_s: float | None = None) -> LateralPlan:
         """Quintic from the anchor to the target centre (planner/lane_change_plan.py)."""
@@ -564,67 +481,25 @@ class LaneChangeController:
 
     # ---- planning -----------------------------------------------------------------------
     def _leaders(self, anchor_s: float, t_anchor_s: float) -> list[tuple[float, float]]:
-        """(gap from the anchor, speed) of the cars in our corridor ahead, nearest first."""
-        scene = self.scene
-        if scene is None:
+        """(gap from the anchor, speed) of the cars in our corridor ahead, nearest first
+        (planner/following.py `leaders_ahead`)."""
+        if self.scene is None:
             return []
-        cfg = self.config
         centres = {lane_centre_m(self._lane), lane_centre_m(self._target_lane)}
-        ahead = self._car.s - anchor_s  # <= 0: the anchor is ahead of the car
-        out = []
-        for c in scene.cars:
-            if c.gap_m <= 0.0:
-                continue
-            near_us = abs(c.d_m - self._car.d) < cfg.follow_corridor_m
-            if (
-                not near_us
-                and min(abs(c.d_m - x) for x in centres) >= cfg.follow_corridor_m
-                and not self._cutting_in(c.id, c.d_m)
-            ):
-                continue
-            gap = c.gap_m + c.speed_mps * t_anchor_s + ahead
-            out.append((gap, c.speed_mps))
-            if c.id in self._braking:
-                # A car braking hard may not stop braking (PROTOCOL.md §8: a follower brakes
-                # at full brake toward 45 % of its leader's speed, and a stopped leader stops
-                # it). Its rest point is followed too, as a car standing there: a lap collided
-                # mid-change following such a car at its current speed (random 4000010).
-                v = c.speed_mps
-                out.append((gap + v * v / (2.0 * BRAKING_LEADER_DECEL_MPS2), 0.0))
-        out.sort()
-        # A car at rest at a gap is stricter than any car farther on, so three are enough.
-        return out[:3]
-
-    def _cutting_in(self, car_id: int, d_m: float) -> bool:
-        """A car moving sideways toward our corridor (a cut-in from the next lane): follow it
-        from the moment its lateral speed shows, not once it is already in our way (a car
-        merging a few metres ahead is too close to stop for by then)."""
-        vd = self._lateral_speed.get(car_id, 0.0)
-        if abs(vd) < CUT_IN_MIN_LATERAL_MPS:
-            return False
-        # No further than the lane it is moving to: a car crossing from lane 0 to lane 1 is
-        # no cut-in for a car in lane 2 (a dense lap stopped dead for one, and the restart
-        # from rest flagged max_accel: rule-based 1006003).
-        dest = lateral_destination_m(d_m, vd)
-        d_pred = min(max(d_m + vd * CUT_IN_LOOKAHEAD_S, min(d_m, dest)), max(d_m, dest))
-        return abs(d_pred - self._car.d) < self.config.follow_corridor_m
+        return leaders_ahead(
+            self.scene,
+            self._car,
+            centres,
+            self._braking,
+            self._lateral_speed,
+            self.config,
+            anchor_s,
+            t_anchor_s,
+        )
 
     def _path_limits(self, plan: LateralPlan, at: PointState) -> tuple[float, float]:
-        """(worst curvature ahead, speed cap) for driving `plan` from `at`: the road's over
-        the next second plus the plan's peak while it is under way."""
-        cfg = self.config
-        v_cap = self._tables.speed_cap_mps(at.s, cfg.cruise_speed_mps)
-        kappa = self._tables.curvature_ahead(at.s, at.v)
-        peak = plan.peak_curvature_per_m
-        if not plan.done_at(at.s):
-            kappa += peak
-            # The plan is in s: its lateral acceleration grows with v^2. A change sized for a
-            # low speed (a way back at 2 m/s) must not be driven faster than its budget allows
-            # while the car speeds up (hypothesis: 11.4 m/s^2 on a way back at 7 m/s).
-            if peak > 0.0:
-                lateral_room = cfg.accel_budget_mps2 - cfg.accel_noise_mps2
-                v_cap = min(v_cap, math.sqrt(lateral_room / peak))
-        return kappa, v_cap
+        """(worst curvature ahead, speed cap) for driving `plan` from `at`."""
+        return path_limits(self._tables, plan, at, self.config)
 
     def _extend(self) -> Control:
         cfg = self.config
