@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from planner.safety import CHANGING_LANES_MPS
+from planner.safety import CHANGING_LANES_MPS, lateral_destination_m
 from planner.scene import LANE_COUNT, Scene, lane_centre_m, lane_of
 
 MPH_TO_MPS = 0.44704
@@ -50,8 +50,12 @@ def potential_cut_ins(
             continue
         if abs(car.d_m - lane_centre_m(lane)) > SETTLED_M:
             continue
-        if abs(lateral_speeds.get(car.id, 0.0)) >= CHANGING_LANES_MPS:
-            continue  # already moving: the check follows its own lateral speed
+        rate = lateral_speeds.get(car.id, 0.0)
+        if abs(rate) >= CHANGING_LANES_MPS and lateral_destination_m(car.d_m, rate) == centre:
+            continue  # already moving in: the check follows its own lateral speed
+        # A car that has just arrived from the target lane still shows its old lateral speed,
+        # and may turn back once its minimum time between changes has passed (PROTOCOL.md §8:
+        # 2 s; dense: 1.2 s): adversarial 8500023 hit one that did, alongside, mid-change.
         if car.speed_mps <= MIN_CHANGE_SPEED_MPS:
             continue
         if ego_seen and abs(car.gap_m) <= EGO_CLEAR_GAP_M:

@@ -232,9 +232,10 @@ def test_random_online_decisions_go_through_the_safety_check(tmp_path: Path) -> 
     # (never around it), also after a reconnect: no collision by the mock's ground truth...
     sim, learner = random_online_drive(tmp_path / "on", safety_check=True)
     assert learner.dqn.epsilon > 0.95 and learner.connections == 2
-    # Many changes asked, several made, many refused (dense traffic: fewer openings; since the
-    # controller follows hard-braking cars to their rest point, 5 made of 58 asked, 26 vetoed).
-    assert learner.episode.asked_changes > 25 and learner.episode.lane_changes > 2
+    # Many changes asked, some made, many refused (dense traffic: few openings; since round
+    # five the check also refuses a change beside a far-lane car that may cut in, and one
+    # behind a car that may brake fully: 1 made of 65 asked).
+    assert learner.episode.asked_changes > 25 and learner.episode.lane_changes >= 1
     assert learner.episode.vetoes > 10
     assert sim.collisions == 0 and learner.episode.collision_decisions == 0
     # ...while the same drive without the check does collide (the scenario can catch it).

@@ -35,7 +35,7 @@ def test_a_car_alongside_in_the_far_lane_may_start_into_the_lane_we_enter() -> N
 @pytest.mark.parametrize(
     ("why", "cars", "ego_d_m", "speeds"),
     [
-        ("already moving: its own speed is followed", [_car(7, 3.0, 10.0)], 2.0, {7: -1.6}),
+        ("already moving in: its own speed is followed", [_car(7, 3.0, 9.4)], 2.0, {7: -1.6}),
         ("too slow to change lanes (15 MPH)", [_car(7, 3.0, 10.0, 6.0)], 2.0, {}),
         ("not settled in its lane", [_car(7, 3.0, 8.6)], 2.0, {}),
         ("the lane is not clear for it", [_car(7, 3.0, 10.0), _car(9, 8.0, 6.0)], 2.0, {}),
@@ -48,6 +48,12 @@ def test_cars_that_cannot_start_now_are_not_counted(
 ) -> None:
     target = 0 if why.startswith("an edge") else 1
     assert potential_cut_ins(_scene(ego_d_m, cars), target, ego_d_m, speeds) == {}, why
+
+
+def test_a_car_just_arrived_from_the_target_lane_may_turn_back() -> None:
+    # Adversarial 8500023 (dense): it still showed +1.6 m/s from its change into lane 2.
+    arrived = _car(16, 0.5, 10.0)
+    assert potential_cut_ins(_scene(2.0, [arrived]), 1, 2.0, {16: 1.6}) == {16: -2.0}
 
 
 def test_seen_but_far_it_may_still_start() -> None:
