@@ -22,6 +22,7 @@ new points fall), planner/map_tables.py (per-map tables), planner/records.py (De
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
@@ -254,6 +255,7 @@ class LaneChangeController:
         cars = []
         side: set[int] = set()
         speeds: dict[int, float] = self._lateral_speed
+        starts: dict[int, float] = {}
         if self.safety_check:
             # Cars that may start cutting in before they see us count as cutting in already.
             starts = potential_cut_ins(self.scene, target, self._car.d, speeds)
@@ -281,6 +283,10 @@ class LaneChangeController:
             plan.d_end_m,
             self._tables.monitor_d_many(self._car.s + nominal.ds_m, nominal.d_m),
         )
+        if assessment.car_id in starts and not assessment.collision_safe:
+            # Say why a car that is not moving sideways was predicted to: it may cut in.
+            named = f"{assessment.scenario}, may cut in"
+            assessment = dataclasses.replace(assessment, scenario=named)
         self.observers.publish(
             "safety",
             lambda: safety_snapshot(

@@ -88,6 +88,7 @@ def test_a_change_beside_a_far_lane_car_that_may_cut_in_is_refused(
     decision = controller.last_decision
     assert decision is not None and decision.action_asked == Action.RIGHT
     assert decision.vetoed and "car 15" in decision.veto_reason
+    assert "may cut in" in decision.veto_reason
 
 
 def test_a_car_crossing_into_the_middle_lane_is_no_cut_in_for_the_far_lane(
