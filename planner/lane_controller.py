@@ -17,7 +17,10 @@ Invariants:
 The jobs around the state machine live beside it: planner/sent_path.py (the points sent, sync),
 planner/traffic_history.py (other cars' lateral speeds and speed uncertainty),
 planner/lane_change_plan.py (the lateral plans of a change), planner/trajectory.py (where the
-new points fall), planner/map_tables.py (per-map tables), planner/records.py (Decision, stats).
+new points fall), planner/map_tables.py (per-map tables), planner/records.py (Decision, stats),
+planner/following.py (the leaders followed and the path's limits), planner/ego_prediction.py
+(the check's predictions of the ego, and the room-to-stop start rule of planner/stop_room.py),
+planner/cut_ins.py (far-lane cars that may start cutting in).
 """
 
 from __future__ import annotations
