@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.actions import Action
 from planner.config import PlannerConfig
@@ -15,6 +17,9 @@ from planner.policies import KeepLanePolicy
 from planner.scene import Scene, SceneCar
 from planner.track import Track
 from tests.planner.harness import Car, EgoSim
+
+CAR_LENGTH_M = 4.47
+CAR_WIDTH_M = 2.43
 
 
 def _scene(ego_d_m: float, cars: list[SceneCar]) -> Scene:
@@ -110,3 +115,40 @@ def test_a_car_crossing_into_the_middle_lane_is_no_cut_in_for_the_far_lane(
         if sim.ticks > 10:
             slowest = min(slowest, sim.speed_mps)
     assert slowest > 10.0
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    gap_m=st.floats(-40.0, 40.0),
+    car_mps=st.floats(14.0, 24.0),
+    delay_s=st.floats(0.0, 2.0),
+    ticks=st.sampled_from([1, 3]),
+)
+def test_a_far_lane_car_that_starts_cutting_in_before_it_sees_us_is_never_hit(
+    generated_track: Track, gap_m: float, car_mps: float, delay_s: float, ticks: int
+) -> None:
+    # The ego (lane 0, 18 m/s) asks for lane 1; a car of lane 2 starts into lane 1 after
+    # delay_s, if by then it still does not see us (§8: our d more than 3 m from lane 1's
+    # centre), at the traffic's 1.6 m/s. Whether the change is refused or taken, and however
+    # it goes on (turned back or not), the two never touch. A guard: the controller before the
+    # rule passed it too (its re-checks see the car once it moves, and in this scene it can
+    # still get out of the way); the rule's own scene is the test above.
+    car = Car(9, 300.0 + gap_m, 10.0, car_mps)
+    sim = EgoSim.at(generated_track, 300.0, 2.0, [car])
+    controller = LaneChangeController(generated_track, _AskRightOnce(), PlannerConfig())
+    first, started, worst = True, False, np.inf
+    while sim.ticks < 7.0 / DT_S:
+        control = controller.on_telemetry(sim.telemetry(18.0 if first else None))
+        first = False
+        sim.apply(control.next_x, control.next_y)
+        for _ in range(ticks):
+            sim.advance(1)
+            s, d = generated_track.to_frenet(sim.x, sim.y)
+            ego_s, ego_d = float(s[0]), float(d[0])
+            if not started and sim.ticks * DT_S >= delay_s and abs(ego_d - 6.0) > 3.0:
+                started = True
+            if started:
+                car.d_m = max(6.0, car.d_m - 1.6 * DT_S)
+            if abs(car.d_m - ego_d) < CAR_WIDTH_M:
+                worst = min(worst, abs(car.s_m - ego_s) - CAR_LENGTH_M)
+    assert worst > 0.0
