@@ -4,26 +4,30 @@ curvature and speed limits as the path, every PREDICTION_STEP_S.
 
 - `predict_scenarios`: along a plan, as the cars ahead go now and as they brake (to
   LEADER_BRAKE_FACTOR of their speed); judged by planner/manoeuvre.py.
-- `no_room_to_stop`: the start rule for a car ahead in the target lane that may brake fully
-  (planner/stop_room.py).
+- `stop_risk`: a car ahead in the target lane that may brake fully with no room to stop
+  behind it (planner/stop_room.py), folded into the move's assessment by `with_stop_risk`.
 
 Pure functions; planner/lane_controller.py gathers the leaders and limits.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from planner.config import PlannerConfig
 from planner.lateral import LateralPlan
-from planner.safety import EgoPrediction, cars_to_check, predict_ego
-from planner.scene import Scene
+from planner.manoeuvre import LATERAL_CONFLICT_M, Assessment
+from planner.safety import EgoPrediction, cars_to_check, lateral_destination_m, predict_ego
+from planner.scene import Scene, SceneCar
 from planner.sent_path import PointState
 from planner.speed import speed_profile
 from planner.stop_room import (
+    STOP_MARGIN_M,
     STOP_REACTION_S,
     brake_trigger,
     braked_speed_mps,
@@ -66,9 +70,25 @@ def predict_scenarios(
     return out
 
 
-def no_room_to_stop(
+@dataclass(frozen=True, slots=True)
+class StopRisk:
+    """A car ahead that may brake fully with no room for the ego to stop behind it."""
+
+    car_id: int
+    trigger_id: int  # the car it would brake for
+    margin_m: float  # negative: how far short
+    at_time_s: float
+    distance_m: float  # the predicted centre gap then
+    required_m: float  # a car length and STOP_MARGIN_M
+    first_conflict_s: float
+
+    def scenario(self) -> str:
+        return f"no room to stop if it brakes fully for car {self.trigger_id}"
+
+
+def stop_risk(
     plan: LateralPlan,
-    target: int,
+    lanes: Sequence[int],
     scene: Scene,
     car: PointState,
     leaders: Sequence[tuple[float, float]],
@@ -78,22 +98,26 @@ def no_room_to_stop(
     braking_ids: Collection[int],
     lateral_speeds: Mapping[int, float],
     config: PlannerConfig,
-) -> str:
-    """Why the ego, driving `plan`, could not stop behind a car ahead in `target` lane that
-    may brake fully during the change (planner/stop_room.py); '' when it could for all.
-    The ego drives on for STOP_REACTION_S, then follows the braking car as the controller
-    would (its equivalent leader), with the braking the path allows beside the plan.
-    Sweep laps adversarial 7000062 and 7000098 changed lanes behind such a car, which then
-    braked at 11 m/s^2 mid-change."""
+) -> StopRisk | None:
+    """The worst car ahead in `lanes` (the target lane, and mid-move the lane being left)
+    that may brake fully during the move with no room for the ego, driving `plan`, to stop
+    behind it while the two overlap laterally (planner/stop_room.py); None when there is room
+    behind every one. The ego drives on for STOP_REACTION_S, then follows the braking car as
+    the controller would (its equivalent leader), with the braking the path allows beside
+    the plan. Sweep laps adversarial 7000062 and 7000098 changed lanes behind such a car,
+    which then braked at 11 m/s^2 mid-change; adversarial 9000007 turned back into its lane
+    behind one, random 9000030 turned back while still behind one in the lane it left."""
     cfg = config
     v_start = max(car.v, cfg.lane_change_min_speed_mps)
-    horizon_s = plan.length_m / v_start + cfg.lane_change_slack_s
+    horizon_s = max(0.0, plan.s1_m - car.s) / v_start + cfg.lane_change_slack_s
     speeds = dict(lateral_speeds)
-    ahead = [
-        c for c in cars_to_check(scene, target, cfg.follow_corridor_m, speeds) if c.gap_m > 0.0
-    ]
+    ahead: dict[int, SceneCar] = {}
+    for lane in lanes:
+        for c in cars_to_check(scene, lane, cfg.follow_corridor_m, speeds):
+            if c.gap_m > 0.0:
+                ahead[c.id] = c
     if not ahead:
-        return ""
+        return None
     n = max(1, round(cfg.safety_horizon_s / PREDICTION_STEP_S))
     react = min(n, max(1, round(STOP_REACTION_S / PREDICTION_STEP_S)))
     times = np.arange(n + 1, dtype=np.float64) * PREDICTION_STEP_S
@@ -103,7 +127,8 @@ def no_room_to_stop(
     moved = float(d1[-1])
     t_react = react * PREDICTION_STEP_S
     later = [(gap + v_l * t_react - moved, v_l) for gap, v_l in leaders]
-    for c in ahead:
+    worst: StopRisk | None = None
+    for c in ahead.values():
         trigger = brake_trigger(c, scene.cars, speeds, horizon_s)
         if trigger is None:
             continue
@@ -121,10 +146,37 @@ def no_room_to_stop(
             step_s=PREDICTION_STEP_S,
         )
         ds = np.concatenate(([0.0], d1, moved + d2))
-        margin, at = stop_margin_m(c.gap_m, c.speed_mps, floor, times, ds, cfg.car_length_m)
-        if margin < 0.0:
-            return (
-                f"car {c.id} {c.gap_m:.1f} m ahead in lane {target} may brake fully for car "
-                f"{trigger.id}: no room to stop ({margin:.1f} m short at t+{at:.1f} s)"
-            )
-    return ""
+        # Side by side when the two d are under LATERAL_CONFLICT_M apart: the ego's along the
+        # plan (in s, so braking keeps it on the same line), the car's moving to its lane.
+        ego_d = plan.d(np.maximum(car.s + ds, plan.s0_m))
+        rate = speeds.get(c.id, 0.0)
+        dest = lateral_destination_m(c.d_m, rate)
+        car_d = np.clip(c.d_m + rate * times, min(c.d_m, dest), max(c.d_m, dest))
+        side_by_side = np.abs(car_d - ego_d) < LATERAL_CONFLICT_M
+        margin, at, first = stop_margin_m(
+            c.gap_m, c.speed_mps, floor, times, ds, cfg.car_length_m, side_by_side
+        )
+        if margin < 0.0 and (worst is None or margin < worst.margin_m):
+            required = cfg.car_length_m + STOP_MARGIN_M
+            worst = StopRisk(c.id, trigger.id, margin, at, margin + required, required, first)
+    return worst
+
+
+def with_stop_risk(assessment: Assessment, risk: StopRisk | None) -> Assessment:
+    """The assessment with a stop risk folded in: its margin, car and moment where it is the
+    worse, and the earlier first conflict."""
+    if risk is None:
+        return assessment
+    first = min(assessment.first_conflict_s, risk.first_conflict_s)
+    if risk.margin_m >= assessment.margin_m:
+        return dataclasses.replace(assessment, first_conflict_s=first)
+    return dataclasses.replace(
+        assessment,
+        margin_m=risk.margin_m,
+        car_id=risk.car_id,
+        at_time_s=risk.at_time_s,
+        distance_m=risk.distance_m,
+        required_m=risk.required_m,
+        scenario=risk.scenario(),
+        first_conflict_s=first,
+    )

@@ -36,7 +36,13 @@ from numpy.typing import NDArray
 from planner.actions import Action, Policy
 from planner.config import PlannerConfig
 from planner.cut_ins import potential_cut_ins
-from planner.ego_prediction import Scenario, no_room_to_stop, predict_scenarios
+from planner.ego_prediction import (
+    Scenario,
+    StopRisk,
+    predict_scenarios,
+    stop_risk,
+    with_stop_risk,
+)
 from planner.following import close_follower, leaders_ahead, path_limits
 from planner.lane_change_plan import lane_change_plan as _plan_change
 from planner.lane_change_plan import less_dangerous, shortened_change, sooner_danger
@@ -286,6 +292,11 @@ class LaneChangeController:
             plan.d_end_m,
             self._tables.monitor_d_many(self._car.s + nominal.ds_m, nominal.d_m),
         )
+        if self.safety_check:
+            # The move's room to stop behind a car ahead that may brake fully: at the start,
+            # and for every way out (a way back into a lane behind such a car too).
+            lanes = [target] if leaving is None or leaving == target else [target, leaving]
+            assessment = with_stop_risk(assessment, self._stop_risk(plan, target, lanes))
         if assessment.car_id in starts and not assessment.collision_safe:
             # Say why a car that is not moving sideways was predicted to: it may cut in.
             named = f"{assessment.scenario}, may cut in"
@@ -401,9 +412,6 @@ class LaneChangeController:
                 if not verdict.safe:
                     vetoed = True
                     reason = verdict.reason()
-                elif self.safety_check:
-                    reason = self._no_room_to_stop(candidate, target)
-                    vetoed = bool(reason)
             if vetoed:
                 self.stats.vetoes += 1
                 # Debug only: the serve command's ops log already writes one line per decision.
@@ -451,15 +459,16 @@ class LaneChangeController:
             self.config,
         )
 
-    def _no_room_to_stop(self, plan: LateralPlan, target: int) -> str:
-        """The start rule for a car ahead in `target` lane that may brake fully
-        (planner/ego_prediction.py `no_room_to_stop`); '' when there is room."""
+    def _stop_risk(self, plan: LateralPlan, target: int, lanes: list[int]) -> StopRisk | None:
+        """A car ahead in `lanes` that may brake fully with no room to stop behind it, on a
+        move toward `target` (planner/ego_prediction.py `stop_risk`); None when there is
+        room."""
         assert self.scene is not None
         car = self._car
         kappa, v_cap = self._path_limits(plan, car)
-        return no_room_to_stop(
+        return stop_risk(
             plan,
-            target,
+            lanes,
             self.scene,
             car,
             self._leaders_toward(target),

@@ -106,9 +106,17 @@ def stop_margin_m(
     times_s: FloatArray,
     ego_ds_m: FloatArray,
     length_m: float,
-) -> tuple[float, float]:
-    """(smallest centre gap minus `length_m` and STOP_MARGIN_M, its time) between the ego
-    driving `ego_ds_m` and the car ahead braking to `floor_mps`: negative, no room to stop."""
+    side_by_side: NDArray[np.bool_] | None = None,
+) -> tuple[float, float, float]:
+    """(smallest centre gap minus `length_m` and STOP_MARGIN_M, its time, the first time it
+    is below zero or inf) between the ego driving `ego_ds_m` and the car ahead braking to
+    `floor_mps`, at the times the two overlap laterally (`side_by_side`; all if None): a
+    negative margin, no room to stop."""
     along = braking_car_offsets_m(gap_m, speed_mps, floor_mps, times_s) - ego_ds_m
-    k = int(np.argmin(along))
-    return float(along[k]) - length_m - STOP_MARGIN_M, float(times_s[k])
+    margins = along - length_m - STOP_MARGIN_M
+    if side_by_side is not None:
+        margins = np.where(side_by_side, margins, np.inf)
+    k = int(np.argmin(margins))
+    short = margins < 0.0
+    first = float(times_s[int(np.argmax(short))]) if short.any() else float("inf")
+    return float(margins[k]), float(times_s[k]), first

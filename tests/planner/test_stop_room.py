@@ -87,11 +87,11 @@ def test_the_equivalent_leader_is_where_the_braking_car_goes_on(
 def test_the_stop_margin_is_the_smallest_gap_beyond_a_car_length() -> None:
     times = np.linspace(0.0, 3.0, 31)
     standing = np.zeros_like(times)  # the ego stopped where it is
-    margin, _ = stop_margin_m(20.0, 0.0, 0.0, times, standing, 5.0)
-    assert abs(margin - 14.0) < 1e-9  # 20 - 5 - 1
+    margin, _, first = stop_margin_m(20.0, 0.0, 0.0, times, standing, 5.0)
+    assert abs(margin - 14.0) < 1e-9 and first == np.inf  # 20 - 5 - 1
     driving_on = 20.0 * times  # the ego at 20 m/s behind a car braking to rest from 20 m/s
-    margin, at = stop_margin_m(20.0, 20.0, 0.0, times, driving_on, 5.0)
-    assert margin < 0.0 and at > 0.0
+    margin, at, first = stop_margin_m(20.0, 20.0, 0.0, times, driving_on, 5.0)
+    assert margin < 0.0 and 0.0 < first <= at
 
 
 class _AskLeftOnce:
@@ -143,3 +143,41 @@ def test_a_change_far_enough_behind_a_car_that_may_brake_is_taken(
     leader, slow = Car(5, 345.0, 2.0, 21.0), Car(6, 362.0, 2.0, 9.0)
     vetoed, reason = _decide_left(generated_track, [leader, slow])
     assert not vetoed, reason
+
+
+class _AskRightOnce:
+    def __init__(self) -> None:
+        self.asked = False
+
+    def act(self, scene: object) -> Action:
+        if self.asked:
+            return Action.KEEP
+        self.asked = True
+        return Action.RIGHT
+
+
+def test_a_way_back_needs_room_to_stop_too(generated_track: Track) -> None:
+    # Sweep lap adversarial 9000007 (generated, dense): mid-change from lane 0 to lane 1 the
+    # ego turned back toward lane 0, 19 m behind a car whose leader there was 19 m further
+    # and 12 m/s slower; that car braked at 11 m/s^2 and the ego, braking at 3 m/s^2 on the
+    # way back, hit it. The way back is judged by its room to stop like a change.
+    ahead, slow = Car(12, 319.0, 2.0, 22.7), Car(1, 338.0, 2.0, 10.0)
+    sim = EgoSim.at(generated_track, 300.0, 2.0, [ahead, slow])
+    controller = LaneChangeController(generated_track, _AskRightOnce(), PlannerConfig())
+    first = True
+    while sim.ticks < 5.0 / DT_S:
+        control = controller.on_telemetry(sim.telemetry(21.5 if first else None))
+        first = False
+        sim.apply(control.next_x, control.next_y)
+        sim.advance(1)
+        if controller.lane_change_active and controller._car.d > 3.2:
+            break
+    assert controller.lane_change_active and controller.target_lane == 1
+    # Keep the scene of the lap: the car ahead 19 m on, its slow leader 19 m further.
+    for car, gap in ((ahead, 19.0), (slow, 38.0)):
+        car.s_m = controller._car.s + gap
+    controller.on_telemetry(sim.telemetry())
+    back = controller._lane_change_plan(0, min_duration_s=1.5)
+    verdict = controller._assess(back, 0, PlannerConfig().abort_distance_m, leaving=1)
+    assert not verdict.safe and verdict.car_id == 12
+    assert "no room to stop if it brakes fully for car 1" in verdict.reason()
