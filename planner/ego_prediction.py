@@ -4,8 +4,9 @@ curvature and speed limits as the path, every PREDICTION_STEP_S.
 
 - `predict_scenarios`: along a plan, as the cars ahead go now and as they brake (to
   LEADER_BRAKE_FACTOR of their speed); judged by planner/manoeuvre.py.
-- `stop_risk`: a car ahead in the target lane that may brake fully with no room to stop
-  behind it (planner/stop_room.py), folded into the move's assessment by `with_stop_risk`.
+- `stop_risk`: a car ahead in the target lane (or the lane being left) that may brake fully
+  with no room to stop behind it (planner/stop_room.py), folded into every move's
+  assessment by `with_stop_risk`.
 
 Pure functions; planner/lane_controller.py gathers the leaders and limits.
 """
