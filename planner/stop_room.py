@@ -1,5 +1,5 @@
-"""Room to stop: may a lane change start behind a car ahead in the target lane that could brake
-as hard as a simulator car can?
+"""Room to stop: may a lane change start (or a way back be taken) behind a car ahead that could
+brake as hard as a simulator car can?
 
 Mid-change the ego cannot brake as hard as in its lane: the lateral plan uses most of the
 acceleration budget (planner/speed.py), so a car ahead in the target lane that brakes fully
@@ -11,7 +11,8 @@ the worst max speed (60 MPH) and the car ahead at its own speed. For such a car 
 needs the ego, reacting after STOP_REACTION_S and braking as the path allows, to stay behind
 it while it brakes at a simulator car's hardest braking toward the speed it would brake to.
 
-Pure functions; the controller (planner/lane_controller.py) builds the ego's braking profile.
+Pure functions; planner/ego_prediction.py (`stop_risk`) builds the ego's braking profile and
+judges each car ahead, for every move of planner/lane_controller.py.
 """
 
 from __future__ import annotations
