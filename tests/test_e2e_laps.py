@@ -3,8 +3,9 @@
 Over the websocket (a subset, it is slow): keep-lane and rule-based, the generated and the
 real map, 1 and 3 ticks per cycle. In-process (agent.rollout: the same telemetry model and
 controller, minus the socket) a wider subset. Every lap must complete with zero incidents of
-any kind; rule-based must average at least 45 MPH on udacity traffic. The full matrix (seeds
-0-9, K = 1 and 3, both maps) is `python -m agent.rollout --matrix`, too long for CI.
+any kind; rule-based must average at least 41 MPH on udacity traffic (see the last test). The
+full matrix (seeds 0-9, K = 1 and 3, both maps) is `python -m agent.rollout --matrix`, too long
+for CI.
 """
 
 from __future__ import annotations
@@ -76,6 +77,10 @@ def test_rule_based_average_speed() -> None:
     if len(speeds) < 3:
         pytest.skip("needs the rule-based laps above (run the whole module)")
     # Round one's world gave 45+; the fixed world (issue 9: no unsafe spawns or merges; issue 10:
-    # the whole-manoeuvre check) gives rule-based 44.8 +- 1.2 MPH over 10 real-map laps (README,
-    # Safety check), so the floor sits a little under that interval.
-    assert sum(speeds) / len(speeds) >= 43.5, speeds
+    # the whole-manoeuvre check) gave rule-based 42.5 +- 1.3 MPH over 20 real-map laps, and
+    # round five's check (room to stop behind a car that may brake fully, far-lane cars that
+    # may cut in) 41.6 +- 1.2 (README, Safety check: Table II, seed 5). These three laps gave
+    # 44.2, 44.4 and 38.5 (the last is 39.4 on round four's planner too: a lap boxed in behind
+    # slow traffic). The floor sits under that interval: it catches a check that refuses
+    # (nearly) every change, which costs several MPH, not the noise of three laps.
+    assert sum(speeds) / len(speeds) >= 41.0, speeds
