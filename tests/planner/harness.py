@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.actions import Action
 from planner.lane_controller import LaneChangeController
 from planner.limits import DT_S, MPS_TO_MPH, sim_round
 from planner.messages import Telemetry
@@ -122,3 +123,17 @@ def drive(
         sim.apply(control.next_x, control.next_y)
         sim.advance(pattern[k % len(pattern)])
         k += 1
+
+
+class AskOnce:
+    """A policy that asks for one change (`action`), then keeps its lane."""
+
+    def __init__(self, action: Action) -> None:
+        self.action = action
+        self.asked = False
+
+    def act(self, scene: object) -> Action:
+        if self.asked:
+            return Action.KEEP
+        self.asked = True
+        return self.action

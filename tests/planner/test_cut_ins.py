@@ -16,7 +16,7 @@ from planner.limits import DT_S
 from planner.policies import KeepLanePolicy
 from planner.scene import Scene, SceneCar
 from planner.track import Track
-from tests.planner.harness import Car, EgoSim
+from tests.planner.harness import AskOnce, Car, EgoSim
 
 CAR_LENGTH_M = 4.47
 CAR_WIDTH_M = 2.43
@@ -66,24 +66,13 @@ def test_seen_but_far_it_may_still_start() -> None:
     assert 7 in potential_cut_ins(_scene(3.2, [far_off]), 1, 3.2, {})
 
 
-class _AskRightOnce:
-    def __init__(self) -> None:
-        self.asked = False
-
-    def act(self, scene: object) -> Action:
-        if self.asked:
-            return Action.KEEP
-        self.asked = True
-        return Action.RIGHT
-
-
 def test_a_change_beside_a_far_lane_car_that_may_cut_in_is_refused(
     generated_track: Track,
 ) -> None:
     # Lap rule-based-dqn 1006002 (real map, dense): from lane 0 to lane 1 with a car 7 m
     # ahead in lane 2, which moved into lane 1 as we did (it did not see us at d < 3).
     sim = EgoSim.at(generated_track, 300.0, 2.0, [Car(15, 307.0, 10.0, 16.0)])
-    controller = LaneChangeController(generated_track, _AskRightOnce(), PlannerConfig())
+    controller = LaneChangeController(generated_track, AskOnce(Action.RIGHT), PlannerConfig())
     first = True
     while controller.last_decision is None and sim.ticks < 4.0 / DT_S:
         control = controller.on_telemetry(sim.telemetry(18.0 if first else None))
@@ -135,7 +124,7 @@ def test_a_far_lane_car_that_starts_cutting_in_before_it_sees_us_is_never_hit(
     # still get out of the way); the rule's own scene is the test above.
     car = Car(9, 300.0 + gap_m, 10.0, car_mps)
     sim = EgoSim.at(generated_track, 300.0, 2.0, [car])
-    controller = LaneChangeController(generated_track, _AskRightOnce(), PlannerConfig())
+    controller = LaneChangeController(generated_track, AskOnce(Action.RIGHT), PlannerConfig())
     first, started, worst = True, False, np.inf
     while sim.ticks < 7.0 / DT_S:
         control = controller.on_telemetry(sim.telemetry(18.0 if first else None))

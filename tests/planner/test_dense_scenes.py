@@ -28,7 +28,7 @@ from planner.limits import DT_S
 from planner.manoeuvre import Assessment
 from planner.policies import KeepLanePolicy
 from planner.track import Track
-from tests.planner.harness import Car, EgoSim
+from tests.planner.harness import AskOnce, Car, EgoSim
 
 CAR_LENGTH_M = 4.47
 CAR_WIDTH_M = 2.43
@@ -140,19 +140,6 @@ def test_a_leader_braking_hard_is_answered_at_once_even_with_a_follower_close_be
     assert worst > 0.5
 
 
-class _AskLeftOnce:
-    """Asks for one change to the left, then keeps its lane."""
-
-    def __init__(self) -> None:
-        self.asked = False
-
-    def act(self, scene: object) -> Action:
-        if self.asked:
-            return Action.KEEP
-        self.asked = True
-        return Action.LEFT
-
-
 def test_a_change_turns_round_once_when_neither_way_is_safe(
     generated_track: Track, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -160,7 +147,7 @@ def test_a_change_turns_round_once_when_neither_way_is_safe(
     # way look 1 m better, and the car swung between lanes 1 and 2 five times until the
     # straddle monitor flagged it. Stub: the decision's check passes; every later check says
     # the way the car is heading is unsafe and the other is less dangerous.
-    controller = LaneChangeController(generated_track, _AskLeftOnce(), PlannerConfig())
+    controller = LaneChangeController(generated_track, AskOnce(Action.LEFT), PlannerConfig())
     real_assess = controller._assess
     checks: list[int] = []
 
@@ -204,7 +191,7 @@ def test_a_leader_braking_hard_in_the_target_lane_mid_change_is_not_hit(
     # below.
     leader = Car(5, 322.0, 2.0, 21.8)
     sim = EgoSim.at(generated_track, 300.0, 6.0, [leader])
-    controller = LaneChangeController(generated_track, _AskLeftOnce(), PlannerConfig())
+    controller = LaneChangeController(generated_track, AskOnce(Action.LEFT), PlannerConfig())
     first, worst, started_s = True, np.inf, None
     while sim.ticks < 8.0 / DT_S:
         control = controller.on_telemetry(sim.telemetry(19.7 if first else None))

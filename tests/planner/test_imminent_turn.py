@@ -28,24 +28,10 @@ from planner.manoeuvre import Assessment, assess
 from planner.safety import EgoPrediction
 from planner.scene import SceneCar
 from planner.track import Track
-from tests.planner.harness import Car, EgoSim
+from tests.planner.harness import AskOnce, Car, EgoSim
 
 CAR_LENGTH_M = 4.47
 CAR_WIDTH_M = 2.43
-
-
-class _AskOnce:
-    """Asks for one change (`action`), then keeps its lane."""
-
-    def __init__(self, action: Action) -> None:
-        self.action = action
-        self.asked = False
-
-    def act(self, scene: object) -> Action:
-        if self.asked:
-            return Action.KEEP
-        self.asked = True
-        return self.action
 
 
 def _lap63_scene(
@@ -64,7 +50,7 @@ def _lap63_scene(
     cutter = Car(15, 314.0, 6.0 - 4.0 * side, 22.0)
     sim = EgoSim.at(track, 300.0, 6.0, [cutter])
     action = Action.RIGHT if side > 0 else Action.LEFT
-    controller = LaneChangeController(track, _AskOnce(action), PlannerConfig())
+    controller = LaneChangeController(track, AskOnce(action), PlannerConfig())
     real_assess = controller._assess
 
     def assess(

@@ -27,7 +27,7 @@ from planner.stop_room import (
     trigger_range_m,
 )
 from planner.track import Track
-from tests.planner.harness import Car, EgoSim
+from tests.planner.harness import AskOnce, Car, EgoSim
 
 
 def _car(car_id: int, gap_m: float, d_m: float, speed_mps: float) -> SceneCar:
@@ -94,20 +94,9 @@ def test_the_stop_margin_is_the_smallest_gap_beyond_a_car_length() -> None:
     assert margin < 0.0 and 0.0 < first <= at
 
 
-class _AskLeftOnce:
-    def __init__(self) -> None:
-        self.asked = False
-
-    def act(self, scene: object) -> Action:
-        if self.asked:
-            return Action.KEEP
-        self.asked = True
-        return Action.LEFT
-
-
 def _decide_left(track: Track, cars: list[Car]) -> tuple[bool, str]:
     sim = EgoSim.at(track, 300.0, 6.0, cars)
-    controller = LaneChangeController(track, _AskLeftOnce(), PlannerConfig())
+    controller = LaneChangeController(track, AskOnce(Action.LEFT), PlannerConfig())
     first = True
     while controller.last_decision is None and sim.ticks < 4.0 / DT_S:
         control = controller.on_telemetry(sim.telemetry(20.0 if first else None))
@@ -145,17 +134,6 @@ def test_a_change_far_enough_behind_a_car_that_may_brake_is_taken(
     assert not vetoed, reason
 
 
-class _AskRightOnce:
-    def __init__(self) -> None:
-        self.asked = False
-
-    def act(self, scene: object) -> Action:
-        if self.asked:
-            return Action.KEEP
-        self.asked = True
-        return Action.RIGHT
-
-
 def test_a_way_back_needs_room_to_stop_too(generated_track: Track) -> None:
     # Sweep lap adversarial 9000007 (generated, dense): mid-change from lane 0 to lane 1 the
     # ego turned back toward lane 0, 19 m behind a car whose leader there was 19 m further
@@ -163,7 +141,7 @@ def test_a_way_back_needs_room_to_stop_too(generated_track: Track) -> None:
     # way back, hit it. The way back is judged by its room to stop like a change.
     ahead, slow = Car(12, 319.0, 2.0, 22.7), Car(1, 338.0, 2.0, 10.0)
     sim = EgoSim.at(generated_track, 300.0, 2.0, [ahead, slow])
-    controller = LaneChangeController(generated_track, _AskRightOnce(), PlannerConfig())
+    controller = LaneChangeController(generated_track, AskOnce(Action.RIGHT), PlannerConfig())
     first = True
     while sim.ticks < 5.0 / DT_S:
         control = controller.on_telemetry(sim.telemetry(21.5 if first else None))
