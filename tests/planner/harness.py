@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 
 from planner.actions import Action
-from planner.lane_controller import LaneChangeController
+from planner.config import PlannerConfig
+from planner.lane_controller import Decision, LaneChangeController
 from planner.limits import DT_S, MPS_TO_MPH, sim_round
 from planner.messages import Telemetry
 from planner.track import Track
@@ -137,3 +138,21 @@ class AskOnce:
             return Action.KEEP
         self.asked = True
         return self.action
+
+
+def first_decision(
+    track: Track, ego_d_m: float, speed_mps: float, cars: list[Car], action: Action
+) -> Decision:
+    """Closed loop from s = 300 m, one tick a frame, until the controller's first decision,
+    which AskOnce(action) answers: that decision (taken, or vetoed with its reason)."""
+    sim = EgoSim.at(track, 300.0, ego_d_m, cars)
+    controller = LaneChangeController(track, AskOnce(action), PlannerConfig())
+    first = True
+    while controller.last_decision is None and sim.ticks < 4.0 / DT_S:
+        control = controller.on_telemetry(sim.telemetry(speed_mps if first else None))
+        first = False
+        sim.apply(control.next_x, control.next_y)
+        sim.advance(1)
+    decision = controller.last_decision
+    assert decision is not None and decision.action_asked == action
+    return decision

@@ -16,7 +16,7 @@ from planner.limits import DT_S
 from planner.policies import KeepLanePolicy
 from planner.scene import Scene, SceneCar
 from planner.track import Track
-from tests.planner.harness import AskOnce, Car, EgoSim
+from tests.planner.harness import AskOnce, Car, EgoSim, first_decision
 
 CAR_LENGTH_M = 4.47
 CAR_WIDTH_M = 2.43
@@ -71,16 +71,8 @@ def test_a_change_beside_a_far_lane_car_that_may_cut_in_is_refused(
 ) -> None:
     # Lap rule-based-dqn 1006002 (real map, dense): from lane 0 to lane 1 with a car 7 m
     # ahead in lane 2, which moved into lane 1 as we did (it did not see us at d < 3).
-    sim = EgoSim.at(generated_track, 300.0, 2.0, [Car(15, 307.0, 10.0, 16.0)])
-    controller = LaneChangeController(generated_track, AskOnce(Action.RIGHT), PlannerConfig())
-    first = True
-    while controller.last_decision is None and sim.ticks < 4.0 / DT_S:
-        control = controller.on_telemetry(sim.telemetry(18.0 if first else None))
-        first = False
-        sim.apply(control.next_x, control.next_y)
-        sim.advance(1)
-    decision = controller.last_decision
-    assert decision is not None and decision.action_asked == Action.RIGHT
+    cars = [Car(15, 307.0, 10.0, 16.0)]
+    decision = first_decision(generated_track, 2.0, 18.0, cars, Action.RIGHT)
     assert decision.vetoed and "car 15" in decision.veto_reason
     assert "may cut in" in decision.veto_reason
 

@@ -27,7 +27,7 @@ from planner.stop_room import (
     trigger_range_m,
 )
 from planner.track import Track
-from tests.planner.harness import AskOnce, Car, EgoSim
+from tests.planner.harness import AskOnce, Car, EgoSim, first_decision
 
 
 def _car(car_id: int, gap_m: float, d_m: float, speed_mps: float) -> SceneCar:
@@ -95,16 +95,7 @@ def test_the_stop_margin_is_the_smallest_gap_beyond_a_car_length() -> None:
 
 
 def _decide_left(track: Track, cars: list[Car]) -> tuple[bool, str]:
-    sim = EgoSim.at(track, 300.0, 6.0, cars)
-    controller = LaneChangeController(track, AskOnce(Action.LEFT), PlannerConfig())
-    first = True
-    while controller.last_decision is None and sim.ticks < 4.0 / DT_S:
-        control = controller.on_telemetry(sim.telemetry(20.0 if first else None))
-        first = False
-        sim.apply(control.next_x, control.next_y)
-        sim.advance(1)
-    decision = controller.last_decision
-    assert decision is not None and decision.action_asked == Action.LEFT
+    decision = first_decision(track, 6.0, 20.0, cars, Action.LEFT)
     return decision.vetoed, decision.veto_reason
 
 
