@@ -111,10 +111,9 @@ def stop_risk(
     cfg = config
     v_start = max(car.v, cfg.lane_change_min_speed_mps)
     horizon_s = max(0.0, plan.s1_m - car.s) / v_start + cfg.lane_change_slack_s
-    speeds = dict(lateral_speeds)
     ahead: dict[int, SceneCar] = {}
     for lane in lanes:
-        for c in cars_to_check(scene, lane, cfg.follow_corridor_m, speeds):
+        for c in cars_to_check(scene, lane, cfg.follow_corridor_m, lateral_speeds):
             if c.gap_m > 0.0:
                 ahead[c.id] = c
     if not ahead:
@@ -130,7 +129,7 @@ def stop_risk(
     later = [(gap + v_l * t_react - moved, v_l) for gap, v_l in leaders]
     worst: StopRisk | None = None
     for c in ahead.values():
-        trigger = brake_trigger(c, scene.cars, speeds, horizon_s)
+        trigger = brake_trigger(c, scene.cars, lateral_speeds, horizon_s)
         if trigger is None:
             continue
         floor = braked_speed_mps(trigger, trigger.id in braking_ids)
@@ -150,7 +149,7 @@ def stop_risk(
         # Side by side when the two d are under LATERAL_CONFLICT_M apart: the ego's along the
         # plan (in s, so braking keeps it on the same line), the car's moving to its lane.
         ego_d = plan.d(np.maximum(car.s + ds, plan.s0_m))
-        rate = speeds.get(c.id, 0.0)
+        rate = lateral_speeds.get(c.id, 0.0)
         dest = lateral_destination_m(c.d_m, rate)
         car_d = np.clip(c.d_m + rate * times, min(c.d_m, dest), max(c.d_m, dest))
         side_by_side = np.abs(car_d - ego_d) < LATERAL_CONFLICT_M

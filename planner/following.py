@@ -24,7 +24,6 @@ CUT_IN_MIN_LATERAL_MPS = 0.4  # a car in the next lane moving sideways faster th
 CUT_IN_LOOKAHEAD_S = 2.0  # and heading into our corridor within this time is followed
 CLOSE_FOLLOWER_M = 25.0  # a car this close behind, in our way, limits our braking
 BRAKING_LEADER_M = 60.0  # a braking car this close ahead lifts that limit
-BRAKING_LEADER_DECEL_MPS2 = HARDEST_BRAKE_MPS2  # a simulator car's hardest braking
 
 
 def cutting_in(lateral_speed_mps: float, d_m: float, ego_d_m: float, config: PlannerConfig) -> bool:
@@ -75,7 +74,7 @@ def leaders_ahead(
             # rest point is followed too, as a car standing there: a lap collided mid-change
             # following such a car at its current speed (random 4000010).
             v = c.speed_mps
-            out.append((gap + v * v / (2.0 * BRAKING_LEADER_DECEL_MPS2), 0.0))
+            out.append((gap + v * v / (2.0 * HARDEST_BRAKE_MPS2), 0.0))
     out.sort()
     # A car at rest at a gap is stricter than any car farther on, so three are enough.
     return out[:3]

@@ -37,8 +37,6 @@ from planner.actions import Action, Policy
 from planner.config import PlannerConfig
 from planner.cut_ins import potential_cut_ins
 from planner.ego_prediction import (
-    Scenario,
-    StopRisk,
     predict_scenarios,
     stop_risk,
     with_stop_risk,
@@ -260,7 +258,8 @@ class LaneChangeController:
         in or cutting into `target` lane, and (mid-change) those of the lane being left where
         they could touch us. Without the safety check only the straddle rule is judged."""
         assert self.scene is not None
-        scenarios = self._predict_scenarios(plan, target)
+        leaders, kappa, v_cap, close = self._ego_limits(plan, target)
+        scenarios = predict_scenarios(plan, self._car, leaders, kappa, v_cap, close, self.config)
         cars = []
         side: set[int] = set()
         speeds: dict[int, float] = self._lateral_speed
@@ -296,7 +295,20 @@ class LaneChangeController:
             # The move's room to stop behind a car ahead that may brake fully: at the start,
             # and for every way out (a way back into a lane behind such a car too).
             lanes = [target] if leaving is None or leaving == target else [target, leaving]
-            assessment = with_stop_risk(assessment, self._stop_risk(plan, target, lanes))
+            risk = stop_risk(
+                plan,
+                lanes,
+                self.scene,
+                self._car,
+                leaders,
+                kappa,
+                v_cap,
+                close,
+                self._braking,
+                self._lateral_speed,
+                self.config,
+            )
+            assessment = with_stop_risk(assessment, risk)
         if assessment.car_id in starts and not assessment.collision_safe:
             # Say why a car that is not moving sideways was predicted to: it may cut in.
             named = f"{assessment.scenario}, may cut in"
@@ -444,49 +456,28 @@ class LaneChangeController:
         decision = self.last_decision
         self.observers.publish("decision", lambda: decision_snapshot(decision))
 
-    def _predict_scenarios(self, plan: LateralPlan, target: int) -> list[Scenario]:
-        """The ego's predicted trajectories along `plan` (planner/ego_prediction.py), behind
-        the cars ahead in both lanes, under the path's own limits."""
+    def _ego_limits(
+        self, plan: LateralPlan, target: int
+    ) -> tuple[list[tuple[float, float]], float, float, bool]:
+        """What the speed controller would drive `plan` toward `target` under, from the car
+        now: the leaders in both lanes, the path's curvature and speed cap, a close follower.
+        The check's predictions share them (computed once per assessment)."""
         car = self._car
+        leaders = []
+        if self.scene is not None:
+            centres = {lane_centre_m(self._lane), lane_centre_m(target)}
+            leaders = leaders_ahead(
+                self.scene,
+                car,
+                centres,
+                self._braking,
+                self._lateral_speed,
+                self.config,
+                car.s,
+                0.0,
+            )
         kappa, v_cap = self._path_limits(plan, car)
-        return predict_scenarios(
-            plan,
-            car,
-            self._leaders_toward(target),
-            kappa,
-            v_cap,
-            self._close_follower(),
-            self.config,
-        )
-
-    def _stop_risk(self, plan: LateralPlan, target: int, lanes: list[int]) -> StopRisk | None:
-        """A car ahead in `lanes` that may brake fully with no room to stop behind it, on a
-        move toward `target` (planner/ego_prediction.py `stop_risk`); None when there is
-        room."""
-        assert self.scene is not None
-        car = self._car
-        kappa, v_cap = self._path_limits(plan, car)
-        return stop_risk(
-            plan,
-            lanes,
-            self.scene,
-            car,
-            self._leaders_toward(target),
-            kappa,
-            v_cap,
-            self._close_follower(),
-            self._braking,
-            self._lateral_speed,
-            self.config,
-        )
-
-    def _leaders_toward(self, target: int) -> list[tuple[float, float]]:
-        """The leaders from the car now, in both lanes, as during a change toward `target`."""
-        saved = self._target_lane
-        self._target_lane = target
-        leaders = self._leaders(self._car.s, 0.0)
-        self._target_lane = saved
-        return leaders
+        return leaders, kappa, v_cap, self._close_follower()
 
     def _close_follower(self) -> bool:
         """A close follower limits our braking (planner/following.py `close_follower`)."""

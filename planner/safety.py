@@ -12,6 +12,7 @@ controller decides what to do with the verdict (cancel and keep the lane, count,
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,7 +75,7 @@ def cars_to_check(
     scene: Scene,
     target_lane: int,
     corridor_m: float,
-    lateral_speeds: dict[int, float] | None = None,
+    lateral_speeds: Mapping[int, float] | None = None,
 ) -> list[SceneCar]:
     """Cars in the target lane, straddling into it (|d - centre| < corridor), or (lateral speeds
     known) changing lanes into it."""
