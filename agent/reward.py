@@ -92,8 +92,27 @@ def _box_centres(x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     return np.stack([x - BOX_OFFSET_M * np.cos(yaw), y - BOX_OFFSET_M * np.sin(yaw)], axis=-1)
 
 
+# Centres (reported positions) farther apart than this cannot pass the `near` test of
+# `overlapping_cars`: box centres are at most 2 x BOX_OFFSET_M nearer than the reported ones.
+_FAR_APART_M = math.hypot(CAR_LENGTH_M, CAR_WIDTH_M) + 2.0 * BOX_OFFSET_M + 0.01
+
+
 def overlapping_cars(telemetry: Telemetry) -> list[int]:
     """Ids of sensor_fusion cars whose box overlaps the ego's (separating-axis test)."""
+    if not telemetry.sensor_fusion:
+        return []
+    # Every frame is scored and nearly all have no car within a car length: a plain-float
+    # test of the reported positions answers those without the numpy work below.
+    x, y = telemetry.x_m, telemetry.y_m
+    far_sq = _FAR_APART_M * _FAR_APART_M
+    if all((r[1] - x) ** 2 + (r[2] - y) ** 2 > far_sq for r in telemetry.sensor_fusion):
+        return []
+    return _overlapping_cars_sat(telemetry)
+
+
+def _overlapping_cars_sat(telemetry: Telemetry) -> list[int]:
+    """`overlapping_cars` without the far-apart shortcut: the separating-axis test of every
+    car near enough (the reference the shortcut is tested against)."""
     if not telemetry.sensor_fusion:
         return []
     rows = np.asarray(telemetry.sensor_fusion, dtype=np.float64)

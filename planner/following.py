@@ -90,13 +90,15 @@ def close_follower(
     if scene is None:
         return False
     limit = config.follow_corridor_m
-    cars = scene.cars
-    if any(
-        0.0 < c.gap_m < BRAKING_LEADER_M and c.id in braking_ids and abs(c.d_m - ego_d_m) < limit
-        for c in cars
-    ):
-        return False
-    return any(-CLOSE_FOLLOWER_M < c.gap_m < 0.0 and abs(c.d_m - ego_d_m) < limit for c in cars)
+    follower = False
+    for c in scene.cars:  # one pass: a braking leader anywhere in the list decides
+        gap = c.gap_m
+        if gap > 0.0:
+            if gap < BRAKING_LEADER_M and c.id in braking_ids and abs(c.d_m - ego_d_m) < limit:
+                return False
+        elif -CLOSE_FOLLOWER_M < gap < 0.0 and abs(c.d_m - ego_d_m) < limit:
+            follower = True
+    return follower
 
 
 def path_limits(

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,17 +32,30 @@ class MapTables:
     abs_curvature_per_m: FloatArray  # |road curvature|
     # (2, n): the simulator's d minus ours on the lane lines d = 4 (row 0) and d = 8 (row 1)
     monitor_offset_m: FloatArray
+    # The same tables as lists of floats, for the per-frame reads of one value or a short
+    # span (a list index and a max over ~20 floats cost a fraction of numpy's scalar access).
+    envelope_list: list[float] = field(init=False, repr=False, compare=False)
+    abs_curvature_list: list[float] = field(init=False, repr=False, compare=False)
+    monitor_offset_lists: tuple[list[float], list[float]] = field(
+        init=False, repr=False, compare=False
+    )
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "envelope_list", self.envelope_mps.tolist())
+        object.__setattr__(self, "abs_curvature_list", self.abs_curvature_per_m.tolist())
+        lines = self.monitor_offset_m.tolist()
+        object.__setattr__(self, "monitor_offset_lists", (lines[0], lines[1]))
 
     def speed_cap_mps(self, s_m: float, cruise_mps: float) -> float:
         """The cruise speed, lowered where the road curves ahead of (unwrapped) s."""
-        env = self.envelope_mps
+        env = self.envelope_list
         i = int(math.fmod(s_m, self.max_s)) % len(env)
-        return min(cruise_mps, float(env[i]))
+        return min(cruise_mps, env[i])
 
     def monitor_d(self, s_m: float, d_m: float) -> float:
         """Our (s, d) as the simulator's lane monitor will measure d (the nearer line's offset)."""
-        row = self.monitor_offset_m[0 if d_m < 6.0 else 1]
-        return d_m + float(row[int(math.fmod(s_m, self.max_s)) % len(row)])
+        row = self.monitor_offset_lists[0 if d_m < 6.0 else 1]
+        return d_m + row[int(math.fmod(s_m, self.max_s)) % len(row)]
 
     def monitor_d_many(self, s_m: FloatArray, d_m: FloatArray) -> FloatArray:
         """monitor_d of every (s_m[i], d_m[i])."""
@@ -53,13 +66,13 @@ class MapTables:
 
     def curvature_ahead(self, s_m: float, v_mps: float) -> float:
         """Worst |curvature| of the road over the next second (from the 1 m table)."""
-        kappa = self.abs_curvature_per_m
+        kappa = self.abs_curvature_list
         n = len(kappa)
         i = int(math.fmod(s_m, self.max_s)) % n
         span = int(v_mps) + 2
         if i + span <= n:
-            return float(kappa[i : i + span].max())
-        return float(max(kappa[i:].max(), kappa[: i + span - n].max()))
+            return max(kappa[i : i + span])
+        return max(max(kappa[i:]), max(kappa[: i + span - n]))
 
 
 _CACHE: weakref.WeakKeyDictionary[Track, dict[PlannerConfig, MapTables]] = (

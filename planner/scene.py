@@ -116,16 +116,9 @@ def build_scene(
             if not (_ROAD_D_MIN_M <= d <= _ROAD_D_MAX_M) or abs(gap) > range_m:
                 continue
             speed = speeds[k]
+            # Positional: SceneCar(id, lane, s_m, d_m, gap_m, speed_mps, rel_speed_mps).
             cars.append(
-                SceneCar(
-                    id=int(row[0]),
-                    lane=lane_of(d),
-                    s_m=s_list[k + 1],
-                    d_m=d,
-                    gap_m=gap,
-                    speed_mps=speed,
-                    rel_speed_mps=speed - ego_speed,
-                )
+                SceneCar(int(row[0]), lane_of(d), s_list[k + 1], d, gap, speed, speed - ego_speed)
             )
     return Scene(
         ego_s_m=ego_s,

@@ -65,6 +65,12 @@ def follow_accel(
     return a_max * (1.0 - ratio * ratio)
 
 
+def _braking_floor(a_n: float, budget_sq: float, max_decel: float, comfort: float) -> float:
+    """The hardest braking allowed beside a lateral acceleration a_n: the budget left, at most
+    max_decel, never less than the comfortable rate (negative: an acceleration)."""
+    return -max(comfort, min(max_decel, math.sqrt(max(budget_sq - a_n * a_n, 0.0))))
+
+
 def speed_profile(
     v0: float,
     a0: float,
@@ -102,8 +108,7 @@ def speed_profile(
     max_decel = config.max_decel_mps2
     comfort = config.comfort_decel_mps2
     bend = path_curvature_per_m > 0.0
-    a_n = v0 * v0 * path_curvature_per_m + noise
-    a_min = -max(comfort, min(max_decel, math.sqrt(max(budget_sq - a_n * a_n, 0.0))))
+    a_min = _braking_floor(v0 * v0 * path_curvature_per_m + noise, budget_sq, max_decel, comfort)
     neg_comfort = -comfort
     s0 = config.min_gap_m
     t_gap = config.time_gap_s
@@ -145,8 +150,15 @@ def speed_profile(
         # caps at the comfortable rate is still wanted at once, not ramped in at 3 m/s^3.
         urgent = a_cmd < neg_comfort or a < neg_comfort
         if bend and i:
+            # _braking_floor inlined (max and min as conditionals: the same values, no calls).
             a_n = v * v * path_curvature_per_m + noise
-            a_min = -max(comfort, min(max_decel, math.sqrt(max(budget_sq - a_n * a_n, 0.0))))
+            room_sq = budget_sq - a_n * a_n
+            if room_sq < 0.0:
+                room_sq = 0.0
+            room = math.sqrt(room_sq)
+            if not room < max_decel:
+                room = max_decel
+            a_min = -(room if room > comfort else comfort)
         if a_cmd < a_min:
             a_cmd = a_min
         jerk = jerk_emergency if urgent else jerk_normal

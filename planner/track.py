@@ -32,6 +32,8 @@ FloatArray = NDArray[np.float64]
 KNOT_SPACING_M = 30.0
 MIN_WAYPOINTS = 4
 # Telemetry whose (s, d) lands farther than this from its (x, y) on our map: wrong map.
+# Up to this many points, to_frenet projects over plain floats (faster than numpy there).
+FLOAT_PROJECTION_MAX_POINTS = 64
 MAP_MISMATCH_M = 20.0
 
 # Uniform cubic B-spline on one knot interval, as a polynomial in t in [0, 1):
@@ -95,6 +97,13 @@ class Track:
     # The map's (dx, dy) right-vectors when read from a file: the simulator's own Frenet uses
     # them (planner/monitor_frenet.py); None for a track built from bare points.
     waypoint_normals: FloatArray | None = field(default=None, repr=False)
+    # `_rows` as one tuple of 14 floats per interval, for the plain-float projection of a few
+    # points (`_project_checked_floats`).
+    _rows_by_interval: list[tuple[float, ...]] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        by_interval = [tuple(row) for row in self._rows.T.tolist()]
+        object.__setattr__(self, "_rows_by_interval", by_interval)
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -229,9 +238,11 @@ class Track:
         py = np.atleast_1d(np.asarray(y, dtype=np.float64)).ravel()
         if s_guess is None:
             return self._project(px, py, self._nearest_sample_s(px, py))
-        s, d, ok = self._project_checked(
-            px, py, np.asarray(s_guess, dtype=np.float64).ravel(), iterations=2
-        )
+        guess = np.asarray(s_guess, dtype=np.float64).ravel()
+        if len(px) <= FLOAT_PROJECTION_MAX_POINTS:
+            s, d, ok = self._project_checked_floats(px, py, guess, iterations=2)
+        else:
+            s, d, ok = self._project_checked(px, py, guess, iterations=2)
         if not ok.all():
             bad = ~ok
             bx, by = px[bad], py[bad]
@@ -279,6 +290,61 @@ class Track:
         along = np.abs(rx * tx + ry * ty) / norm
         ok = (along < 1e-5) & (np.abs(d) < 60.0)
         return np.mod(s, self.max_s), d, ok
+
+    def _project_checked_floats(
+        self, px: FloatArray, py: FloatArray, s: FloatArray, iterations: int = 3
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """`_project_checked` point by point over Python floats, for a few points (a scene's
+        cars), where numpy's cost per call dominates: the same operations in the same order
+        (Python's float % is np.mod, int() truncates like astype, the clamps are
+        np.minimum(np.maximum(.)) for finite values), and the one call that could round
+        differently, hypot, still numpy's. The same bits (tests/planner/test_track_floats.py)."""
+        h = self.knot_spacing_m
+        hh = h * h
+        max_s = self.max_s
+        rows = self._rows_by_interval
+        last = len(rows) - 1
+        s_out, rx_out, ry_out, tx_out, ty_out = [], [], [], [], []
+        for x, y, si in zip(px.tolist(), py.tolist(), s.tolist(), strict=True):
+            for _ in range(iterations):
+                u = (si % max_s) / h
+                k = int(u)
+                if k > last:
+                    k = last
+                t = u - k
+                x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, x3e, y3e = rows[k]
+                rx = ((x3 * t + x2) * t + x1) * t + x0 - x
+                ry = ((y3 * t + y2) * t + y1) * t + y0 - y
+                c1x = ((x3c * t + x2b) * t + x1) / h
+                c1y = ((y3c * t + y2b) * t + y1) / h
+                c2x = (x3e * t + x2b) / hh
+                c2y = (y3e * t + y2b) / hh
+                f = rx * c1x + ry * c1y
+                fp = (c1x * c1x + c1y * c1y) + (rx * c2x + ry * c2y)
+                step = f / (fp if fp > 0.1 else 0.1)
+                if step > h:
+                    step = h
+                elif step < -h:
+                    step = -h
+                si = si - step
+            u = (si % max_s) / h
+            k = int(u)
+            if k > last:
+                k = last
+            t = u - k
+            x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _ = rows[k]
+            rx_out.append(x - (((x3 * t + x2) * t + x1) * t + x0))
+            ry_out.append(y - (((y3 * t + y2) * t + y1) * t + y0))
+            tx_out.append((x3c * t + x2b) * t + x1)
+            ty_out.append((y3c * t + y2b) * t + y1)
+            s_out.append(si % max_s)
+        rx_a, ry_a = np.array(rx_out), np.array(ry_out)
+        tx_a, ty_a = np.array(tx_out), np.array(ty_out)
+        norm = np.hypot(tx_a, ty_a)
+        d = (rx_a * ty_a - ry_a * tx_a) / norm
+        along = np.abs(rx_a * tx_a + ry_a * ty_a) / norm
+        ok = (along < 1e-5) & (np.abs(d) < 60.0)
+        return np.array(s_out), d, ok
 
     # ---- helpers ------------------------------------------------------------------------
     def wrap_gap(self, ds: ArrayLike) -> FloatArray:

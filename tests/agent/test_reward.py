@@ -3,8 +3,18 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from agent.reward import DecisionOutcome, DecisionPeriod, car_ahead, collides, reward
+from agent.reward import (
+    DecisionOutcome,
+    DecisionPeriod,
+    _overlapping_cars_sat,
+    car_ahead,
+    collides,
+    overlapping_cars,
+    reward,
+)
 from planner.actions import Action
 from tests.agent.helpers import car, scene, telemetry
 
@@ -100,3 +110,27 @@ def test_decision_period_means_speed_and_latches_collisions() -> None:
     assert period.collision
     period.reset()
     assert period.frames == 0 and not period.collision and period.mean_speed_mph == 0.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    cars=st.lists(
+        st.tuples(
+            st.floats(-12.0, 12.0),
+            st.floats(-12.0, 12.0),
+            st.floats(-25.0, 25.0),
+            st.floats(-25.0, 25.0),
+        ),
+        max_size=6,
+    ),
+    yaw_deg=st.floats(0.0, 359.0),
+)
+def test_far_apart_shortcut_gives_the_full_test_s_answer(
+    cars: list[tuple[float, float, float, float]], yaw_deg: float
+) -> None:
+    """The plain-float shortcut for frames with no car near changes no answer."""
+    rows = tuple(
+        (i, 100.0 + dx, 50.0 + dy, vx, vy, 0.0, 6.0) for i, (dx, dy, vx, vy) in enumerate(cars)
+    )
+    frame = telemetry(yaw_deg=yaw_deg, rows=rows)
+    assert overlapping_cars(frame) == _overlapping_cars_sat(frame)
