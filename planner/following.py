@@ -56,16 +56,21 @@ def leaders_ahead(
     ahead = car.s - anchor_s  # <= 0: the anchor is ahead of the car
     corridor = config.follow_corridor_m
     out = []
+    centres = tuple(lane_centres_m)
+    ego_d = car.d
     for c in scene.cars:
         if c.gap_m <= 0.0:
             continue
-        near_us = abs(c.d_m - car.d) < corridor
-        if (
-            not near_us
-            and min(abs(c.d_m - x) for x in lane_centres_m) >= corridor
-            and not cutting_in(lateral_speeds.get(c.id, 0.0), c.d_m, car.d, config)
-        ):
-            continue
+        d = c.d_m
+        if abs(d - ego_d) >= corridor:  # not near us: near a lane centre, or cutting in?
+            for x in centres:
+                if abs(d - x) < corridor:
+                    break
+            else:
+                vd = lateral_speeds.get(c.id, 0.0)
+                # cutting_in's own first test, inlined: most cars are not moving sideways.
+                if abs(vd) < CUT_IN_MIN_LATERAL_MPS or not cutting_in(vd, d, ego_d, config):
+                    continue
         gap = c.gap_m + c.speed_mps * t_anchor_s + ahead
         out.append((gap, c.speed_mps))
         if c.id in braking_ids:

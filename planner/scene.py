@@ -116,9 +116,11 @@ def build_scene(
             if not (_ROAD_D_MIN_M <= d <= _ROAD_D_MAX_M) or abs(gap) > range_m:
                 continue
             speed = speeds[k]
+            lane = int(d // LANE_WIDTH_M)  # lane_of(d), inlined (a call per car per frame)
+            lane = 0 if lane < 0 else (lane if lane < LANE_COUNT else LANE_COUNT - 1)
             # Positional: SceneCar(id, lane, s_m, d_m, gap_m, speed_mps, rel_speed_mps).
             cars.append(
-                SceneCar(int(row[0]), lane_of(d), s_list[k + 1], d, gap, speed, speed - ego_speed)
+                SceneCar(int(row[0]), lane, s_list[k + 1], d, gap, speed, speed - ego_speed)
             )
     return Scene(
         ego_s_m=ego_s,

@@ -127,10 +127,11 @@ def speed_profile(
             a_cmd = neg_comfort
         if a_max < a_cmd:
             a_cmd = a_max
+        v_t_gap = v * t_gap  # the same for every leader
         for gap0, v_l in leaders:
             # IDM interaction term (see follow_accel), inlined: this loop is the hot path.
             gap_net = gap0 + v_l * t - travelled - length
-            closing = v * t_gap + v * (v - v_l) * inv_2sqrt_ab
+            closing = v_t_gap + v * (v - v_l) * inv_2sqrt_ab
             s_star = s0 + (closing if closing > 0.0 else 0.0)
             ratio = s_star / (gap_net if gap_net > 0.1 else 0.1)
             a_follow = a_max * (1.0 - ratio * ratio)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.scene import build_scene, lane_of
 from planner.track import Track
@@ -40,3 +42,15 @@ def test_gap_wraps_across_the_finish_line(generated_track: Track) -> None:
 
 def test_lane_of() -> None:
     assert [lane_of(d) for d in (-0.5, 1.9, 4.0, 7.99, 8.0, 12.5)] == [0, 0, 1, 1, 2, 2]
+
+
+@settings(max_examples=40, deadline=None)
+@given(ds=st.lists(st.floats(0.0, 12.9), min_size=1, max_size=8))
+def test_scene_lanes_are_lane_of_every_car_s_d(generated_track: Track, ds: list[float]) -> None:
+    """The scene's inlined lane rule is lane_of, on the lane lines and the edges of the road
+    too (cars reported at d < 0 are parked ones, dropped before)."""
+    cars = [Car(i, 130.0 + 10.0 * i, d, 15.0) for i, d in enumerate([*ds, 0.0, 4.0, 8.0, 12.0])]
+    sim = EgoSim.at(generated_track, 100.0, 6.0, cars)
+    scene = build_scene(sim.telemetry(speed_mps=20.0), generated_track)
+    assert len(scene.cars) == len(cars)
+    assert all(c.lane == lane_of(c.d_m) for c in scene.cars)
