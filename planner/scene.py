@@ -93,35 +93,34 @@ def build_scene(
     simulator computes them against the wrong segment (PROTOCOL.md §5.3).
     """
     rows = [r for r in telemetry.sensor_fusion if 0.0 <= r[6] <= 16.0]
-    # One array for all the numbers (columns id, x, y, vx, vy, s, d), Python floats out of it.
-    table = np.array(rows, dtype=np.float64).reshape(len(rows), 7)
-    xs = np.concatenate(([telemetry.x_m], table[:, 1]))
-    ys = np.concatenate(([telemetry.y_m], table[:, 2]))
+    # Columns id, x, y, vx, vy, s, d as tuples of Python floats (a scene has a few dozen cars
+    # at most: plain floats are faster than arrays here, with numpy's bits: Track).
+    _, xs, ys, vxs, vys, sim_s, _ = zip(*rows, strict=True) if rows else ((),) * 7
     # The simulator's s is within a few metres of ours: a good Newton start (glitches fall back).
-    guess = np.concatenate(([telemetry.s_m], table[:, 5]))
-    s_all, d_all = track.to_frenet(xs, ys, guess)
-    s_list = s_all.tolist()
-    d_list = d_all.tolist()
+    s_list, d_list = track.to_frenet_lists(
+        (telemetry.x_m, *xs), (telemetry.y_m, *ys), (telemetry.s_m, *sim_s)
+    )
     ego_s = s_list[0]
     ego_d = d_list[0]
     ego_speed = telemetry.speed_mph * MPH_TO_MPS
     ego_lane = lane_of(ego_d)
     cars: list[SceneCar] = []
     if rows:
-        gaps = track.wrap_gap(s_all[1:] - ego_s).tolist()
-        speeds = np.hypot(table[:, 3], table[:, 4]).tolist()
+        # track.wrap_gap of s - ego_s, element by element (the same operations).
+        length = track.max_s
+        half = 0.5 * length
+        speeds = np.hypot(np.array(vxs), np.array(vys)).tolist()
         for k, row in enumerate(rows):
             d = d_list[k + 1]
-            gap = gaps[k]
+            s = s_list[k + 1]
+            gap = (s - ego_s + half) % length - half
             if not (_ROAD_D_MIN_M <= d <= _ROAD_D_MAX_M) or abs(gap) > range_m:
                 continue
             speed = speeds[k]
             lane = int(d // LANE_WIDTH_M)  # lane_of(d), inlined (a call per car per frame)
             lane = 0 if lane < 0 else (lane if lane < LANE_COUNT else LANE_COUNT - 1)
             # Positional: SceneCar(id, lane, s_m, d_m, gap_m, speed_mps, rel_speed_mps).
-            cars.append(
-                SceneCar(int(row[0]), lane, s_list[k + 1], d, gap, speed, speed - ego_speed)
-            )
+            cars.append(SceneCar(int(row[0]), lane, s, d, gap, speed, speed - ego_speed))
     return Scene(
         ego_s_m=ego_s,
         ego_d_m=ego_d,

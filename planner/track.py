@@ -18,6 +18,7 @@ Invariants:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -240,7 +241,9 @@ class Track:
             return self._project(px, py, self._nearest_sample_s(px, py))
         guess = np.asarray(s_guess, dtype=np.float64).ravel()
         if len(px) <= FLOAT_PROJECTION_MAX_POINTS:
-            s, d, ok = self._project_checked_floats(px, py, guess, iterations=2)
+            s, d, ok = self._project_checked_floats(
+                px.tolist(), py.tolist(), guess.tolist(), iterations=2
+            )
         else:
             s, d, ok = self._project_checked(px, py, guess, iterations=2)
         if not ok.all():
@@ -248,6 +251,21 @@ class Track:
             bx, by = px[bad], py[bad]
             s[bad], d[bad] = self._project(bx, by, self._nearest_sample_s(bx, by))
         return s, d
+
+    def to_frenet_lists(
+        self, xs: Sequence[float], ys: Sequence[float], s_guess: Sequence[float]
+    ) -> tuple[list[float], list[float]]:
+        """`to_frenet(xs, ys, s_guess)` as lists, from lists: a scene's few cars, where the
+        conversions to and from arrays cost as much as the projection itself."""
+        if len(xs) > FLOAT_PROJECTION_MAX_POINTS:
+            s_arr, d_arr = self.to_frenet(np.array(xs), np.array(ys), np.array(s_guess))
+            return s_arr.tolist(), d_arr.tolist()
+        s, d, ok = self._project_checked_floats(xs, ys, s_guess, iterations=2)
+        if not ok.all():
+            bad = ~ok
+            bx, by = np.array(xs)[bad], np.array(ys)[bad]
+            s[bad], d[bad] = self._project(bx, by, self._nearest_sample_s(bx, by))
+        return s.tolist(), d.tolist()
 
     def _nearest_sample_s(self, px: FloatArray, py: FloatArray) -> FloatArray:
         _, idx = self._tree.query(np.stack([px, py], axis=1))
@@ -292,7 +310,7 @@ class Track:
         return np.mod(s, self.max_s), d, ok
 
     def _project_checked_floats(
-        self, px: FloatArray, py: FloatArray, s: FloatArray, iterations: int = 3
+        self, px: Sequence[float], py: Sequence[float], s: Sequence[float], iterations: int = 3
     ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
         """`_project_checked` point by point over Python floats, for a few points (a scene's
         cars), where numpy's cost per call dominates: the same operations in the same order
@@ -305,7 +323,7 @@ class Track:
         rows = self._rows_by_interval
         last = len(rows) - 1
         s_out, rx_out, ry_out, tx_out, ty_out = [], [], [], [], []
-        for x, y, si in zip(px.tolist(), py.tolist(), s.tolist(), strict=True):
+        for x, y, si in zip(px, py, s, strict=True):
             for _ in range(iterations):
                 u = (si % max_s) / h
                 k = int(u)

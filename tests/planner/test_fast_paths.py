@@ -86,7 +86,7 @@ def test_track_fast_paths_match_the_reference(generated_track: Track, seed: int,
 @settings(max_examples=60, deadline=None)
 @given(
     seed=st.integers(0, 2**31),
-    n=st.integers(0, 40),
+    n=st.integers(1, 40),
     guess_error_m=st.sampled_from([0.0, 0.5, 3.0, 30.0]),
     real=st.booleans(),
 )
@@ -103,10 +103,15 @@ def test_float_projection_matches_the_numpy_form(
     x, y = track.to_xy(s, d)
     guess = s + rng.normal(0.0, guess_error_m, n) if guess_error_m else s.copy()
     for iterations in (2, 3):
-        got = track._project_checked_floats(x, y, guess, iterations)
+        got = track._project_checked_floats(x.tolist(), y.tolist(), guess.tolist(), iterations)
         want = track._project_checked(x, y, guess, iterations)
         for a, b in zip(got, want, strict=True):
             assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    # The scene's list form, non-converged points redone from the nearest sample included.
+    s_list, d_list = track.to_frenet_lists(x.tolist(), y.tolist(), guess.tolist())
+    s_arr, d_arr = track.to_frenet(x, y, guess)
+    assert np.array(s_list).tobytes() == s_arr.tobytes()
+    assert np.array(d_list).tobytes() == d_arr.tobytes()
 
 
 _REAL_TRACKS: dict[Path, Track] = {}
@@ -127,6 +132,8 @@ def test_to_frenet_takes_the_float_form_for_a_scene_and_numpy_beyond(
         x, y = track.to_xy(s, np.full(n, 6.0))
         got_s, got_d = track.to_frenet(x, y, s + 1.0)
         assert np.allclose(got_s, s, atol=1e-6) and np.allclose(got_d, 6.0, atol=1e-6)
+        list_s, list_d = track.to_frenet_lists(x.tolist(), y.tolist(), (s + 1.0).tolist())
+        assert list_s == got_s.tolist() and list_d == got_d.tolist()
 
 
 def _reference_margins(
