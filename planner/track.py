@@ -33,9 +33,9 @@ FloatArray = NDArray[np.float64]
 KNOT_SPACING_M = 30.0
 MIN_WAYPOINTS = 4
 # Telemetry whose (s, d) lands farther than this from its (x, y) on our map: wrong map.
+MAP_MISMATCH_M = 20.0
 # Up to this many points, to_frenet projects over plain floats (faster than numpy there).
 FLOAT_PROJECTION_MAX_POINTS = 64
-MAP_MISMATCH_M = 20.0
 
 # Uniform cubic B-spline on one knot interval, as a polynomial in t in [0, 1):
 # value = sum_k coef[k] * basis_k(t), basis_k(t) = BASIS[k] @ [1, t, t^2, t^3].
@@ -316,7 +316,7 @@ class Track:
         cars), where numpy's cost per call dominates: the same operations in the same order
         (Python's float % is np.mod, int() truncates like astype, the clamps are
         np.minimum(np.maximum(.)) for finite values), and the one call that could round
-        differently, hypot, still numpy's. The same bits (tests/planner/test_track_floats.py)."""
+        differently, hypot, still numpy's. The same bits (tests/planner/test_fast_paths.py)."""
         h = self.knot_spacing_m
         hh = h * h
         max_s = self.max_s
