@@ -9,6 +9,8 @@ import platform
 import sys
 from pathlib import Path
 
+from lanechange.bench_runs import median_figures, spread
+
 HELP = "measure speed figures (bridge latency, sim speed, planner latency, training) as JSON"
 DESCRIPTION = """\
 Run the project's benchmarks and print their figures as one JSON object.
@@ -36,7 +38,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--only", action="append", choices=BENCHMARKS, help="run only this benchmark (repeatable)"
     )
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (smoke run)")
+    parser.add_argument(
+        "--runs",
+        type=_positive_int,
+        default=1,
+        metavar="N",
+        help="run the benchmarks N times in turn and report each figure's median (the values of "
+        "every run under 'runs_values'); 3 is what the README quotes (default: 1)",
+    )
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures here")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
 
 
 def run(args: argparse.Namespace) -> int:
@@ -46,10 +66,21 @@ def run(args: argparse.Namespace) -> int:
             "cpu": platform.processor() or platform.machine(),
         },
     }
-    for name in args.only or BENCHMARKS:
-        module = importlib.import_module(f"lanechange.benchmarks.{name}")
-        print(f"bench: running {name} ...", file=sys.stderr, flush=True)
-        figures.update(module.run(quick=args.quick))
+    runs: list[dict[str, object]] = []
+    for i in range(args.runs):
+        measured: dict[str, object] = {}
+        for name in args.only or BENCHMARKS:
+            module = importlib.import_module(f"lanechange.benchmarks.{name}")
+            of_runs = f" (run {i + 1} of {args.runs})" if args.runs > 1 else ""
+            print(f"bench: running {name}{of_runs} ...", file=sys.stderr, flush=True)
+            measured.update(module.run(quick=args.quick))
+        runs.append(measured)
+    if args.runs == 1:
+        figures.update(runs[0])
+    else:
+        figures["runs"] = args.runs
+        figures.update(median_figures(runs))
+        figures["runs_values"] = spread(runs)
     text = json.dumps(figures, indent=2)
     print(text)
     if args.json:
