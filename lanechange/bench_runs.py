@@ -28,10 +28,14 @@ def median_figures(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
         if isinstance(value, dict):
             out[key] = median_figures([v if isinstance(v, dict) else {} for v in others])
         elif _is_number(value):
-            numbers = [v for v in others if _is_number(v)]
-            out[key] = statistics.median(numbers) if len(numbers) == len(runs) else None
-            if isinstance(value, float) and out[key] is not None:
-                out[key] = round(float(out[key]), 4)
+            numbers = [
+                float(v) for v in others if isinstance(v, int | float) and not isinstance(v, bool)
+            ]
+            if len(numbers) < len(runs):
+                out[key] = None
+            else:
+                middle = statistics.median(numbers)
+                out[key] = round(middle, 4) if isinstance(value, float) else middle
         else:
             out[key] = value
     return out
