@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from mock_sim import frenet, wire
+from mock_sim.direct_telemetry import DirectTelemetry
 from mock_sim.monitors import (
     CAR_LENGTH_M,
     INCIDENT_NAMES,
@@ -41,6 +42,7 @@ class World:
     def __init__(self, track: Track, traffic: TrafficConfig, seed: int) -> None:
         self.track = track
         self.traffic_config = traffic
+        self._direct: DirectTelemetry | None = None  # telemetry_direct's caches, made on use
         self.reset(seed)
 
     def reset(self, seed: int) -> None:
@@ -244,8 +246,19 @@ class World:
 
         Every number is what the JSON decoder gets from the printed frame (float32, then 7
         significant digits: `wire.wire_numbers`), as a float (integral ones too; -0 as 0.0);
-        sensor ids are ints; NaN and infinities are the wire's strings.
+        sensor ids are ints; NaN and infinities are the wire's strings. Built by
+        mock_sim.direct_telemetry (work per frame proportional to what changed), or, on a
+        track with a zero-length segment, by `_telemetry_direct_numpy`.
         """
+        direct = self._direct
+        if direct is None:
+            direct = self._direct = DirectTelemetry(self.track, self.traffic_config.n_cars)
+        if direct.usable:
+            return direct.build(self)
+        return self._telemetry_direct_numpy()
+
+    def _telemetry_direct_numpy(self) -> dict[str, Any]:
+        """telemetry_direct from `_telemetry_numbers` and one `wire.wire_numbers` call."""
         scalars, px, py, fusion = self._telemetry_numbers()
         n, rows = px.size, fusion.shape[0]
         values = wire.wire_numbers(np.concatenate([scalars, px, py, fusion.ravel()]))
