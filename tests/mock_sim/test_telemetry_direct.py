@@ -167,3 +167,84 @@ def test_direct_equals_the_wire_over_arbitrary_states(
         wire_obj = sim.telemetry()
         direct = sim.telemetry_direct()
     assert_same_object(wire_obj, direct)
+
+
+control_op = st.one_of(
+    st.tuples(st.just("drive"), st.floats(-3.0, 3.0)),  # the lane keeper, offset sideways
+    st.tuples(st.just("resend"), st.integers(0, 5)),  # previous path back plus new points
+    st.tuples(st.just("jump"), st.integers(0, 10**6)),  # a path that does not continue
+    st.tuples(st.just("empty"), st.just(0)),
+    st.tuples(st.just("bad"), st.sampled_from([math.nan, math.inf, -math.inf, 1e39])),
+    st.tuples(st.just("set"), st.lists(st.tuples(numbers, numbers), max_size=20)),
+    st.tuples(st.just("tick"), st.integers(0, 12)),
+    st.tuples(st.just("reset"), st.integers(0, 2**31 - 1)),
+)
+
+
+def _apply(sim: MockSim, driver: LaneKeeper, op: tuple[str, Any], consumed: int) -> None:
+    kind, arg = op
+    if kind == "drive":
+        x, y = driver.points(consumed)
+        sim.apply_control([v + arg for v in x], y)
+    elif kind == "resend":
+        tel = sim.telemetry_direct()
+        x = [v for v in tel["previous_path_x"] if isinstance(v, float)]
+        y = [v for v in tel["previous_path_y"] if isinstance(v, float)]
+        m = min(len(x), len(y))
+        new_x, new_y = driver.points(consumed + m, arg)
+        sim.apply_control(x[:m] + new_x, y[:m] + new_y)
+    elif kind == "jump":
+        x, y = driver.points(arg % 3000)
+        sim.apply_control(x, y)
+    elif kind == "empty":
+        sim.apply_control([], [])
+    elif kind == "bad":
+        x, y = driver.points(consumed)
+        x[len(x) // 2] = arg
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # 1e39: float32 overflow
+            try:
+                sim.apply_control(x, y)
+            except ValueError:
+                pass
+    elif kind == "set":  # a path no control could give (NaN, huge, tiny), set directly
+        sim.world.path_x = [p[0] for p in arg]
+        sim.world.path_y = [p[1] for p in arg]
+        sim.world.path_i = 0
+    elif kind == "tick":
+        sim.advance(arg)
+    else:
+        sim.reset(arg)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    traffic=st.sampled_from(["udacity", "dense"]),
+    seed=st.integers(0, 2**31 - 1),
+    warmup_ticks=st.integers(0, 300),
+    ops=st.lists(control_op, min_size=1, max_size=25),
+)
+def test_direct_equals_the_wire_over_control_sequences(
+    traffic: str, seed: int, warmup_ticks: int, ops: list[tuple[str, Any]]
+) -> None:
+    """The caches of the direct build (path wire values by value, waypoint hints, each car's
+    last answer) are invisible: after any sequence of controls (continuing, re-sending the
+    path left, not continuing, empty, rejected), ticks, directly set paths and resets, the
+    frame equals the wire's. The sim is shared between examples, so the caches also carry
+    over from one example to the next."""
+    sim = _sim(traffic)
+    sim.reset(seed)
+    driver = LaneKeeper(sim.track)
+    consumed = 0
+    while sim.ticks < warmup_ticks:
+        x, y = driver.points(consumed)
+        sim.apply_control(x, y)
+        sim.advance(3)
+        consumed += 3
+    for op in ops:
+        _apply(sim, driver, op, consumed)
+        if op[0] == "tick":
+            consumed += op[1]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # set paths: NaN/inf arithmetic
+            assert_same_object(sim.telemetry(), sim.telemetry_direct())
