@@ -59,14 +59,12 @@ class DirectTelemetry:
     def _path_wire(self, values: list[float]) -> list[float | str]:
         """wire.wire_numbers(values), through the memo."""
         memo = self._path_memo
-        out = list(map(memo.get, values))
-        if None in out:
-            if len(memo) > len(values) + _MEMO_SLACK:
-                memo.clear()
-            for j, got in enumerate(out):
-                if got is None:
-                    out[j] = memo[values[j]] = wire_number(values[j])
-        return out  # type: ignore[return-value]  # no None is left
+        if len(memo) > len(values) + _MEMO_SLACK:
+            memo.clear()
+        # New points (usually the last few); 0.0 and -0.0 share a key, as they share a value.
+        for value in set(values).difference(memo):
+            memo[value] = wire_number(value)
+        return list(map(memo.__getitem__, values))
 
     def build(self, w: World) -> dict[str, Any]:
         t = self.track
@@ -85,10 +83,10 @@ class DirectTelemetry:
         s, d = frenet.frenet_from_waypoint(t, x, y, c)
         car_x, car_y = tr.x, tr.y
         car_s, car_d = self.cars.frenet(car_x.tolist(), car_y.tolist())
-        vx, vy = tr.velocities()
+        vel = tr.velocity_rows()
         yaw_deg = math.degrees(w.yaw_rad) % 360.0
         scalars = (x, y, yaw_deg, w.speed_mps * MPS_TO_MPH, s, d, end_s, end_d)
-        buf = np.concatenate((scalars, car_x, car_y, vx, vy, car_s, car_d), dtype=np.float32)
+        buf = np.concatenate((scalars, car_x, car_y, vel[0], vel[1], car_s, car_d), dtype=np.float32)
         n = self.n_cars
         frenet_part = buf[8 + 4 * n :]
         if not np.isfinite(frenet_part).all():  # rare: as the reference, NaN 0, inf the max

@@ -32,6 +32,7 @@ from mock_sim.track import Track
 # larger than the hint's, as computed.
 _BOUND_REL = 1e-9
 _BOUND_ABS_M = 1e-6
+NEAR_WAYPOINTS = 24  # neighbours listed per waypoint (a few hundred metres on the real map)
 
 
 class NearestWaypoints:
@@ -42,13 +43,19 @@ class NearestWaypoints:
         n = len(xs)
         self.xs, self.ys = xs, ys
         self.track = track
-        # Per waypoint c: every waypoint w by its distance from c (ascending), for the bound.
-        by_dist: list[tuple[tuple[float, ...], tuple[int, ...]]] = []
-        for c in range(n):
-            cx, cy = xs[c], ys[c]
-            order = sorted((math.hypot(xs[w] - cx, ys[w] - cy), w) for w in range(n))
-            by_dist.append((tuple(d for d, _ in order), tuple(w for _, w in order)))
-        self.by_dist = by_dist
+        # Per waypoint c: its NEAR_WAYPOINTS nearest other waypoints w as (|w - c|, w), nearest
+        # first, for the bound; a bound reaching past the last of them takes the full argmin.
+        # (The distances only bound: numpy's hypot serves as well as any.)
+        gx, gy = track.x, track.y
+        dist = np.hypot(gx[:, None] - gx[None, :], gy[:, None] - gy[None, :])
+        np.fill_diagonal(dist, np.inf)
+        keep = min(NEAR_WAYPOINTS, n - 1)
+        order = np.argsort(dist, axis=1, kind="stable")[:, :keep]
+        near_d = np.take_along_axis(dist, order, axis=1).tolist()
+        near_w = order.tolist()
+        self.by_dist = [tuple(zip(d, w, strict=True)) for d, w in zip(near_d, near_w, strict=True)]
+        # A bound below this reach of c is answered by the list alone.
+        self.reach = [row[-1][0] if row else 0.0 for row in self.by_dist]
 
     def closest(self, x: float, y: float, hint: int) -> int:
         """The index the reference gives for point (x, y); `hint` is any waypoint index (the
@@ -56,12 +63,13 @@ class NearestWaypoints:
         xs, ys = self.xs, self.ys
         dx, dy = xs[hint] - x, ys[hint] - y
         best_d2 = dx * dx + dy * dy
-        if not best_d2 < math.inf:  # NaN or overflow: the reference's own argmin decides
-            return self.reference(x, y)
         limit = 2.0 * math.sqrt(best_d2) * (1.0 + _BOUND_REL) + _BOUND_ABS_M
+        # A far point (some waypoint within the bound is not listed), NaN or overflow: the
+        # reference's own argmin decides.
+        if not limit < self.reach[hint]:
+            return self.reference(x, y)
         best = hint
-        dists, wps = self.by_dist[hint]
-        for dist, w in zip(dists, wps, strict=True):
+        for dist, w in self.by_dist[hint]:
             if dist > limit:
                 break
             dx, dy = xs[w] - x, ys[w] - y
@@ -101,17 +109,34 @@ class CarFrenet:
         cx, cy = MAP_CENTRE_XY
         n = self.n_wp
         wp_dir, seg = self.wp_dir, self.seg
-        closest = self.nearest.closest
+        nearest = self.nearest
+        by_dist, reach, wxs, wys = nearest.by_dist, nearest.reach, nearest.xs, nearest.ys
+        sqrt = math.sqrt
         hint, last_x, last_y = self.hint, self.last_x, self.last_y
         last_s, last_d = self.last_s, self.last_d
-        moved: list[int] = []
-        parts: list[tuple[float, float, float]] = []  # (s0, x, y) per moved car
+        moved: list[tuple[int, float, float, float]] = []  # (car, s0, x, y)
         hyp_a: list[float] = []
         hyp_b: list[float] = []
         for i, (px, py) in enumerate(zip(xs, ys, strict=True)):
             if px == last_x[i] and py == last_y[i]:
                 continue  # the same point (NaN never compares equal: recomputed)
-            c = closest(px, py, hint[i])
+            # NearestWaypoints.closest from the car's hint, inlined (the same steps).
+            c = hint[i]
+            dx, dy = wxs[c] - px, wys[c] - py
+            best_d2 = dx * dx + dy * dy
+            limit = 2.0 * sqrt(best_d2) * (1.0 + _BOUND_REL) + _BOUND_ABS_M
+            if limit < reach[c]:  # not NaN, not a far point (see closest)
+                best = c
+                for dist, w in by_dist[c]:
+                    if dist > limit:
+                        break
+                    dx, dy = wxs[w] - px, wys[w] - py
+                    d2 = dx * dx + dy * dy
+                    if d2 < best_d2 or (d2 == best_d2 and w < best):
+                        best, best_d2 = w, d2
+                c = best
+            else:
+                c = nearest.reference(px, py)
             hint[i] = c
             wx, wy, dirx, diry = wp_dir[c]
             # frenet_many: nxt = c + 1 when p is ahead of waypoint c, else c; prv = nxt - 1.
@@ -123,12 +148,10 @@ class CarFrenet:
             # The four hypotenuses: d, the s along the segment, the two centre distances.
             hyp_a += (qx - projx, projx, cx - px, cx - (ax + projx))
             hyp_b += (qy - projy, projy, cy - py, cy - (ay + projy))
-            moved.append(i)
-            parts.append((s0, px, py))
+            moved.append((i, s0, px, py))
         if moved:
             h = np.hypot(hyp_a, hyp_b).tolist()
-            for k, i in enumerate(moved):
-                s0, px, py = parts[k]
+            for k, (i, s0, px, py) in enumerate(moved):
                 d = h[4 * k]
                 if h[4 * k + 2] <= h[4 * k + 3]:
                     d = -d

@@ -429,6 +429,10 @@ class TrafficState:
         nxt = self.j_next
         return np.where(nxt, self.ux2, self.ux), np.where(nxt, self.uy2, self.uy)
 
+    def velocity_rows(self) -> np.ndarray:
+        """velocities() as one (2, n) array (rows vx, vy): the same products."""
+        return np.where(self.j_next, self._u2, self._u) * self.v
+
     def velocities(self) -> tuple[np.ndarray, np.ndarray]:
         ux, uy = self.directions()
         return ux * self.v, uy * self.v

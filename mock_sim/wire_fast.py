@@ -26,21 +26,34 @@ _DECADES = wire._DECADES
 _POW10_L: list[float] = wire._POW10.tolist()
 _DECADES_L: list[float] = wire._DECADES.tolist()
 _F32 = struct.Struct("f")
+# _POW10[13 - j] for j = searchsorted(_DECADES, |v|, "right") = 1..13; j = 0 (|v| < 1e-6):
+# 1e300, which puts any nonzero float32 magnitude (>= 1.4e-45) beyond the range.
+_SCALE = np.concatenate(([1e300], _POW10[13 - np.arange(1, 14)]))
 
 
 def wire_numbers_f32(v32: np.ndarray) -> list[float | str]:
-    """wire.wire_numbers(v32) for a float32 array."""
+    """wire.wire_numbers(v32) for a float32 array.
+
+    The reference's steps, regrouped: its 13 - searchsorted and _POW10[k] are one lookup in
+    `_SCALE` (whose first entry, for |v| < 1e-6 where the reference's k < 13 test fails,
+    sends every nonzero magnitude past 1e7 instead, so the range test alone rejects it and
+    zero still gives 0.0); copysign(rint(|v| s) / s, v) is rint(v s) / s (rint and the
+    product are odd functions, and no nonzero v in range rounds to 0)."""
     v = v32.astype(np.float64)
     a = np.abs(v)
-    k = 13 - np.searchsorted(_DECADES, a, side="right")
-    scale = _POW10[k]
+    scale = _SCALE[np.searchsorted(_DECADES, a, side="right")]
     m = a * scale
-    ok = ((m >= 1e6) & (m < 1e7) & (k < 13)) | (a == 0.0)
-    out = np.copysign(np.rint(m) / scale, v) + 0.0
+    ok = (m >= 1e6) & (m < 1e7)
+    out = np.rint(v * scale)
+    out /= scale
+    out += 0.0  # -0.0 (v = -0.0) becomes 0.0, as the printer prints it
     result: list[float | str] = out.tolist()
-    if not ok.all():
-        for i in np.flatnonzero(~ok).tolist():
-            result[i] = _fallback(float(v[i]))
+    size = ok.size
+    if np.count_nonzero(ok) != size:
+        ok |= m == 0.0
+        if np.count_nonzero(ok) != size:
+            for i in np.flatnonzero(~ok).tolist():
+                result[i] = _fallback(float(v[i]))
     return result
 
 
@@ -67,3 +80,31 @@ def wire_number(value: float) -> float | str:
     if (1e6 <= m < 1e7 and k < 13) or a == 0.0:
         return math.copysign(round(m) / scale, f) + 0.0
     return _fallback(f)
+
+
+# Decade thresholds for parse_control_value: 10^e as floats for e = -6..6 (negative ones are
+# not float32 values, so a float32 compares with them as with the exact powers).
+_PARSE_DECADES_L: list[float] = [10.0**e for e in range(-6, 7)]
+
+
+def parse_control_value(value: float) -> float:
+    """wire.parse_control_floats([value]) as a float: float32, 7 significant digits, float32
+    again (as the simulator stores a control value; one value, numpy's per-call cost saved).
+
+    For 1e-6 <= |float32(value)| < 1e6, the reference's usual branch, step by step: its
+    floor(log10(a)) is the decade e of a (a float32 value off a power of ten is too far from
+    one for log10's last-bit rounding to cross an integer; at a power of ten both candidate
+    exponents give the power itself), its 10 ** (6 - e) for 6 - e in 1..12 is exact, so the
+    table's; v * scale is exact (24 + 28 bits), round() rounds half to even as np.round, and
+    the division and the float32 cast round alike. Other values go through the reference."""
+    try:
+        (f,) = _F32.unpack(_F32.pack(value))
+    except (OverflowError, TypeError, struct.error):
+        return float(wire.parse_control_floats([value])[0])
+    a = abs(f)
+    if not 1e-6 <= a < 1e6:
+        return float(wire.parse_control_floats([value])[0])
+    e = bisect.bisect_right(_PARSE_DECADES_L, a) - 7  # floor(log10(a)), -6..5
+    scale = _POW10_L[6 - e]
+    (r,) = _F32.unpack(_F32.pack(round(f * scale) / scale))
+    return r

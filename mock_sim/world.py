@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from mock_sim import frenet, wire
+from mock_sim.control_parse import ControlParser
 from mock_sim.direct_telemetry import DirectTelemetry
 from mock_sim.monitors import (
     CAR_LENGTH_M,
@@ -43,6 +44,7 @@ class World:
         self.track = track
         self.traffic_config = traffic
         self._direct: DirectTelemetry | None = None  # telemetry_direct's caches, made on use
+        self._control_parser = ControlParser()  # apply_control's memo of values seen
         self.reset(seed)
 
     def reset(self, seed: int) -> None:
@@ -76,7 +78,8 @@ class World:
 
     def apply_control(self, next_x: Sequence[float], next_y: Sequence[float]) -> None:
         """setControlPath with the closest-point trimming (§4). Values become float32 after a
-        7-significant-digit round trip, as the simulator stores them."""
+        7-significant-digit round trip, as the simulator stores them (mock_sim.control_parse:
+        wire.parse_control_floats, value by value, remembering the values already seen)."""
         n = len(next_x)
         if len(next_y) < n:
             raise ValueError(f"next_y has {len(next_y)} values for {n} in next_x")
@@ -84,20 +87,35 @@ class World:
             self.path_x, self.path_y, self.path_i = [], [], 0
             self.controls_applied += 1
             return
-        both64 = wire.parse_control_floats([*next_x, *next_y[:n]]).astype(np.float64)
-        # A float64 sum of float32 values cannot overflow, so it is finite iff every value is.
-        if not math.isfinite(both64.sum()):
+        parse = self._control_parser.parse
+        try:
+            xs, ys = parse(next_x), parse(next_y[:n])
+        except TypeError:  # a value no dictionary takes: the reference decides
+            xs, ys = self._parse_control_numpy(next_x, next_y[:n])
+        if xs is None or ys is None:
             raise ValueError("control values must be finite numbers")
-        dist = np.hypot(both64[:n] - self.x, both64[n:] - self.y)
+        dist = np.hypot(np.array(xs) - self.x, np.array(ys) - self.y)
         best = int(dist.argmin())  # first index wins on ties
         # Drop 0..best-1 and the closest point itself; keep all when point 0 is ahead of the car
         # ("behind path": closest is point 0 at a distance > 0).
         start = best + 1 if best != 0 or dist[0] == 0.0 else 0
-        values = both64.tolist()
-        self.path_x = values[start:n]
-        self.path_y = values[n + start :]
+        self.path_x = xs[start:]
+        self.path_y = ys[start:]
         self.path_i = 0
         self.controls_applied += 1
+
+    @staticmethod
+    def _parse_control_numpy(
+        next_x: Sequence[float], next_y: Sequence[float]
+    ) -> tuple[list[float] | None, list[float] | None]:
+        """The reference parse of both axes at once (None, None if a value is not finite)."""
+        n = len(next_x)
+        both64 = wire.parse_control_floats([*next_x, *next_y]).astype(np.float64)
+        # A float64 sum of float32 values cannot overflow, so it is finite iff every value is.
+        if not math.isfinite(both64.sum()):
+            return None, None
+        values = both64.tolist()
+        return values[:n], values[n:]
 
     # -- stepping ---------------------------------------------------------------------------
 
