@@ -44,7 +44,8 @@ class World:
         self.track = track
         self.traffic_config = traffic
         self._direct: DirectTelemetry | None = None  # telemetry_direct's caches, made on use
-        self._control_parser = ControlParser()  # apply_control's memo of values seen
+        # apply_control's parsers, one per axis, reusing the previous control's values.
+        self._parse_x, self._parse_y = ControlParser(), ControlParser()
         self.reset(seed)
 
     def reset(self, seed: int) -> None:
@@ -79,7 +80,7 @@ class World:
     def apply_control(self, next_x: Sequence[float], next_y: Sequence[float]) -> None:
         """setControlPath with the closest-point trimming (§4). Values become float32 after a
         7-significant-digit round trip, as the simulator stores them (mock_sim.control_parse:
-        wire.parse_control_floats, value by value, remembering the values already seen)."""
+        wire.parse_control_floats, value by value, the previous control's run reused)."""
         n = len(next_x)
         if len(next_y) < n:
             raise ValueError(f"next_y has {len(next_y)} values for {n} in next_x")
@@ -87,11 +88,8 @@ class World:
             self.path_x, self.path_y, self.path_i = [], [], 0
             self.controls_applied += 1
             return
-        parse = self._control_parser.parse
-        try:
-            xs, ys = parse(next_x), parse(next_y[:n])
-        except TypeError:  # a value no dictionary takes: the reference decides
-            xs, ys = self._parse_control_numpy(next_x, next_y[:n])
+        xs = self._parse_x.parse_axis(list(next_x))
+        ys = self._parse_y.parse_axis(list(next_y[:n]))
         if xs is None or ys is None:
             raise ValueError("control values must be finite numbers")
         dist = np.hypot(np.array(xs) - self.x, np.array(ys) - self.y)
@@ -103,19 +101,6 @@ class World:
         self.path_y = ys[start:]
         self.path_i = 0
         self.controls_applied += 1
-
-    @staticmethod
-    def _parse_control_numpy(
-        next_x: Sequence[float], next_y: Sequence[float]
-    ) -> tuple[list[float] | None, list[float] | None]:
-        """The reference parse of both axes at once (None, None if a value is not finite)."""
-        n = len(next_x)
-        both64 = wire.parse_control_floats([*next_x, *next_y]).astype(np.float64)
-        # A float64 sum of float32 values cannot overflow, so it is finite iff every value is.
-        if not math.isfinite(both64.sum()):
-            return None, None
-        values = both64.tolist()
-        return values[:n], values[n:]
 
     # -- stepping ---------------------------------------------------------------------------
 

@@ -18,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mock_sim import wire
-from mock_sim.control_parse import ControlParser
+from mock_sim.control_parse import ControlParser, parse_values
 from mock_sim.wire_fast import _PARSE_DECADES_L, parse_control_value
 from tests.mock_sim.test_telemetry_direct import EDGES, numbers
 
@@ -88,25 +88,64 @@ def test_the_scalar_branch_premises() -> None:
         assert np.floor(np.log10(np.float64(np.float32(10.0**e)))) in (e, e - 1)
 
 
-@settings(max_examples=150, deadline=None)
-@given(st.lists(st.lists(control_number, max_size=30), min_size=1, max_size=6), st.data())
+@settings(max_examples=200, deadline=None)
+@given(
+    first=st.lists(control_number, max_size=40),
+    steps=st.lists(
+        st.tuples(st.integers(0, 45), st.integers(0, 45), st.lists(control_number, max_size=12)),
+        min_size=1,
+        max_size=6,
+    ),
+)
 def test_control_parser_equals_the_reference_over_sequences(
-    controls: list[list[float]], data: st.DataObject
+    first: list[float], steps: list[tuple[int, int, list[float]]]
 ) -> None:
-    """Each control mixes values of earlier controls (the memo answers) with new ones."""
+    """Each control re-sends a run of the previous one (from any offset, any length: the
+    parser reuses it) and appends new values; or is anything else (a run that does not
+    match)."""
     parser = ControlParser()
-    seen: list[float] = []
-    for fresh in controls:
-        reuse = data.draw(st.lists(st.sampled_from(seen), max_size=30)) if seen else []
-        values = data.draw(st.permutations(fresh + reuse))
+    values = first
+    for skip, keep, fresh in steps:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            got = parser.parse(values)
+            got = parser.parse_axis(values)
         assert _bits(got) == _bits(_reference(values)), values
-        seen += values
+        values = values[skip : skip + keep] + fresh
+
+
+def test_parse_values_forms_agree() -> None:
+    """Few new values go one by one, many in one numpy call: the same answers."""
+    rng = np.random.default_rng(3)
+    values = rng.uniform(-3000.0, 3000.0, 40).tolist() + [1e-6, 999999.9, 123.45675]
+    many = parse_values(values)
+    few = [parse_values([v])[0] for v in values]
+    assert _bits(many) == _bits(few) == _bits(_reference(values))
 
 
 def test_zero_and_negative_zero_keep_their_signs() -> None:
     parser = ControlParser()
-    for values in ([0.0, 5.0], [-0.0, 5.0], [5.0, -0.0, 0.0], [0, -0.0]):
-        assert _bits(parser.parse(values)) == _bits(_reference(values)), values
+    for values in ([0.0, 5.0], [-0.0, 5.0], [5.0, -0.0, 0.0], [-0.0, 5.0], [0, -0.0], [5.0]):
+        assert _bits(parser.parse_axis(values)) == _bits(_reference(values)), values
+
+
+def test_apply_control_stores_the_reference_path() -> None:
+    """A lap's controls through World.apply_control against the reference arithmetic."""
+    from mock_sim.api import MockSim
+    from mock_sim.driver import LaneKeeper
+
+    sim = MockSim(None, "udacity", 0)
+    driver = LaneKeeper(sim.track)
+    world = sim.world
+    for consumed in range(0, 400, 7):
+        x, y = driver.points(consumed)
+        if consumed % 21 == 0:
+            x = [v + 0.5 for v in x]  # a path that does not continue the last one
+        sim.apply_control(x, y)
+        n = len(x)
+        both = wire.parse_control_floats([*x, *y]).astype(np.float64)
+        dist = np.hypot(both[:n] - world.x, both[n:] - world.y)
+        best = int(dist.argmin())
+        start = best + 1 if best != 0 or dist[0] == 0.0 else 0
+        assert _bits(world.path_x) == _bits(both[start:n].tolist())
+        assert _bits(world.path_y) == _bits(both[n + start :].tolist())
+        sim.advance(7)
