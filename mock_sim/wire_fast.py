@@ -81,30 +81,3 @@ def wire_number(value: float) -> float | str:
         return math.copysign(round(m) / scale, f) + 0.0
     return _fallback(f)
 
-
-# Decade thresholds for parse_control_value: 10^e as floats for e = -6..6 (negative ones are
-# not float32 values, so a float32 compares with them as with the exact powers).
-_PARSE_DECADES_L: list[float] = [10.0**e for e in range(-6, 7)]
-
-
-def parse_control_value(value: float) -> float:
-    """wire.parse_control_floats([value]) as a float: float32, 7 significant digits, float32
-    again (as the simulator stores a control value; one value, numpy's per-call cost saved).
-
-    For 1e-6 <= |float32(value)| < 1e6, the reference's usual branch, step by step: its
-    floor(log10(a)) is the decade e of a (a float32 value off a power of ten is too far from
-    one for log10's last-bit rounding to cross an integer; at a power of ten both candidate
-    exponents give the power itself), its 10 ** (6 - e) for 6 - e in 1..12 is exact, so the
-    table's; v * scale is exact (24 + 28 bits), round() rounds half to even as np.round, and
-    the division and the float32 cast round alike. Other values go through the reference."""
-    try:
-        (f,) = _F32.unpack(_F32.pack(value))
-    except (OverflowError, TypeError, struct.error):
-        return float(wire.parse_control_floats([value])[0])
-    a = abs(f)
-    if not 1e-6 <= a < 1e6:
-        return float(wire.parse_control_floats([value])[0])
-    e = bisect.bisect_right(_PARSE_DECADES_L, a) - 7  # floor(log10(a)), -6..5
-    scale = _POW10_L[6 - e]
-    (r,) = _F32.unpack(_F32.pack(round(f * scale) / scale))
-    return r

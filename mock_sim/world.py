@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from mock_sim import frenet, wire
-from mock_sim.control_parse import ControlParser
+from mock_sim.control_parse import parse_control_pair
 from mock_sim.direct_telemetry import DirectTelemetry
 from mock_sim.monitors import (
     CAR_LENGTH_M,
@@ -44,8 +44,6 @@ class World:
         self.track = track
         self.traffic_config = traffic
         self._direct: DirectTelemetry | None = None  # telemetry_direct's caches, made on use
-        # apply_control's parsers, one per axis, reusing the previous control's values.
-        self._parse_x, self._parse_y = ControlParser(), ControlParser()
         self.reset(seed)
 
     def reset(self, seed: int) -> None:
@@ -79,8 +77,8 @@ class World:
 
     def apply_control(self, next_x: Sequence[float], next_y: Sequence[float]) -> None:
         """setControlPath with the closest-point trimming (§4). Values become float32 after a
-        7-significant-digit round trip, as the simulator stores them (mock_sim.control_parse:
-        wire.parse_control_floats, value by value, the previous control's run reused)."""
+        7-significant-digit round trip, as the simulator stores them (wire.parse_control_floats,
+        in mock_sim.control_parse's lean form)."""
         n = len(next_x)
         if len(next_y) < n:
             raise ValueError(f"next_y has {len(next_y)} values for {n} in next_x")
@@ -88,17 +86,17 @@ class World:
             self.path_x, self.path_y, self.path_i = [], [], 0
             self.controls_applied += 1
             return
-        xs = self._parse_x.parse_axis(list(next_x))
-        ys = self._parse_y.parse_axis(list(next_y[:n]))
-        if xs is None or ys is None:
+        both = parse_control_pair([*next_x, *next_y[:n]])
+        if both is None:
             raise ValueError("control values must be finite numbers")
-        dist = np.hypot(np.array(xs) - self.x, np.array(ys) - self.y)
+        dist = np.hypot(both[:n] - self.x, both[n:] - self.y)
         best = int(dist.argmin())  # first index wins on ties
         # Drop 0..best-1 and the closest point itself; keep all when point 0 is ahead of the car
         # ("behind path": closest is point 0 at a distance > 0).
         start = best + 1 if best != 0 or dist[0] == 0.0 else 0
-        self.path_x = xs[start:]
-        self.path_y = ys[start:]
+        values = both.tolist()
+        self.path_x = values[start:n]
+        self.path_y = values[n + start :]
         self.path_i = 0
         self.controls_applied += 1
 
