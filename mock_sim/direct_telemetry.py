@@ -86,7 +86,8 @@ class DirectTelemetry:
         vel = tr.velocity_rows()
         yaw_deg = math.degrees(w.yaw_rad) % 360.0
         scalars = (x, y, yaw_deg, w.speed_mps * MPS_TO_MPH, s, d, end_s, end_d)
-        buf = np.concatenate((scalars, car_x, car_y, vel[0], vel[1], car_s, car_d), dtype=np.float32)
+        columns = (scalars, car_x, car_y, vel[0], vel[1], car_s, car_d)
+        buf = np.concatenate(columns, dtype=np.float32)
         n = self.n_cars
         frenet_part = buf[8 + 4 * n :]
         if not np.isfinite(frenet_part).all():  # rare: as the reference, NaN 0, inf the max

@@ -80,4 +80,3 @@ def wire_number(value: float) -> float | str:
     if (1e6 <= m < 1e7 and k < 13) or a == 0.0:
         return math.copysign(round(m) / scale, f) + 0.0
     return _fallback(f)
-

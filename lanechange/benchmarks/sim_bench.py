@@ -7,7 +7,9 @@ traffic scattered on the road so every car is active from the first tick. Figure
 - sim_cost_ratio_200_vs_12: wall cost per tick at 200 cars over that at 12 (target <= 10);
 - sim_realtime_factor_dense: the dense profile (24 cars, closer spawns, more lane changes);
 - sim_realtime_factor_telemetry_k1: 12 cars, telemetry + control every tick (the websocket
-  lock-step workload, without the socket).
+  lock-step workload, without the socket);
+- sim_realtime_factor_direct_k1: the same with the in-process telemetry (telemetry_direct,
+  what a closed-loop in-process lap uses).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ def _factor(
     telemetry: bool,
     repeats: int,
     traffic: str = "udacity",
+    direct: bool = False,
 ) -> float:
     from mock_sim.api import MockSim
     from mock_sim.driver import LaneKeeper
@@ -35,7 +38,7 @@ def _factor(
         start = time.perf_counter()
         while sim.ticks < ticks:
             if telemetry:
-                sim.telemetry()
+                sim.telemetry_direct() if direct else sim.telemetry()
             x, y = driver.points(consumed)
             sim.apply_control(x, y)
             sim.advance(ticks_per_cycle)
@@ -52,12 +55,14 @@ def run(quick: bool) -> dict[str, Any]:
     f200 = _factor(200, ticks // 3, 10, False, repeats)
     fdense = _factor(None, ticks, 10, False, repeats, traffic="dense")
     ftel = _factor(12, ticks // 5, 1, True, repeats)
+    fdirect = _factor(12, ticks // 5, 1, True, repeats, direct=True)
     return {
         "sim_realtime_factor": round(f12, 1),
         "sim_realtime_factor_200": round(f200, 1),
         "sim_cost_ratio_200_vs_12": round(f12 / f200, 2),
         "sim_realtime_factor_dense": round(fdense, 1),
         "sim_realtime_factor_telemetry_k1": round(ftel, 1),
+        "sim_realtime_factor_direct_k1": round(fdirect, 1),
     }
 
 

@@ -41,7 +41,9 @@ def _lean(values: list[float]) -> list[float] | None:
 
 
 @settings(max_examples=400, deadline=None)
-@given(st.one_of(st.lists(control_number, max_size=60), st.lists(st.floats(1e-3, 9e5), max_size=60)))
+@given(
+    st.one_of(st.lists(control_number, max_size=60), st.lists(st.floats(1e-3, 9e5), max_size=60))
+)
 def test_lean_parse_equals_the_reference(values: list[float]) -> None:
     assert _bits(_lean(values)) == _bits(_reference(values)), values
 

@@ -79,7 +79,8 @@ def test_closest_on_waypoints_and_midpoints_ties_included() -> None:
 def _assert_same(track: Track, cars: CarFrenet, xs: list[float], ys: list[float]) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # NaN/inf arithmetic, float32 overflow
-        ref_s, ref_d = frenet.frenet_many(track, np.array(xs), np.array(ys), np.array(xs), np.array(ys))
+        ax, ay = np.array(xs), np.array(ys)
+        ref_s, ref_d = frenet.frenet_many(track, ax, ay, ax, ay)
         s, d = cars.frenet(xs, ys)
         got_s, got_d = np.array(s).astype(np.float32), np.array(d).astype(np.float32)
     assert got_s.tobytes() == ref_s.tobytes(), (xs, ys, got_s, ref_s)
@@ -92,7 +93,11 @@ def _assert_same(track: Track, cars: CarFrenet, xs: list[float], ys: list[float]
     n_cars=st.integers(1, 14),
     seed=st.integers(0, 10**6),
     moves=st.lists(
-        st.tuples(st.sampled_from(["still", "step", "x_only", "y_only", "jump", "odd"]), coordinate, coordinate),
+        st.tuples(
+            st.sampled_from(["still", "step", "x_only", "y_only", "jump", "odd"]),
+            coordinate,
+            coordinate,
+        ),
         min_size=1,
         max_size=12,
     ),
@@ -101,7 +106,8 @@ def test_car_frenet_equals_frenet_many_over_sequences(
     track_i: int, n_cars: int, seed: int, moves: list[tuple[str, float, float]]
 ) -> None:
     """Frames of positions: all still (the memo answers), moved a little along the road (the
-    hints answer; one coordinate only, too), teleported anywhere on the road, or set to arbitrary numbers."""
+    hints answer; one coordinate only, too), teleported anywhere on the road, or set to
+    arbitrary numbers."""
     track = TRACKS[track_i]
     rng = np.random.default_rng(seed)
     cars = CarFrenet(track, nearest_waypoints(track), n_cars)

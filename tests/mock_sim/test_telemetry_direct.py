@@ -8,6 +8,7 @@ equal bit for bit (integral ones and -0 included), the wire's strings for NaN an
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import struct
@@ -203,10 +204,8 @@ def _apply(sim: MockSim, driver: LaneKeeper, op: tuple[str, Any], consumed: int)
         x[len(x) // 2] = arg
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # 1e39: float32 overflow
-            try:
+            with contextlib.suppress(ValueError):
                 sim.apply_control(x, y)
-            except ValueError:
-                pass
     elif kind == "set":  # a path no control could give (NaN, huge, tiny), set directly
         sim.world.path_x = [p[0] for p in arg]
         sim.world.path_y = [p[1] for p in arg]
