@@ -188,7 +188,9 @@ def _apply(sim: MockSim, driver: LaneKeeper, op: tuple[str, Any], consumed: int)
         x, y = driver.points(consumed)
         sim.apply_control([v + arg for v in x], y)
     elif kind == "resend":
-        tel = sim.telemetry_direct()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # after a set path beyond float32
+            tel = sim.telemetry_direct()
         x = [v for v in tel["previous_path_x"] if isinstance(v, float)]
         y = [v for v in tel["previous_path_y"] if isinstance(v, float)]
         m = min(len(x), len(y))
