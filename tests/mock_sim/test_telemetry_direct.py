@@ -251,3 +251,19 @@ def test_direct_equals_the_wire_over_control_sequences(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # set paths: NaN/inf arithmetic
             assert_same_object(sim.telemetry(), sim.telemetry_direct())
+
+
+def test_the_numpy_form_serves_a_track_the_direct_build_cannot() -> None:
+    """A zero-length segment would divide by zero in the direct build's Python floats: such a
+    track is served by `_telemetry_direct_numpy`, equal to the wire too."""
+    sim = MockSim(None, "udacity", 3)
+    driver = LaneKeeper(sim.track)
+    sim.telemetry_direct()  # builds the direct telemetry's caches
+    direct = sim.world._direct
+    assert direct is not None and direct.usable
+    direct.cars.usable = False  # as for a track with a zero-length segment
+    for consumed in range(0, 200, 5):
+        x, y = driver.points(consumed)
+        sim.apply_control(x, y)
+        sim.advance(5)
+        assert_same_object(sim.telemetry(), sim.telemetry_direct())
