@@ -151,11 +151,9 @@ class CarFrenet:
             moved.append((i, s0, px, py))
         if moved:
             h = np.hypot(hyp_a, hyp_b).tolist()
-            for k, (i, s0, px, py) in enumerate(moved):
-                d = h[4 * k]
-                if h[4 * k + 2] <= h[4 * k + 3]:
-                    d = -d
-                last_s[i] = s0 + h[4 * k + 1]
-                last_d[i] = d
+            rows = zip(moved, h[0::4], h[1::4], h[2::4], h[3::4], strict=True)
+            for (i, s0, px, py), d, along, to_car, to_proj in rows:
+                last_s[i] = s0 + along
+                last_d[i] = -d if to_car <= to_proj else d
                 last_x[i], last_y[i] = px, py
         return last_s, last_d
