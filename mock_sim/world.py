@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 
 from mock_sim import frenet, wire
+from mock_sim.control_parse import parse_control_pair
+from mock_sim.direct_telemetry import DirectTelemetry
 from mock_sim.monitors import (
     CAR_LENGTH_M,
     INCIDENT_NAMES,
@@ -41,6 +43,7 @@ class World:
     def __init__(self, track: Track, traffic: TrafficConfig, seed: int) -> None:
         self.track = track
         self.traffic_config = traffic
+        self._direct: DirectTelemetry | None = None  # telemetry_direct's caches, made on use
         self.reset(seed)
 
     def reset(self, seed: int) -> None:
@@ -74,7 +77,8 @@ class World:
 
     def apply_control(self, next_x: Sequence[float], next_y: Sequence[float]) -> None:
         """setControlPath with the closest-point trimming (§4). Values become float32 after a
-        7-significant-digit round trip, as the simulator stores them."""
+        7-significant-digit round trip, as the simulator stores them (wire.parse_control_floats,
+        in mock_sim.control_parse's lean form)."""
         n = len(next_x)
         if len(next_y) < n:
             raise ValueError(f"next_y has {len(next_y)} values for {n} in next_x")
@@ -82,16 +86,15 @@ class World:
             self.path_x, self.path_y, self.path_i = [], [], 0
             self.controls_applied += 1
             return
-        both64 = wire.parse_control_floats([*next_x, *next_y[:n]]).astype(np.float64)
-        # A float64 sum of float32 values cannot overflow, so it is finite iff every value is.
-        if not math.isfinite(both64.sum()):
+        both = parse_control_pair([*next_x, *next_y[:n]])
+        if both is None:
             raise ValueError("control values must be finite numbers")
-        dist = np.hypot(both64[:n] - self.x, both64[n:] - self.y)
+        dist = np.hypot(both[:n] - self.x, both[n:] - self.y)
         best = int(dist.argmin())  # first index wins on ties
         # Drop 0..best-1 and the closest point itself; keep all when point 0 is ahead of the car
         # ("behind path": closest is point 0 at a distance > 0).
         start = best + 1 if best != 0 or dist[0] == 0.0 else 0
-        values = both64.tolist()
+        values = both.tolist()
         self.path_x = values[start:n]
         self.path_y = values[n + start :]
         self.path_i = 0
@@ -134,8 +137,7 @@ class World:
             speed = 0.0
         self.speed_mps = speed
         # Ego Frenet (CarAIControl on the ego), for the lane monitor and lap progress.
-        self.wp = wp = frenet.closest_waypoint_near(t, x, y, self.wp)
-        s, d = frenet.frenet_from_waypoint(t, x, y, wp)
+        self.wp, s, d = frenet.frenet_near(t, x, y, self.wp)
         if math.isfinite(s):
             ds = s - self.s
             half = t.max_s / 2.0
@@ -244,8 +246,19 @@ class World:
 
         Every number is what the JSON decoder gets from the printed frame (float32, then 7
         significant digits: `wire.wire_numbers`), as a float (integral ones too; -0 as 0.0);
-        sensor ids are ints; NaN and infinities are the wire's strings.
+        sensor ids are ints; NaN and infinities are the wire's strings. Built by
+        mock_sim.direct_telemetry (work per frame proportional to what changed), or, on a
+        track with a zero-length segment, by `_telemetry_direct_numpy`.
         """
+        direct = self._direct
+        if direct is None:
+            direct = self._direct = DirectTelemetry(self.track, self.traffic_config.n_cars)
+        if direct.usable:
+            return direct.build(self)
+        return self._telemetry_direct_numpy()
+
+    def _telemetry_direct_numpy(self) -> dict[str, Any]:
+        """telemetry_direct from `_telemetry_numbers` and one `wire.wire_numbers` call."""
         scalars, px, py, fusion = self._telemetry_numbers()
         n, rows = px.size, fusion.shape[0]
         values = wire.wire_numbers(np.concatenate([scalars, px, py, fusion.ravel()]))
