@@ -33,6 +33,14 @@ MPS_TO_MPH = 2.23693629
 # Centres closer than this may touch (2 x half-diagonal of the box plus both 0.157 m offsets).
 _BROAD_PHASE_M = 2.0 * math.hypot(CAR_LENGTH_M / 2.0, 2.43 / 2.0) + 0.4
 
+# Departure from PROTOCOL.md §4 (yaw = bearing from the old position to the next point), for a
+# physical world: over a chord shorter than this the bearing is the wire's 7-digit rounding
+# (1 mm at map coordinates), or atan2(0, 0) = 0 for a car at rest, and the ego's box would spin
+# in place (dense lap 1008036: at rest in lane 1 facing 135 degrees, the box turned to 0 and a
+# car passing in lane 0 touched it). The car keeps its heading instead.
+MIN_HEADING_CHORD_M = 0.01
+_MIN_HEADING_CHORD_SQ_M2 = MIN_HEADING_CHORD_M * MIN_HEADING_CHORD_M
+
 # The settled band of each lane (World._lane_of).
 _LANE_BANDS = ((0.8, 3.2), (4.8, 7.2), (8.8, 11.2))
 
@@ -123,7 +131,9 @@ class World:
         if remaining >= 2:
             path_y = self.path_y
             nx, ny = path_x[i], path_y[i]
-            self.yaw_rad = math.atan2(path_y[i + 1] - y, path_x[i + 1] - x)
+            hx, hy = path_x[i + 1] - x, path_y[i + 1] - y
+            if hx * hx + hy * hy >= _MIN_HEADING_CHORD_SQ_M2:
+                self.yaw_rad = math.atan2(hy, hx)
             step = math.hypot(nx - x, ny - y)
             speed = step / DT_S
             self.distance_m += step

@@ -64,6 +64,31 @@ def test_yaw_points_from_old_position_to_the_next_point(sim: MockSim) -> None:
     assert sim.telemetry()["yaw"] == pytest.approx(45.0, abs=1e-3)
 
 
+def test_a_car_at_rest_or_creeping_keeps_its_heading(sim: MockSim) -> None:
+    """A bearing over less than MIN_HEADING_CHORD_M is rounding noise (or atan2(0, 0) at
+    rest): the ego keeps its heading rather than spin its box in place."""
+    x0, y0 = start(sim)
+    heading = math.radians(135.0)
+    cx, cy = math.cos(heading), math.sin(heading)
+    sim.apply_control([x0 + cx * k for k in (1, 2, 3)], [y0 + cy * k for k in (1, 2, 3)])
+    sim.advance(2)
+    assert sim.telemetry()["yaw"] == pytest.approx(135.0, abs=1e-2)
+    x1, y1 = sim.world.x, sim.world.y
+    for path_x, path_y in (
+        ([x1] * 10, [y1] * 10),  # at rest: every point where the car is
+        ([x1 + 0.001 * k for k in range(10)], [y1] * 10),  # creeping 1 mm a tick along +x
+        ([x1] * 10, [y1 - 0.001 * k for k in range(10)]),  # and along -y
+    ):
+        sim.apply_control(path_x, path_y)
+        sim.advance(3)
+        assert sim.telemetry()["yaw"] == pytest.approx(135.0, abs=1e-2)
+    # Moving again (a chord of a centimetre or more), the bearing is the heading.
+    x2, y2 = sim.world.x, sim.world.y
+    sim.apply_control([x2 + 0.02 * k for k in range(1, 10)], [y2] * 9)
+    sim.advance(2)
+    assert sim.telemetry()["yaw"] == pytest.approx(0.0, abs=1e-2)
+
+
 def test_empty_path_holds_position(sim: MockSim) -> None:
     x0, y0 = start(sim)
     sim.apply_control([], [])
