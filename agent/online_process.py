@@ -85,6 +85,7 @@ class ProcessLearning:
         self.last_save_s: float | None = None
         self._counters = {"steps": dqn.steps, "updates": dqn.updates, "replay": start.replay_size}
         self._acting = Acting(copy.deepcopy(dqn.online).requires_grad_(False), dqn.device)
+        self._acting_state = self._acting.online.state_dict()  # shares the acting net's storage
         self._weights: tuple[int, Weights] | None = None
         self._version = 0
         self._loaded = 0
@@ -130,8 +131,11 @@ class ProcessLearning:
     def refresh(self) -> None:
         weights = self._weights  # one read: the receiver replaces the tuple, never edits it
         if weights is not None and weights[0] != self._loaded:
-            state = {k: torch.from_numpy(v) for k, v in weights[1].items()}
-            self._acting.online.load_state_dict(state)
+            # Copied into the acting net's own tensors: the same values as load_state_dict,
+            # without its per-call checks and hooks (a tenth of the time, on a decision frame).
+            with torch.no_grad():
+                for name, tensor in self._acting_state.items():
+                    tensor.copy_(torch.from_numpy(weights[1][name]))
             self._loaded = weights[0]
 
     def counters(self) -> dict[str, int]:
