@@ -52,7 +52,6 @@ from agent.decision_step import Observation, OpenDecision, close_decision
 from agent.dqn import DQN, DQNConfig, epsilon
 from agent.lap_progress import LAP_SLACK_M, MAX_S_JUMP_M, LapProgress
 from agent.network import ACTIONS
-from agent.online_child import LEARNER_NICE
 from agent.online_process import ProcessLearning, ProcessStart, RemoteError
 from agent.online_records import (
     METRIC_FIELDS,
@@ -116,9 +115,6 @@ class OnlineConfig:
         (exploration and replay sampling then share one Generator, as in `lanechange train`);
         "thread" in a worker thread; "process" in a learner process (frames never wait on a
         gradient step). A worker samples the replay with its own Generator (seed [seed, 1]).
-    learner_nice: niceness added to the learner process (learn_in="process"), so that a frame
-        preempts a gradient step on a busy machine (agent/online_child.py); 0: the same
-        priority as the server.
     """
 
     out: Path
@@ -133,7 +129,6 @@ class OnlineConfig:
     device: str = "cpu"
     torch_threads: int | None = None  # the network is tiny: 1 is fastest beside a server
     learn_in: Literal["inline", "thread", "process"] = "inline"
-    learner_nice: int = LEARNER_NICE
     dqn: DQNConfig = field(default_factory=DQNConfig)
     reward: RewardConfig = PAPER_REWARD
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -246,7 +241,6 @@ class OnlineLearner:
             recorder,
             len(self.replay),
             threads,
-            cfg.learner_nice,
         )
         self.replay = SplitReplayBuffer(1)  # the learner process holds the replay
         return ProcessLearning(start, self.dqn, self._learn_error)

@@ -16,18 +16,11 @@ through its outbox as plain data:
 
 Weights go as numpy arrays (plain pickles; torch's own reducers would share memory through
 file descriptors whose lifetime the sender must manage).
-
-The learner runs with one torch thread and at a lower CPU priority than the frame side
-(`ProcessStart.nice`, `LEARNER_NICE` more than its parent): on a machine with fewer free cores
-than runnable processes, a waking frame then preempts a gradient step instead of waiting for it
-to finish its time slice. Learning only needs about 1 % of a core in real time (one 10 ms step
-per decision, one decision a simulated second), so it keeps up at that priority.
 """
 
 from __future__ import annotations
 
 import multiprocessing
-import os
 import queue
 import signal
 import traceback
@@ -46,7 +39,6 @@ from agent.replay import SplitReplayBuffer
 
 Weights = dict[str, np.ndarray]
 PARENT_POLL_S = 1.0  # how often an idle learner looks whether the frame side is still there
-LEARNER_NICE = 10  # niceness added to the learner process (see the module docstring)
 
 
 def numpy_weights(net: torch.nn.Module) -> Weights:
@@ -74,7 +66,6 @@ class ProcessStart:
     paths: tuple[Path, Path, Path]
     replay_size: int
     torch_threads: int
-    nice: int = LEARNER_NICE
 
     @classmethod
     def of(
@@ -86,7 +77,6 @@ class ProcessStart:
         recorder: Recorder,
         replay_size: int,
         torch_threads: int,
-        nice: int = LEARNER_NICE,
     ) -> ProcessStart:
         fresh = found is None
         return cls(
@@ -102,7 +92,6 @@ class ProcessStart:
             paths=recorder.paths,
             replay_size=replay_size,
             torch_threads=torch_threads,
-            nice=nice,
         )
 
     def build(self) -> tuple[DQN, SplitReplayBuffer, np.random.Generator]:
@@ -163,24 +152,12 @@ class _ChildLearning(InlineLearning):
         return {SAMPLE_RNG: self.sample_rng.bit_generator.state}
 
 
-def lower_priority(increment: int) -> None:
-    """Add `increment` to this process's niceness (best effort: where the platform has no
-    nice, or refuses, the learner runs at its parent's priority)."""
-    if increment <= 0 or not hasattr(os, "nice"):
-        return
-    try:
-        os.nice(increment)
-    except OSError:
-        pass
-
-
 def child_main(start: ProcessStart, inbox: Any, outbox: Any) -> None:
     """The learner process's loop: until the inbox says stop (None) or the parent is gone."""
     # The frame side decides when learning stops (after the queued work, its close()): a Ctrl-C
     # or a SIGTERM sent to the whole process group must not kill the learner before that.
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
-    lower_priority(start.nice)
     torch.set_num_threads(start.torch_threads)
     try:
         side = _ChildLearning(start, outbox)

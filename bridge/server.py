@@ -5,8 +5,7 @@ The websocket implementation is chosen deliberately (RELIABILITY.md §1.2, §6):
 no size cap, nor the deprecated legacy `websockets` one). With it: `ws_max_size` =
 `max_message_bytes` (close 1009 above it, checked on the frame header before the payload is
 read), permessage-deflate off (the simulator never asks for it; no decompression bombs),
-keepalive pings, and the HTTP parser `h11`. The thread that runs the event loop asks for a
-short CPU time slice (`frame_slice_us`, bridge/latency.py). We bind the listening socket ourselves so that a
+keepalive pings, and the HTTP parser `h11`. We bind the listening socket ourselves so that a
 port in use is a clear `PortInUseError` at once, and so that port 0 yields a known free port.
 """
 
@@ -25,7 +24,6 @@ from types import FrameType, TracebackType
 import uvicorn
 
 from bridge.app import BridgeApp, HealthExtra, create_app
-from bridge.latency import request_short_slice
 from bridge.settings import BridgeSettings
 from bridge.view import ViewHub
 from planner.controller import ControllerFactory
@@ -141,7 +139,6 @@ def run_server(
         logger.info("live view: http://%s:%d/", _url_host(settings.host), port)
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
-    request_short_slice(settings.frame_slice_us)  # this thread runs the event loop
     try:
         # uvicorn handles SIGINT/SIGTERM gracefully, then re-raises the signal to our handler.
         server.run(sockets=[sock])
@@ -233,7 +230,6 @@ class BackgroundServer:
 
     def _run(self) -> None:
         assert self._server is not None and self._sock is not None
-        request_short_slice(self.settings.frame_slice_us)  # this thread runs the event loop
         try:
             self._server.run(sockets=[self._sock])
         except BaseException as error:  # reported by start()/stop(), never lost silently

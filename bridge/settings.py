@@ -9,8 +9,6 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from bridge.latency import FRAME_SLICE_US
-
 DEFAULT_PORT = 4567
 
 
@@ -48,13 +46,3 @@ class BridgeSettings(BaseModel):
         ),
     )
     uvicorn_log_level: str = Field(default="warning", description="level of uvicorn's loggers")
-    frame_slice_us: float | None = Field(
-        default=FRAME_SLICE_US,
-        ge=100.0,
-        le=100_000.0,
-        description=(
-            "CPU time slice the event loop's thread asks for (Linux 6.12+, bridge/latency.py): "
-            "a waking frame preempts busy threads instead of waiting a scheduler tick; None: "
-            "the kernel's default"
-        ),
-    )
