@@ -201,24 +201,28 @@ def _breakdown(frames: int) -> dict[str, Any]:
         raise RuntimeError(f"serve breakdown client failed: {done.stderr.strip()[-300:]}")
     client = json.loads(done.stdout)
     server_side = stamps.frames[-len(client) :]
-    rows = []
-    for (start, end), mark in zip(client, server_side, strict=True):
-        controller = mark.get("controller", 0.0)
-        session = (mark["work_done"] - mark["received"]) * 1e3
-        decode, encode = mark.get("decode", 0.0), mark.get("encode", 0.0)
-        row = {
-            "rtt": (end - start) * 1e3,
-            "to_server": (mark["received"] - start) * 1e3,
-            "decode": decode,
-            "controller": controller,
-            "encode": encode,
-            "session_other": session - decode - controller - encode,
-            "send": (mark["sent"] - mark["work_done"]) * 1e3,
-            "back": (end - mark["sent"]) * 1e3,
-        }
-        row.update({stage: mark.get(stage, 0.0) for stage in INNER})
-        rows.append(row)
+    rows = [_row(start, end, mark) for (start, end), mark in zip(client, server_side, strict=True)]
     return _summary(rows, updates)
+
+
+def _row(start: float, end: float, mark: dict[str, float]) -> dict[str, float]:
+    """One round trip's stages (ms) from the client's send and reply times and the server's
+    stamps (perf_counter seconds) and stage sums (ms); the STAGES add up to `rtt`."""
+    controller = mark.get("controller", 0.0)
+    session = (mark["work_done"] - mark["received"]) * 1e3
+    decode, encode = mark.get("decode", 0.0), mark.get("encode", 0.0)
+    row = {
+        "rtt": (end - start) * 1e3,
+        "to_server": (mark["received"] - start) * 1e3,
+        "decode": decode,
+        "controller": controller,
+        "encode": encode,
+        "session_other": session - decode - controller - encode,
+        "send": (mark["sent"] - mark["work_done"]) * 1e3,
+        "back": (end - mark["sent"]) * 1e3,
+    }
+    row.update({stage: mark.get(stage, 0.0) for stage in INNER})
+    return row
 
 
 def _summary(rows: list[dict[str, float]], updates: int) -> dict[str, Any]:

@@ -26,6 +26,7 @@ BENCHMARKS = (
     "train_bench",
     "breakdown_bench",
     "serve_train_bench",
+    "serve_breakdown_bench",
     "view_bench",
     "ray_bench",
 )
