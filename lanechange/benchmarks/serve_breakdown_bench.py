@@ -23,7 +23,8 @@ makes the p99); `decision_frames` how many frames carried a decision.
 `sched_floor_ms`: two processes of plain Python in lock-step over a pipe, 0.5 ms of busy work
 each way (about the server's and the client's work per frame), no websocket, torch or planner:
 the p50 and p99 that this machine's load alone gives a lock-step round trip. On a busy shared
-machine its p99 is several ms, and no server code can go below it.
+machine its p99 is several ms, and no server code can go below it. `sched_floor_bridge_ms`: the
+same with 0.05 ms each way (about `bridge_rtt_ms`'s own work), the floor under that figure.
 
 Run alone: `python -m lanechange.benchmarks.serve_breakdown_bench [--quick]`.
 """
@@ -47,7 +48,8 @@ from lanechange.benchmarks.serve_train_bench import LEARNING_STARTS, WARMUP_FRAM
 _MODULE = "lanechange.benchmarks.serve_breakdown_bench"
 STAGES = ("to_server", "decode", "controller", "encode", "session_other", "send", "back")
 INNER = ("observe", "plan", "decide")
-FLOOR_WORK_MS = 0.5
+FLOOR_WORK_MS = 0.5  # about a serve --train frame's work on either side
+BRIDGE_FLOOR_WORK_MS = 0.05  # about the fixed-controller bridge's own work (bridge_work_ms)
 
 
 def _quantile(values: list[float], q: float) -> float:
@@ -259,12 +261,21 @@ def _spin(ms: float) -> None:
         pass
 
 
-def _floor(frames: int) -> dict[str, Any]:
-    """A lock-step round trip over a pipe, FLOOR_WORK_MS of work on each side."""
+def _floor(frames: int, work_ms: float = FLOOR_WORK_MS) -> dict[str, Any]:
+    """A lock-step round trip over a pipe, `work_ms` of busy work on each side."""
     to_child, from_parent = os.pipe()
     to_parent, from_child = os.pipe()
     child = subprocess.Popen(
-        [sys.executable, "-m", _MODULE, "--echo", str(to_child), str(from_child), str(frames)],
+        [
+            sys.executable,
+            "-m",
+            _MODULE,
+            "--echo",
+            str(to_child),
+            str(from_child),
+            str(frames),
+            str(work_ms),
+        ],
         pass_fds=(to_child, from_child),
     )
     os.close(to_child)
@@ -272,7 +283,7 @@ def _floor(frames: int) -> dict[str, Any]:
     samples = []
     try:
         for _ in range(frames):
-            _spin(FLOOR_WORK_MS)  # the client's own work, between frames
+            _spin(work_ms)  # the client's own work, between frames
             start = time.perf_counter()
             os.write(from_parent, b"f")
             os.read(to_parent, 1)
@@ -284,16 +295,16 @@ def _floor(frames: int) -> dict[str, Any]:
     return {
         "p50": round(_quantile(samples, 0.5), 4),
         "p99": round(_quantile(samples, 0.99), 4),
-        "work_ms": FLOOR_WORK_MS,
+        "work_ms": work_ms,
         "n": len(samples),
     }
 
 
-def _echo(read_fd: int, write_fd: int, frames: int) -> None:
+def _echo(read_fd: int, write_fd: int, frames: int, work_ms: float) -> None:
     for _ in range(frames):
         if not os.read(read_fd, 1):
             return
-        _spin(FLOOR_WORK_MS)
+        _spin(work_ms)
         os.write(write_fd, b"c")
 
 
@@ -302,6 +313,7 @@ def run(quick: bool) -> dict[str, Any]:
     return {
         "serve_frame_breakdown_ms": _breakdown(frames),
         "sched_floor_ms": _floor(frames),
+        "sched_floor_bridge_ms": _floor(frames, BRIDGE_FLOOR_WORK_MS),
         "load_average": [round(x, 2) for x in os.getloadavg()],
     }
 
@@ -309,7 +321,7 @@ def run(quick: bool) -> dict[str, Any]:
 if __name__ == "__main__":
     if len(sys.argv) == 4 and sys.argv[1] == "--client":
         print(json.dumps(asyncio.run(_client(sys.argv[2], int(sys.argv[3])))))
-    elif len(sys.argv) == 5 and sys.argv[1] == "--echo":
-        _echo(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]))
+    elif len(sys.argv) == 6 and sys.argv[1] == "--echo":
+        _echo(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), float(sys.argv[5]))
     else:
         print(json.dumps(run(quick="--quick" in sys.argv), indent=2))

@@ -50,7 +50,8 @@ def test_the_summary_counts_decisions_and_the_slowest_frames() -> None:
     assert figures["slowest_1pct"]["rtt"] == pytest.approx(2.0)  # the two slowest: decisions
 
 
-def test_the_scheduler_floor_runs_a_lock_step_ping_pong() -> None:
-    figures = bench._floor(30)
-    assert figures["n"] == 30 and figures["work_ms"] == bench.FLOOR_WORK_MS
-    assert bench.FLOOR_WORK_MS <= figures["p50"] <= figures["p99"]
+@pytest.mark.parametrize("work_ms", [bench.FLOOR_WORK_MS, bench.BRIDGE_FLOOR_WORK_MS])
+def test_the_scheduler_floor_runs_a_lock_step_ping_pong(work_ms: float) -> None:
+    figures = bench._floor(30, work_ms)
+    assert figures["n"] == 30 and figures["work_ms"] == work_ms
+    assert work_ms <= figures["p50"] <= figures["p99"]  # the echo's own work is in each trip
