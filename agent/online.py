@@ -33,6 +33,11 @@ Invariants:
 - The per-frame work is the controller's plus an s difference; the DQN forward pass and the
   decision step happen only at decisions (about one per simulated second), the checkpoint at
   episode ends (in the worker or the learner process, unless inline).
+- With a worker or a learner process, a frame's transitions and episode end are handed over
+  once the frame's decision and plan are done, in order (`_flush`): waking the worker's or the
+  queue's feeder thread earlier made it compete for the GIL with the decision's own torch calls
+  (a decision frame took about 1-4 ms instead of 0.4). Inline, they are stored at once, so the
+  action is chosen with the weights after the update, as in `lanechange train`.
 """
 
 from __future__ import annotations
@@ -48,7 +53,7 @@ import numpy as np
 import torch
 
 from agent import checkpoint, model_io
-from agent.decision_step import Observation, OpenDecision, close_decision
+from agent.decision_step import Observation, OpenDecision, Transition, close_decision
 from agent.dqn import DQN, DQNConfig, epsilon
 from agent.lap_progress import LAP_SLACK_M, MAX_S_JUMP_M, LapProgress
 from agent.network import ACTIONS
@@ -218,6 +223,8 @@ class OnlineLearner:
         self._errors_lock = threading.Lock()
         self.steps = self.dqn.steps  # transitions handed to the learning side (epsilon's step)
         self.learning_side = self._learning_side(rows)
+        self._defer_handover = config.learn_in != "inline"
+        self._handover: list[Transition | EpisodeEnd] = []  # this frame's, for the worker
 
     def _learning_side(self, rows: list[dict[str, Any]]) -> InlineLearning | ProcessLearning:
         cfg = self.config
@@ -266,6 +273,8 @@ class OnlineLearner:
 
     def close(self) -> None:
         """Finish the queued learning work (a worker's or the learner process's) and stop it."""
+        with self._lock:
+            self._flush()
         self.learning_side.close()
 
     # ---- set-up --------------------------------------------------------------------------
@@ -340,24 +349,30 @@ class OnlineLearner:
     # ---- per frame -----------------------------------------------------------------------
     def on_frame(self, conn: OnlineController, telemetry: Telemetry) -> Control:
         with self._lock:
-            inner = conn.inner
-            before_s = inner.sim_time_s
-            scene = inner.observe(telemetry)  # may raise MapMismatchError: nothing learned yet
-            if conn.token != self._active_token:  # superseded by a newer connection
-                return inner.plan(self._greedy(scene) if inner.decision_due() else None)
-            action: Action | None = None
             try:
-                self._account_frame(telemetry, inner.sim_time_s - before_s, scene)
-                if inner.decision_due():
-                    action = self._decide(scene)
-            except Exception as error:
-                self._learn_error(error)
-                if inner.decision_due():
-                    action = Action.KEEP
-            control = inner.plan(action)
-            if action is not None and self._pending is not None:
-                self._note_decision(inner.last_decision)
-            return control
+                return self._on_frame(conn, telemetry)
+            finally:
+                self._flush()  # after the frame's decision and plan (module docstring)
+
+    def _on_frame(self, conn: OnlineController, telemetry: Telemetry) -> Control:
+        inner = conn.inner
+        before_s = inner.sim_time_s
+        scene = inner.observe(telemetry)  # may raise MapMismatchError: nothing learned yet
+        if conn.token != self._active_token:  # superseded by a newer connection
+            return inner.plan(self._greedy(scene) if inner.decision_due() else None)
+        action: Action | None = None
+        try:
+            self._account_frame(telemetry, inner.sim_time_s - before_s, scene)
+            if inner.decision_due():
+                action = self._decide(scene)
+        except Exception as error:
+            self._learn_error(error)
+            if inner.decision_due():
+                action = Action.KEEP
+        control = inner.plan(action)
+        if action is not None and self._pending is not None:
+            self._note_decision(inner.last_decision)
+        return control
 
     def _account_frame(self, telemetry: Telemetry, dt_s: float, scene: Scene) -> None:
         if self._connection_starts:
@@ -426,7 +441,7 @@ class OnlineLearner:
         assert transition.outcome is not None
         episode.collision_decisions += int(transition.outcome.collision)
         self.steps += 1
-        self.learning_side.submit(transition)
+        self._hand_over(transition)
 
     # ---- episode ends --------------------------------------------------------------------
     def _end_episode(self, scene: Scene, reason: str, obs: Observation | None = None) -> None:
@@ -444,7 +459,28 @@ class OnlineLearner:
             run_wall_s=self.wall_before_s + now - self.started,
             rng_state=dict(self.rng.bit_generator.state),  # exploration's state now
         )
-        self.learning_side.end_episode(end)
+        self._hand_over(end)
+
+    def _hand_over(self, item: Transition | EpisodeEnd) -> None:
+        """To the learning side: at once inline, after the frame otherwise (`_flush`)."""
+        if self._defer_handover:
+            self._handover.append(item)
+        elif isinstance(item, EpisodeEnd):
+            self.learning_side.end_episode(item)
+        else:
+            self.learning_side.submit(item)
+
+    def _flush(self) -> None:
+        """Hand this frame's transitions and episode end to the worker, in order."""
+        items, self._handover = self._handover, []
+        for item in items:
+            try:
+                if isinstance(item, EpisodeEnd):
+                    self.learning_side.end_episode(item)
+                else:
+                    self.learning_side.submit(item)
+            except Exception as error:  # learning never breaks driving
+                self._learn_error(error)
 
     def _describe(self) -> dict[str, Any]:
         described = asdict(self.config)
