@@ -11,7 +11,8 @@ geometric look-ahead strip), so the property tests compare the model against the
    break it, so this is how "refused into occupied space" is observed.
 3. `free_cars` + `StopWatch.heads_not_speeding_up`: a car with nothing ahead of it within
    range (no body sharing its band within SAFE_RANGE_M and nothing in its look-ahead strip)
-   that is below 0.7 of its top speed speeds up over the next control block.
+   that is below 0.7 of its top speed speeds up over the next control block (unless it has
+   something ahead by the block's end: a car may respawn just ahead of it).
 4. `StopWatch.unexplained_stops`: a car stopped longer than STOP_LIMIT_S must be queued
    (through a chain of stopped-or-slow leaders) behind the ego; and a stopped car whose leader
    has been moving for LEADER_MOVING_S must have started too.
@@ -193,19 +194,25 @@ class StopWatch:
         problems: list[str] = []
         index = {int(i): a for a, i in enumerate(snap.ids)}
         if snap.tick % SENSE_TICKS == 0:
-            problems += self.heads_not_speeding_up(snap, index)
             free = free_cars(snap)
+            problems += self.heads_not_speeding_up(snap, index, free)
             self.block_start = {
                 i: (float(snap.v[index[i]]), float(snap.vmax[index[i]])) for i in free
             }
         problems += self.unexplained_stops(snap, index)
         return problems
 
-    def heads_not_speeding_up(self, snap: Snapshot, index: dict[int, int]) -> list[str]:
+    def heads_not_speeding_up(
+        self, snap: Snapshot, index: dict[int, int], free_now: set[int]
+    ) -> list[str]:
+        """Cars free at the block's start and still free at its end that did not speed up. A
+        car that has a leader by the end was allowed to slow: a car may respawn just ahead of
+        it within the block (§8 keeps only 6 m between spawns and other cars; dense seed 68131:
+        car 14 respawned 10 m ahead of car 1 one tick into the block)."""
         out = []
         for i, (v0, vmax) in self.block_start.items():
             a = index.get(i)
-            if a is None or v0 >= 0.7 * vmax:
+            if a is None or v0 >= 0.7 * vmax or i not in free_now:
                 continue
             if not float(snap.v[a]) > v0:
                 out.append(f"tick {snap.tick}: free car {i} did not speed up ({v0:.3f} m/s)")

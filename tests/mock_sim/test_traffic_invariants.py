@@ -98,6 +98,14 @@ def test_traffic_invariants_hold_at_every_tick(
     assert not problems, problems[:5]
 
 
+def test_a_car_that_gets_a_leader_by_a_respawn_may_slow() -> None:
+    # Seed 68131 (found by the property test above): car 14 respawns 10 m ahead of car 1 one
+    # tick into a block in which car 1 was free; car 1 slows for it, as it should.
+    sim = MockSim(MAP, "dense", 68131, n_cars=24, start="scattered")
+    problems = run_checked(sim, "weave", 900)
+    assert not problems, problems[:5]
+
+
 def test_queue_behind_a_stopped_ego_is_the_legitimate_stop() -> None:
     # Dense traffic behind an ego that stops dead: cars queue (stopped > the limit) and the
     # invariant accepts them only because the chain of leaders ends at the ego.
