@@ -67,39 +67,6 @@ def frenet_from_waypoint(track: Track, px: float, py: float, c: int) -> tuple[fl
 _F32_PAIR = struct.Struct("ff")  # one round trip through float32 for both values
 
 
-def frenet_near(track: Track, x: float, y: float, hint: int) -> tuple[int, float, float]:
-    """(closest_waypoint_near(track, x, y, hint), then frenet_from_waypoint of (x, y) on it)
-    in one call: the two bodies inlined, the same operations in the same order (the ego's
-    per-tick Frenet; tests/mock_sim/test_fusion_frenet.py compares)."""
-    xs, ys = track.xl, track.yl
-    n = len(xs)
-    best = hint
-    best_d2 = (xs[hint] - x) ** 2 + (ys[hint] - y) ** 2
-    for step in (1, -1):
-        i = (hint + step) % n
-        while True:
-            d2 = (xs[i] - x) ** 2 + (ys[i] - y) ** 2
-            if d2 < best_d2 or (d2 == best_d2 and i < best):
-                best, best_d2 = i, d2
-                i = (i + step) % n
-            else:
-                break
-    wx, wy, dirx, diry = track.wp_dir_l[best]
-    seg_l = track.seg_l
-    prv = best if (wx - x) * dirx + (wy - y) * diry < 0.0 else (best - 1) % len(seg_l)
-    ax, ay, vx, vy, vv, s0 = seg_l[prv]
-    qx, qy = x - ax, y - ay
-    t = (qx * vx + qy * vy) / vv if vv > 0.0 else math.nan
-    projx, projy = t * vx, t * vy
-    d = math.hypot(qx - projx, qy - projy)
-    s = s0 + math.hypot(projx, projy)
-    cx, cy = MAP_CENTRE_XY
-    if math.hypot(cx - x, cy - y) <= math.hypot(cx - ax - projx, cy - ay - projy):
-        d = -d
-    fs, fd = _F32_PAIR.unpack(_F32_PAIR.pack(s, d))
-    return best, fs, fd
-
-
 def frenet_many(
     track: Track, px: np.ndarray, py: np.ndarray, owner_x: np.ndarray, owner_y: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -110,8 +110,6 @@ class CarFrenet:
         n = self.n_wp
         wp_dir, seg = self.wp_dir, self.seg
         nearest = self.nearest
-        by_dist, reach, wxs, wys = nearest.by_dist, nearest.reach, nearest.xs, nearest.ys
-        sqrt = math.sqrt
         hint, last_x, last_y = self.hint, self.last_x, self.last_y
         last_s, last_d = self.last_s, self.last_d
         moved: list[tuple[int, float, float, float]] = []  # (car, s0, x, y)
@@ -120,24 +118,7 @@ class CarFrenet:
         for i, (px, py) in enumerate(zip(xs, ys, strict=True)):
             if px == last_x[i] and py == last_y[i]:
                 continue  # the same point (NaN never compares equal: recomputed)
-            # NearestWaypoints.closest from the car's hint, inlined (the same steps).
-            c = hint[i]
-            dx, dy = wxs[c] - px, wys[c] - py
-            best_d2 = dx * dx + dy * dy
-            limit = 2.0 * sqrt(best_d2) * (1.0 + _BOUND_REL) + _BOUND_ABS_M
-            if limit < reach[c]:  # not NaN, not a far point (see closest)
-                best = c
-                for dist, w in by_dist[c]:
-                    if dist > limit:
-                        break
-                    dx, dy = wxs[w] - px, wys[w] - py
-                    d2 = dx * dx + dy * dy
-                    if d2 < best_d2 or (d2 == best_d2 and w < best):
-                        best, best_d2 = w, d2
-                c = best
-            else:
-                c = nearest.reference(px, py)
-            hint[i] = c
+            hint[i] = c = nearest.closest(px, py, hint[i])
             wx, wy, dirx, diry = wp_dir[c]
             # frenet_many: nxt = c + 1 when p is ahead of waypoint c, else c; prv = nxt - 1.
             prv = c if (wx - px) * dirx + (wy - py) * diry < 0.0 else (c - 1) % n

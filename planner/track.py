@@ -34,7 +34,7 @@ KNOT_SPACING_M = 30.0
 MIN_WAYPOINTS = 4
 # Telemetry whose (s, d) lands farther than this from its (x, y) on our map: wrong map.
 MAP_MISMATCH_M = 20.0
-# Up to this many points, to_frenet projects over plain floats (faster than numpy there).
+# Up to this many points, to_frenet_lists projects over plain floats (faster than numpy there).
 FLOAT_PROJECTION_MAX_POINTS = 64
 
 # Uniform cubic B-spline on one knot interval, as a polynomial in t in [0, 1):
@@ -240,17 +240,8 @@ class Track:
         if s_guess is None:
             return self._project(px, py, self._nearest_sample_s(px, py))
         guess = np.asarray(s_guess, dtype=np.float64).ravel()
-        if len(px) <= FLOAT_PROJECTION_MAX_POINTS:
-            s, d, ok = self._project_checked_floats(
-                px.tolist(), py.tolist(), guess.tolist(), iterations=2
-            )
-        else:
-            s, d, ok = self._project_checked(px, py, guess, iterations=2)
-        if not ok.all():
-            bad = ~ok
-            bx, by = px[bad], py[bad]
-            s[bad], d[bad] = self._project(bx, by, self._nearest_sample_s(bx, by))
-        return s, d
+        s, d, ok = self._project_checked(px, py, guess, iterations=2)
+        return self._redo_unconverged(px, py, s, d, ok)
 
     def to_frenet_lists(
         self, xs: Sequence[float], ys: Sequence[float], s_guess: Sequence[float]
@@ -262,10 +253,18 @@ class Track:
             return s_arr.tolist(), d_arr.tolist()
         s, d, ok = self._project_checked_floats(xs, ys, s_guess, iterations=2)
         if not ok.all():
-            bad = ~ok
-            bx, by = np.array(xs)[bad], np.array(ys)[bad]
-            s[bad], d[bad] = self._project(bx, by, self._nearest_sample_s(bx, by))
+            s, d = self._redo_unconverged(np.array(xs), np.array(ys), s, d, ok)
         return s.tolist(), d.tolist()
+
+    def _redo_unconverged(
+        self, px: FloatArray, py: FloatArray, s: FloatArray, d: FloatArray, ok: NDArray[np.bool_]
+    ) -> tuple[FloatArray, FloatArray]:
+        """Points where Newton from the guess did not converge, redone from the nearest sample."""
+        if not ok.all():
+            bad = ~ok
+            bx, by = px[bad], py[bad]
+            s[bad], d[bad] = self._project(bx, by, self._nearest_sample_s(bx, by))
+        return s, d
 
     def _nearest_sample_s(self, px: FloatArray, py: FloatArray) -> FloatArray:
         _, idx = self._tree.query(np.stack([px, py], axis=1))

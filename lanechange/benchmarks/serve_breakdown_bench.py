@@ -43,7 +43,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from lanechange.benchmarks.serve_train_bench import LEARNING_STARTS, WARMUP_FRAMES
+from lanechange.benchmarks.serve_train_bench import LEARNING_STARTS, client_stamps
 
 _MODULE = "lanechange.benchmarks.serve_breakdown_bench"
 STAGES = ("to_server", "decode", "controller", "encode", "session_other", "send", "back")
@@ -55,32 +55,6 @@ BRIDGE_FLOOR_WORK_MS = 0.05  # about the fixed-controller bridge's own work (bri
 def _quantile(values: list[float], q: float) -> float:
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
-
-
-# ---- the client (a separate process) --------------------------------------------------------
-async def _client(url: str, frames: int) -> list[tuple[float, float]]:
-    from websockets.asyncio.client import connect
-
-    from mock_sim.api import MockSim
-    from mock_sim.wire import fragments, parse_server_message
-
-    sim = MockSim(None, "udacity", 0)
-    stamps: list[tuple[float, float]] = []
-    async with connect(
-        url, compression=None, user_agent_header="websocket-sharp/1.0", max_size=None
-    ) as ws:
-        for i in range(WARMUP_FRAMES + frames):
-            parts = fragments(sim.telemetry_frame())
-            start = time.perf_counter()
-            await ws.send(iter(parts))
-            reply = await ws.recv()
-            end = time.perf_counter()
-            frame = parse_server_message(reply)
-            sim.apply_control(frame.next_x, frame.next_y)
-            sim.advance(1)
-            if i >= WARMUP_FRAMES:
-                stamps.append((start, end))
-    return stamps
 
 
 # ---- the server side's stamps ---------------------------------------------------------------
@@ -320,7 +294,7 @@ def run(quick: bool) -> dict[str, Any]:
 
 if __name__ == "__main__":
     if len(sys.argv) == 4 and sys.argv[1] == "--client":
-        print(json.dumps(asyncio.run(_client(sys.argv[2], int(sys.argv[3])))))
+        print(json.dumps(asyncio.run(client_stamps(sys.argv[2], int(sys.argv[3])))))
     elif len(sys.argv) == 6 and sys.argv[1] == "--echo":
         _echo(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), float(sys.argv[5]))
     else:

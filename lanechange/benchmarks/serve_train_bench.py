@@ -47,14 +47,16 @@ def _percentiles(samples_ms: list[float]) -> dict[str, Any]:
     }
 
 
-async def _client(url: str, frames: int) -> list[float]:
+async def client_stamps(url: str, frames: int) -> list[tuple[float, float]]:
+    """The lock-step client: (sent, answered) perf_counter stamps of each frame after the
+    warm-up (serve_breakdown_bench reads the stamps against the server's)."""
     from websockets.asyncio.client import connect
 
     from mock_sim.api import MockSim
     from mock_sim.wire import Action, fragments, parse_server_message
 
     sim = MockSim(None, "udacity", 0)
-    samples: list[float] = []
+    stamps: list[tuple[float, float]] = []
     async with connect(
         url, compression=None, user_agent_header="websocket-sharp/1.0", max_size=None
     ) as ws:
@@ -63,15 +65,20 @@ async def _client(url: str, frames: int) -> list[float]:
             start = time.perf_counter()
             await ws.send(iter(parts))
             reply = await ws.recv()
-            elapsed = (time.perf_counter() - start) * 1e3
+            end = time.perf_counter()
             frame = parse_server_message(reply)
             if frame.action is not Action.CONTROL:
                 raise RuntimeError(f"unexpected reply {str(reply)[:60]!r}")
             sim.apply_control(frame.next_x, frame.next_y)
             sim.advance(1)
             if i >= WARMUP_FRAMES:
-                samples.append(elapsed)
-    return samples
+                stamps.append((start, end))
+    return stamps
+
+
+async def _client(url: str, frames: int) -> list[float]:
+    """Each frame's round trip, ms."""
+    return [(end - start) * 1e3 for start, end in await client_stamps(url, frames)]
 
 
 def _measure(frames: int, learn_in: str, learning_starts: int = LEARNING_STARTS) -> dict[str, Any]:

@@ -9,6 +9,7 @@ import platform
 import sys
 from pathlib import Path
 
+from lanechange.arg_types import positive_int
 from lanechange.bench_runs import median_figures, spread
 
 HELP = "measure speed figures (bridge latency, sim speed, planner latency, training) as JSON"
@@ -41,23 +42,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (smoke run)")
     parser.add_argument(
         "--runs",
-        type=_positive_int,
+        type=positive_int,
         default=1,
         metavar="N",
         help="run the benchmarks N times in turn and report each figure's median (the values of "
         "every run under 'runs_values'); 3 is what the README quotes (default: 1)",
     )
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures here")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
 
 
 def run(args: argparse.Namespace) -> int:

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from lanechange.arg_types import positive_int
 from lanechange.errors import CliError
 
 if TYPE_CHECKING:
@@ -72,16 +73,6 @@ def port_number(text: str) -> int:
     return value
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--host",
@@ -115,7 +106,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--max-connections",
-        type=_positive,
+        type=positive_int,
         default=4,
         help="open websockets allowed at once; one more gets HTTP 503 (default 4)",
     )
@@ -155,7 +146,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     learn.add_argument(
         "--max-steps",
-        type=_positive,
+        type=positive_int,
         default=None,
         metavar="N",
         help="end an episode after N decisions (smoke runs; default: a whole lap)",

@@ -129,31 +129,3 @@ def test_car_frenet_equals_frenet_many_over_sequences(
             elif kind == "odd" and pick == 1:
                 xs[k], ys[k] = ax, ay
         _assert_same(track, cars, list(xs), list(ys))
-
-
-@settings(max_examples=200, deadline=None)
-@given(
-    track_i=st.integers(0, len(TRACKS) - 1),
-    seed=st.integers(0, 10**6),
-    hint_offset=st.integers(-2, 2),
-    odd=st.one_of(st.none(), st.tuples(coordinate, coordinate)),
-)
-def test_frenet_near_equals_its_two_parts(
-    track_i: int, seed: int, hint_offset: int, odd: tuple[float, float] | None
-) -> None:
-    """The ego's fused per-tick Frenet is closest_waypoint_near then frenet_from_waypoint."""
-    track = TRACKS[track_i]
-    x, y = _on_road(track, np.random.default_rng(seed)) if odd is None else odd
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        hint = (frenet.closest_waypoint(track, x, y) + hint_offset) % track.n
-    try:
-        c = frenet.closest_waypoint_near(track, x, y, hint)
-        expected: object = (c, *frenet.frenet_from_waypoint(track, x, y, c))
-    except OverflowError as exc:  # float32 packing of a huge s: both must raise it
-        expected = type(exc)
-    try:
-        got: object = frenet.frenet_near(track, x, y, hint)
-    except OverflowError as exc:
-        got = type(exc)
-    assert repr(got) == repr(expected)

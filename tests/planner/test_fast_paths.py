@@ -123,7 +123,7 @@ def _real_track(path: Path) -> Track:
     return _REAL_TRACKS[path]
 
 
-def test_to_frenet_takes_the_float_form_for_a_scene_and_numpy_beyond(
+def test_to_frenet_lists_equals_to_frenet_below_and_above_the_float_limit(
     generated_track: Track,
 ) -> None:
     track = generated_track
