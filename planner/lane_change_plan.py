@@ -29,6 +29,7 @@ DT_S = 0.02
 # 7000063: a car cut into the lane a way back headed for, alongside; braking could not help).
 IMMINENT_S = 1.0
 IMMINENT_GAIN_S = 1.0
+MAX_TURNS = 3  # turns of one change fleeing an imminent conflict (a safe way is always taken)
 
 
 def lane_change_plan(
@@ -126,3 +127,23 @@ def sooner_danger(alt: Assessment, current: Assessment) -> bool:
         return False
     soon = current.first_conflict_s
     return soon <= IMMINENT_S and alt.first_conflict_s >= soon + IMMINENT_GAIN_S
+
+
+def take_other_way(alt: Assessment, current: Assessment, turns: int, into_own_lane: bool) -> bool:
+    """Whether a change under way turns round to the other way out (`alt`), after `turns`
+    turns, `into_own_lane` when that way leads into the lane the car's centre is still in.
+
+    The first turn may take the less dangerous way; after that only a safe one. Both ways
+    unsafe, each turn made the other look better and the car swung between the lanes until
+    the straddle monitor flagged it (real map, lap 1005014: 5 turns). Up to MAX_TURNS turns
+    may also flee a conflict under a second away for one clearly later (`sooner_danger`):
+    random lap 7000063 sat on a way back into a car cutting in alongside, both ways "unsafe"
+    by their worst margins. Fleeing into the lane the car is still in crosses no line, so it
+    cannot swing, and the count does not bound it: random lap 10000086, after 3 turns, went
+    on from lane 0 into a car cutting into lane 1 alongside (0.8 s away) while lane 0's first
+    conflict was 3 s away."""
+    if alt.safe:
+        return True
+    if turns == 0 and less_dangerous(alt, current):
+        return True
+    return (turns < MAX_TURNS or into_own_lane) and sooner_danger(alt, current)

@@ -43,7 +43,7 @@ from planner.ego_prediction import (
 )
 from planner.following import close_follower, leaders_ahead, path_limits
 from planner.lane_change_plan import lane_change_plan as _plan_change
-from planner.lane_change_plan import less_dangerous, shortened_change, sooner_danger
+from planner.lane_change_plan import shortened_change, take_other_way
 from planner.lateral import LateralPlan
 from planner.manoeuvre import Assessment, assess, in_straddle_band
 from planner.map_tables import map_tables
@@ -69,7 +69,6 @@ MAP_CHECK_EVERY = 10
 MISMATCH_FRAMES = 3  # consecutive checks off the map before MapMismatchError (glitch proof)
 RECHECK_S = 0.1  # a move under way is re-checked this often (traffic senses every 0.2 s)
 ABORT_MIN_S = 1.5  # shortest plan back across a line (a full change takes lane_change_min_s)
-MAX_TURNS = 3  # turns of one change fleeing an imminent conflict (a safe way is always taken)
 ARRIVED_M = 0.8  # this close to the destination centre, a move is no longer watched
 FloatArray = NDArray[np.float64]
 
@@ -351,17 +350,7 @@ class LaneChangeController:
             resume = other == second
             threshold = cfg.safety_distance_m if resume else cfg.abort_distance_m
             alt = self._assess(alt_plan, other, threshold, leaving=heading)
-            # The first turn may take the less dangerous way; after that only a safe one. Both
-            # ways unsafe, each turn made the other look better and the car swung between the
-            # lanes until the straddle monitor flagged it (real map, lap 1005014: 5 turns).
-            # Any turn (up to MAX_TURNS) may also flee a conflict under a second away for one
-            # clearly later (`sooner_danger`): random lap 7000063 sat on a way back into a car
-            # cutting in alongside, both ways "unsafe" by their worst margins.
-            if (
-                alt.safe
-                or (self._turns == 0 and less_dangerous(alt, current))
-                or (self._turns < MAX_TURNS and sooner_danger(alt, current))
-            ):
+            if take_other_way(alt, current, self._turns, lane_of(self._car.d) == other):
                 self._turns += 1
                 self._plan = alt_plan
                 self._target_lane = other

@@ -20,7 +20,7 @@ import pytest
 
 from planner.actions import Action
 from planner.config import PlannerConfig
-from planner.lane_change_plan import sooner_danger
+from planner.lane_change_plan import MAX_TURNS, sooner_danger, take_other_way
 from planner.lane_controller import LaneChangeController
 from planner.lateral import LateralPlan
 from planner.limits import DT_S, monitor_all_phases
@@ -138,3 +138,19 @@ def test_the_first_conflict_is_the_earliest_negative_margin() -> None:
     assert verdict.at_time_s == pytest.approx(3.0)  # the worst moment (contact) is later
     clear = assess([("nominal", ego, np.full(51, 10.0))], [], 6.5)
     assert clear.first_conflict_s == math.inf
+
+
+def test_a_flight_into_the_lane_the_car_is_still_in_is_not_bounded_by_the_turn_count() -> None:
+    """Random lap 10000086 at t = 66.62 s: 3 turns made, heading into lane 1 with a conflict
+    0.8 s away (a car cutting in alongside), the way back into lane 0 (the car still in it)
+    first conflicting 3 s away."""
+    heading, back = _verdict(-6.0, 0.8), _verdict(-5.3, 3.0)
+    assert take_other_way(back, heading, MAX_TURNS, into_own_lane=True)
+    assert not take_other_way(back, heading, MAX_TURNS, into_own_lane=False)  # across a line
+    assert take_other_way(back, heading, MAX_TURNS - 1, into_own_lane=False)
+    # Without an imminent conflict, or with a way out no later, the count still binds.
+    assert not take_other_way(back, _verdict(-6.0, 2.5), MAX_TURNS, into_own_lane=True)
+    assert not take_other_way(_verdict(-5.3, 1.2), heading, MAX_TURNS, into_own_lane=True)
+    # A safe way is always taken; the first turn may take a less dangerous one.
+    assert take_other_way(_verdict(1.0, math.inf), heading, 10, into_own_lane=False)
+    assert take_other_way(_verdict(-1.0, 0.9), _verdict(-6.0, 0.8), 0, into_own_lane=False)
