@@ -115,6 +115,8 @@ class LaneChangeController:
         self._last_check_s = -math.inf  # sim time of the last check of the move under way
         self._mismatch_frames = 0
         self._observed = False
+        self._driven_since_plan = 0  # points consumed since the last plan (replan_points)
+        self._held: Telemetry | None = None  # this frame's telemetry, when it is held
 
     # ---- public state -------------------------------------------------------------------
     @property
@@ -147,10 +149,26 @@ class LaneChangeController:
 
     # ---- split API ----------------------------------------------------------------------
     def observe(self, telemetry: Telemetry) -> Scene:
-        """Take one frame: check the map, sync with the consumed points, build the scene."""
+        """Take one frame: check the map, sync with the consumed points, build the scene. A
+        frame too soon after the last plan (PlannerConfig.replan_points) is held: the scene
+        stays the last one, no decision is due, and `plan` answers the points left."""
         self._check_map(telemetry)
         self._sync(telemetry)
         self.stats.frames += 1
+        if self.scene is not None and self._may_hold():
+            self._held = telemetry
+            self._observed = True
+            return self.scene
+        return self._observe_scene(telemetry)
+
+    def _may_hold(self) -> bool:
+        return (
+            self._driven_since_plan < self.config.replan_points
+            and len(self._remaining) > self.config.keep_points
+        )
+
+    def _observe_scene(self, telemetry: Telemetry) -> Scene:
+        self._held = None
         if self._lane_change_active and self._plan.done_at(self._car.s):
             self._lane_change_active = False
             self._lane = self._target_lane
@@ -171,7 +189,7 @@ class LaneChangeController:
 
     def decision_due(self) -> bool:
         """True when the policy should be asked now: settled and a period has passed."""
-        if not self.settled:
+        if self._held is not None or not self.settled:
             return False
         last = self._last_decision_time_s
         return last is None or self.sim_time_s - last >= self.config.decision_period_s - 1e-9
@@ -181,9 +199,21 @@ class LaneChangeController:
         if not self._observed:
             raise RuntimeError("plan() needs observe(telemetry) first")
         self._observed = False
+        held = self._held
+        if held is not None:
+            if action is None:
+                return self._answer_held()
+            self._observe_scene(held)  # a caller that decides anyway gets a fresh scene
         if action is not None:
             self._decide(Action(action))
         return self._extend()
+
+    def _answer_held(self) -> Control:
+        """The points left, unchanged: what the simulator would drive without an answer."""
+        self._held = None
+        self.stats.held_frames += 1
+        self._sent = left = self._remaining
+        return Control(tuple(left.block[0].tolist()), tuple(left.block[1].tolist()))
 
     # ---- observing ----------------------------------------------------------------------
     def _check_map(self, t: Telemetry) -> None:
@@ -214,6 +244,7 @@ class LaneChangeController:
             self._reset(t)
             return
         self.sim_time_s += consumed * DT_S
+        self._driven_since_plan += consumed
         # Counted in the d the simulator's lane monitor measures (planner/monitor_frenet.py).
         monitor_d = self._tables.monitor_d
         used = max(consumed, 0)
@@ -514,6 +545,7 @@ class LaneChangeController:
             axis=1,
         )
         self._sent = SentPath(block)
+        self._driven_since_plan = 0
         return Control(tuple(block[0].tolist()), tuple(block[1].tolist()))
 
 

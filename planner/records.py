@@ -28,6 +28,7 @@ class Decision:
 @dataclass(slots=True)
 class ControllerStats:
     frames: int = 0
+    held_frames: int = 0  # frames answered with the points left, not re-planned
     decisions: int = 0
     lane_changes: int = 0  # lane changes started
     vetoes: int = 0

@@ -37,7 +37,7 @@ def make(track: Track, policy: Recorder, **cfg: float) -> LaneChangeController:
 
 @pytest.mark.parametrize("consumed", [1, 3, 7, 15])
 def test_resends_exact_copies_of_unconsumed_points(generated_track: Track, consumed: int) -> None:
-    c = make(generated_track, Recorder())
+    c = make(generated_track, Recorder(), replan_points=1)
     sim = EgoSim.at(generated_track, 200.0, 6.0)
     first = c.on_telemetry(sim.telemetry(speed_mps=15.0))
     sim.apply(first.next_x, first.next_y)
@@ -48,6 +48,67 @@ def test_resends_exact_copies_of_unconsumed_points(generated_track: Track, consu
     assert second.next_y[:keep] == first.next_y[consumed : consumed + keep]
     assert len(second.next_x) == c.config.horizon_points
     assert c.sim_time_s == pytest.approx(consumed * 0.02)
+
+
+@pytest.mark.parametrize("consumed", [1, 2])
+def test_a_frame_soon_after_a_plan_is_answered_with_the_points_left(
+    generated_track: Track, consumed: int
+) -> None:
+    policy = Recorder()
+    c = make(generated_track, policy)
+    sim = EgoSim.at(generated_track, 200.0, 6.0)
+    first = c.on_telemetry(sim.telemetry(speed_mps=15.0))
+    sim.apply(first.next_x, first.next_y)
+    sim.advance(consumed)
+    scene = c.scene
+    second = c.on_telemetry(sim.telemetry())
+    assert consumed < c.config.replan_points
+    assert second.next_x == first.next_x[consumed:]
+    assert second.next_y == first.next_y[consumed:]
+    assert c.scene is scene and c.stats.held_frames == 1
+    assert c.sim_time_s == pytest.approx(consumed * 0.02)
+    # Once replan_points were driven since the plan, the frame re-plans to the full horizon.
+    sim.apply(second.next_x, second.next_y)
+    sim.advance(c.config.replan_points - consumed)
+    third = c.on_telemetry(sim.telemetry())
+    assert len(third.next_x) == c.config.horizon_points
+    assert c.scene is not scene and c.stats.held_frames == 1
+    assert third.next_x[: c.config.keep_points] == first.next_x[3 : 3 + c.config.keep_points]
+
+
+@pytest.mark.parametrize(("ticks", "held_share"), [(1, 2 / 3), (2, 1 / 2), (3, 0.0), (5, 0.0)])
+def test_the_planner_plans_every_replan_points_whatever_the_ticks_per_frame(
+    generated_track: Track, ticks: int, held_share: float
+) -> None:
+    policy = Recorder()
+    c = make(generated_track, policy, decision_period_s=0.5)
+    sim = EgoSim.at(generated_track, 300.0, 6.0)
+    drive(c, sim, 6.0, ticks, start_speed_mps=15.0)
+    assert c.stats.held_frames / c.stats.frames == pytest.approx(held_share, abs=0.01)
+    assert 11 <= len(policy.asked) <= 13  # decisions keep their period: none on a held frame
+
+
+def test_every_frame_plans_with_replan_points_1(generated_track: Track) -> None:
+    c = make(generated_track, Recorder(), replan_points=1)
+    sim = EgoSim.at(generated_track, 300.0, 6.0)
+    drive(c, sim, 3.0, 1, start_speed_mps=15.0)
+    assert c.stats.held_frames == 0 and c.stats.frames >= 140
+
+
+def test_an_action_passed_on_a_held_frame_is_decided_on_a_fresh_scene(
+    generated_track: Track,
+) -> None:
+    c = make(generated_track, Recorder())
+    sim = EgoSim.at(generated_track, 300.0, 6.0)
+    first = c.on_telemetry(sim.telemetry(speed_mps=15.0))
+    sim.apply(first.next_x, first.next_y)
+    sim.advance(1)
+    stale = c.observe(sim.telemetry())
+    assert not c.decision_due()  # held: no decision is due
+    control = c.plan(Action.LEFT)
+    assert c.scene is not stale and c.stats.held_frames == 0
+    assert c.last_decision is not None and c.last_decision.action_asked == Action.LEFT
+    assert len(control.next_x) == c.config.horizon_points
 
 
 def test_decisions_follow_the_period_in_sim_time(generated_track: Track) -> None:
