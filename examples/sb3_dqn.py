@@ -13,6 +13,7 @@ lap. The safety check is on in training and when the model drives (the paper's r
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -26,6 +27,7 @@ def main() -> int:
     args = parser.parse_args()
 
     from stable_baselines3 import DQN
+    from stable_baselines3.common.logger import HumanOutputFormat, Logger
 
     from agent.env import EnvConfig, LaneChangeEnv
 
@@ -44,6 +46,8 @@ def main() -> int:
         seed=args.seed,
         verbose=1,
     )
+    # Progress to stdout only: SB3's default logger also leaves an empty folder in /tmp per run.
+    model.set_logger(Logger(folder=None, output_formats=[HumanOutputFormat(sys.stdout)]))
     model.learn(total_timesteps=args.steps, progress_bar=False)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     model.save(str(args.out))

@@ -11,6 +11,7 @@ pytest.importorskip("stable_baselines3")
 
 from stable_baselines3 import DQN
 from stable_baselines3.common.env_checker import check_env
+from stable_baselines3.common.logger import Logger
 
 from agent.env import EnvConfig, LaneChangeEnv
 from agent.sb3_policy import SB3Policy, SB3PolicyError
@@ -30,6 +31,7 @@ def test_sb3_dqn_trains_a_few_hundred_steps_and_drives(tmp_path: Path) -> None:
     model = DQN(
         "MultiInputPolicy", env, learning_starts=50, buffer_size=1000, batch_size=16, seed=0
     )
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes a /tmp dir
     model.learn(total_timesteps=200)
     path = tmp_path / "dqn.zip"
     model.save(str(path))
