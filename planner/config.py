@@ -40,10 +40,11 @@ class PlannerConfig:
     # Trajectory
     horizon_points: int = 50  # points sent per control (1 s)
     keep_points: int = 6  # unconsumed points re-sent unchanged (0.12 s of latency cover)
-    # A frame re-plans once this many points were driven since the last plan (or at once
-    # after a reset); before that it answers the points left, unchanged, without looking at
-    # the scene: at 1 tick per frame the planner then works like at 3 (0.06 s between plans,
-    # what every 3-tick lap and sweep already drives), a third of the work. 1: every frame.
+    # Keeping a lane, a frame re-plans once this many points were driven since the last plan
+    # (or at once after a reset); before that it answers the points left, unchanged, without
+    # looking at the scene: at 1 tick per frame lane keeping then works as at 3 (0.06 s
+    # between plans, what every 3-tick lap already drives), a third of the work. A change
+    # under way plans every frame. 1: every frame.
     replan_points: int = 3
     lane_change_min_s: float = 2.4  # duration of a lane change on a straight
     lane_change_max_s: float = 5.0

@@ -162,8 +162,12 @@ class LaneChangeController:
         return self._observe_scene(telemetry)
 
     def _may_hold(self) -> bool:
+        # Never during a change: a move under way is re-judged, and braked for, every frame
+        # (random sweep lap 10500074, dense, 1 tick a frame, held mid-way back: it braked too
+        # late for a car that braked fully ahead in the lane it returned to).
         return (
-            self._driven_since_plan < self.config.replan_points
+            not self._lane_change_active
+            and self._driven_since_plan < self.config.replan_points
             and len(self._remaining) > self.config.keep_points
         )
 

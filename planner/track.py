@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
+from threadpoolctl import threadpool_limits
 
 from planner.errors import MapError, MapMismatchError
 
@@ -137,7 +138,11 @@ class Track:
         rows = np.arange(len(s_fit))
         for k in range(4):
             np.add.at(design, (rows, (i - 1 + k) % nk), w[:, k])
-        coef, *_ = np.linalg.lstsq(design, target, rcond=None)
+        # On one BLAS thread: the fit's low bits depend on how many threads share its products,
+        # so a 2-core machine and a Ray worker (one thread) built different tracks, and 1 lap in
+        # 100 of an evaluation differed between `--ray` and a local run.
+        with threadpool_limits(limits=1, user_api="blas"):
+            coef, *_ = np.linalg.lstsq(design, target, rcond=None)
         padded = coef[(np.arange(nk + 3) - 1) % nk]
         # Interval i: point(t) = sum_k padded[i + k] * basis_k(t) = sum_j poly[i, j] * t^j.
         windows = padded[np.arange(nk)[:, None] + np.arange(4)]  # (nk, 4 basis, 2)

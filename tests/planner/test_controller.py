@@ -88,6 +88,26 @@ def test_the_planner_plans_every_replan_points_whatever_the_ticks_per_frame(
     assert 11 <= len(policy.asked) <= 13  # decisions keep their period: none on a held frame
 
 
+def test_no_frame_is_held_while_a_change_is_under_way(generated_track: Track) -> None:
+    c = make(generated_track, Recorder([Action.LEFT]), decision_period_s=0.5)
+    sim = EgoSim.at(generated_track, 300.0, 6.0)
+    first = True
+    held_in_change = changing_frames = 0
+    while sim.ticks < 8.0 / 0.02:
+        active = c.lane_change_active
+        before = c.stats.held_frames
+        control = c.on_telemetry(sim.telemetry(15.0 if first else None))
+        first = False
+        if active and c.lane_change_active:
+            changing_frames += 1
+            held_in_change += c.stats.held_frames - before
+        sim.apply(control.next_x, control.next_y)
+        sim.advance(1)
+    assert c.stats.lane_changes == 1 and changing_frames > 100
+    assert held_in_change == 0
+    assert c.stats.held_frames > 100  # lane keeping before and after the change is held
+
+
 def test_every_frame_plans_with_replan_points_1(generated_track: Track) -> None:
     c = make(generated_track, Recorder(), replan_points=1)
     sim = EgoSim.at(generated_track, 300.0, 6.0)
