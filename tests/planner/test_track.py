@@ -108,3 +108,20 @@ def test_check_fits(real_track: Track, generated_track: Track) -> None:
     real_track.check_fits(909.48, 1128.67, 124.8336, 6.164833)
     with pytest.raises(MapMismatchError, match="--map"):
         generated_track.check_fits(909.48, 1128.67, 124.8336, 6.164833)
+
+
+@pytest.mark.parametrize("threads", [2, 4])
+def test_a_track_is_the_same_whatever_the_blas_thread_count(
+    real_map_path: Path, threads: int
+) -> None:
+    """Round seven: the least-squares fit's low bits depended on the BLAS thread count, so a
+    Ray worker (one thread) and a 2-core process built different tracks (1 evaluation lap in
+    100 differed in its 11th digit). The fit now runs on one thread whatever the caller set."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        one = Track.from_csv(real_map_path)
+    with threadpool_limits(limits=threads, user_api="blas"):
+        many = Track.from_csv(real_map_path)
+    assert one._poly.tobytes() == many._poly.tobytes()
+    assert one._rows.tobytes() == many._rows.tobytes()
