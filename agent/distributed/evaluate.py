@@ -83,6 +83,8 @@ class RayLapRunner:
         address: str | None = None,
     ) -> None:
         self._ray = connect(address)
+        # A worker drives a copy of the map (materialise); its laps name the caller's file.
+        self._map_label = str(map_path) if map_path is not None else None
         settings = LapSettings(
             ship(map_path), traffic, ticks_per_cycle, ship(model_path, (".json",))
         )
@@ -100,12 +102,15 @@ class RayLapRunner:
         if ref is None:  # a job the caller did not announce: run it now
             ref = self._submit(policy, sim_seed)
         try:
-            return self._ray.get(ref)
+            lap = dict(self._ray.get(ref))
         except self._ray.exceptions.RayTaskError as error:
             cause = getattr(error, "cause", None)
             if isinstance(cause, Exception):
                 raise cause from None  # the worker's own error (a bad model, a bad map)
             raise
+        if self._map_label is not None and "map" in lap:
+            lap["map"] = self._map_label
+        return lap
 
     def cancel(self) -> None:
         """Drop the laps nobody asked for (after an error or an interrupt)."""

@@ -37,3 +37,22 @@ def test_four_lap_evaluation_on_ray_equals_the_local_run(
     progress = [line for line in local_out.err.splitlines() if line.startswith("evaluate: ")]
     assert progress == [x for x in ray_out.err.splitlines() if x.startswith("evaluate: ")]
     assert len(progress) == 4
+
+
+def test_a_real_map_evaluation_on_ray_equals_the_local_run(
+    ray_local: Any, real_map_path: Path, tmp_path: Path, capsys: Any
+) -> None:
+    """Round seven: on the real map a worker's laps named the worker's copy of the map, and the
+    track's fit depended on the BLAS thread count (a worker runs one thread); both now match
+    the local run."""
+    common = ["evaluate", "--policies", "rule-based", "--episodes", "2", "--seed", "3"]
+    common += ["--ticks-per-cycle", "10", "--map", str(real_map_path)]
+    assert main([*common, "--json", str(tmp_path / "local.json")]) == 0
+    assert main([*common, "--json", str(tmp_path / "ray.json"), "--ray"]) == 0
+    capsys.readouterr()
+    local = json.loads((tmp_path / "local.json").read_text())
+    on_ray = json.loads((tmp_path / "ray.json").read_text())
+    assert [lap["map"] for lap in on_ray["policies"]["rule-based"]["laps"]] == [
+        str(real_map_path)
+    ] * 2
+    assert without_wall_times(on_ray) == without_wall_times(local)
