@@ -40,12 +40,13 @@ class PlannerConfig:
     # Trajectory
     horizon_points: int = 50  # points sent per control (1 s)
     keep_points: int = 6  # unconsumed points re-sent unchanged (0.12 s of latency cover)
-    # Keeping a lane, a frame re-plans once this many points were driven since the last plan
-    # (or at once after a reset); before that it answers the points left, unchanged, without
-    # looking at the scene: at 1 tick per frame lane keeping then works as at 3 (0.06 s
-    # between plans, what every 3-tick lap already drives), a third of the work. A change
-    # under way plans every frame. 1: every frame.
-    replan_points: int = 3
+    # Keeping a lane, a frame may re-plan only once this many points were driven since the
+    # last plan (or at once after a reset); before that it answers the points left, unchanged,
+    # without looking at the scene (a change under way always plans every frame). 3 makes a
+    # 1-tick lap plan like a 3-tick one, for a third of the planner's work (README, Speed,
+    # round seven), but it is off: the two sweeps of its 1-tick laps each had an incident
+    # (one collision, one out_of_lane) that the same laps without it do not have. 1: every frame.
+    replan_points: int = 1
     lane_change_min_s: float = 2.4  # duration of a lane change on a straight
     lane_change_max_s: float = 5.0
     lane_change_lateral_budget_mps2: float = 5.0  # road + lane-change lateral acceleration

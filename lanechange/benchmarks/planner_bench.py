@@ -3,14 +3,14 @@
 Figures:
 - plan_ms {p50, p99}: `Telemetry.model_validate(obj)` + `controller.on_telemetry` (policy
   rule-based included), timed per frame inside a closed loop with the mock simulator on the
-  generated map, udacity traffic, 1 tick per cycle (the mock's own work is not timed); at 1
-  tick per frame two frames in three are held (PlannerConfig.replan_points: answered with the
-  points left), so `held_share` says how many, and plan_ms_planned gives the re-planned
-  frames alone;
+  generated map, udacity traffic, 1 tick per cycle (the mock's own work is not timed);
+  `held_share`: the frames answered with the points left (PlannerConfig.replan_points; 0 with
+  the default);
 - closed_loop_lap_s: wall time of one whole lap, rule-based, ticks_per_cycle 1 (the websocket
   lock-step workload minus the socket; skipped with --quick), and closed_loop_lap_s_k5 the same
   at 5 ticks per cycle (one frame per 0.1 s, what the training env uses). Both include the mock
-  simulator's own cost (its telemetry encoding is about half of a K = 1 lap).
+  simulator's own cost (its telemetry encoding is about half of a K = 1 lap);
+- closed_loop_lap_s_held: the K = 1 lap with held frames (replan_points 3, not the default).
 """
 
 from __future__ import annotations
@@ -45,25 +45,19 @@ def _plan_times_ms(frames: int, seed: int) -> tuple[list[float], list[bool]]:
 
 
 def run(quick: bool) -> dict[str, Any]:
-    from agent.rollout import run_lap
+    from agent.rollout import make_controller, run_lap
+    from planner.config import PlannerConfig
 
     frames = 2000 if quick else 15000
     all_times, all_held = _plan_times_ms(frames, seed=0)
     times = np.array(all_times[50:])  # skip start-up (imports, caches)
     held = np.array(all_held[50:])
-    planned = times[~held]
     figures: dict[str, Any] = {
         "plan_ms": {
             "p50": round(float(np.percentile(times, 50)), 4),
             "p99": round(float(np.percentile(times, 99)), 4),
             "frames": len(times),
             "held_share": round(float(held.mean()), 3),
-        },
-        # The frames that re-planned (PlannerConfig.replan_points), alone.
-        "plan_ms_planned": {
-            "p50": round(float(np.percentile(planned, 50)), 4),
-            "p99": round(float(np.percentile(planned, 99)), 4),
-            "frames": len(planned),
         },
     }
     # Whole laps; --quick skips the K = 1 lap (about 16 000 frames).
@@ -78,4 +72,9 @@ def run(quick: bool) -> dict[str, Any]:
             "sim_time_s": round(float(lap["sim_time_s"]), 1),
             "frames": int(lap["frames"]),
         }
+    if not quick:
+        # The same K = 1 lap with held frames (replan_points 3: off by default, see its comment).
+        held_controller = make_controller("rule-based", None, 0, PlannerConfig(replan_points=3))
+        lap = run_lap(held_controller, None, "udacity", 0, ticks_per_cycle=1)
+        figures["closed_loop_lap_s_held"] = round(float(lap["wall_s"]), 3)
     return figures

@@ -55,7 +55,7 @@ def test_a_frame_soon_after_a_plan_is_answered_with_the_points_left(
     generated_track: Track, consumed: int
 ) -> None:
     policy = Recorder()
-    c = make(generated_track, policy)
+    c = make(generated_track, policy, replan_points=3)
     sim = EgoSim.at(generated_track, 200.0, 6.0)
     first = c.on_telemetry(sim.telemetry(speed_mps=15.0))
     sim.apply(first.next_x, first.next_y)
@@ -81,7 +81,7 @@ def test_the_planner_plans_every_replan_points_whatever_the_ticks_per_frame(
     generated_track: Track, ticks: int, held_share: float
 ) -> None:
     policy = Recorder()
-    c = make(generated_track, policy, decision_period_s=0.5)
+    c = make(generated_track, policy, decision_period_s=0.5, replan_points=3)
     sim = EgoSim.at(generated_track, 300.0, 6.0)
     drive(c, sim, 6.0, ticks, start_speed_mps=15.0)
     assert c.stats.held_frames / c.stats.frames == pytest.approx(held_share, abs=0.01)
@@ -89,7 +89,7 @@ def test_the_planner_plans_every_replan_points_whatever_the_ticks_per_frame(
 
 
 def test_no_frame_is_held_while_a_change_is_under_way(generated_track: Track) -> None:
-    c = make(generated_track, Recorder([Action.LEFT]), decision_period_s=0.5)
+    c = make(generated_track, Recorder([Action.LEFT]), decision_period_s=0.5, replan_points=3)
     sim = EgoSim.at(generated_track, 300.0, 6.0)
     first = True
     held_in_change = changing_frames = 0
@@ -108,8 +108,9 @@ def test_no_frame_is_held_while_a_change_is_under_way(generated_track: Track) ->
     assert c.stats.held_frames > 100  # lane keeping before and after the change is held
 
 
-def test_every_frame_plans_with_replan_points_1(generated_track: Track) -> None:
-    c = make(generated_track, Recorder(), replan_points=1)
+def test_every_frame_plans_by_default(generated_track: Track) -> None:
+    assert PlannerConfig().replan_points == 1  # holding is off (planner/config.py says why)
+    c = make(generated_track, Recorder())
     sim = EgoSim.at(generated_track, 300.0, 6.0)
     drive(c, sim, 3.0, 1, start_speed_mps=15.0)
     assert c.stats.held_frames == 0 and c.stats.frames >= 140
@@ -118,7 +119,7 @@ def test_every_frame_plans_with_replan_points_1(generated_track: Track) -> None:
 def test_an_action_passed_on_a_held_frame_is_decided_on_a_fresh_scene(
     generated_track: Track,
 ) -> None:
-    c = make(generated_track, Recorder())
+    c = make(generated_track, Recorder(), replan_points=3)
     sim = EgoSim.at(generated_track, 300.0, 6.0)
     first = c.on_telemetry(sim.telemetry(speed_mps=15.0))
     sim.apply(first.next_x, first.next_y)
