@@ -166,7 +166,8 @@ class LaneChangeController:
         # (random sweep lap 10500074, dense, 1 tick a frame, held mid-way back: it braked too
         # late for a car that braked fully ahead in the lane it returned to).
         return (
-            not self._lane_change_active
+            self.config.replan_points > 1
+            and not self._lane_change_active
             and self._driven_since_plan < self.config.replan_points
             and len(self._remaining) > self.config.keep_points
         )
