@@ -44,8 +44,8 @@ class PlannerConfig:
     # last plan (or at once after a reset); before that it answers the points left, unchanged,
     # without looking at the scene (a change under way always plans every frame). 3 makes a
     # 1-tick lap plan like a 3-tick one, for a third of the planner's work (README, Speed,
-    # round seven), but it is off: the two sweeps of its 1-tick laps each had an incident
-    # (one collision, one out_of_lane) that the same laps without it do not have. 1: every frame.
+    # round seven), but it is off: its 1-tick sweep laps had three incidents (a collision, an
+    # out_of_lane, a max_accel) that the same laps without it do not have. 1: every frame.
     replan_points: int = 1
     lane_change_min_s: float = 2.4  # duration of a lane change on a straight
     lane_change_max_s: float = 5.0
