@@ -4,8 +4,6 @@ Figures:
 - plan_ms {p50, p99}: `Telemetry.model_validate(obj)` + `controller.on_telemetry` (policy
   rule-based included), timed per frame inside a closed loop with the mock simulator on the
   generated map, udacity traffic, 1 tick per cycle (the mock's own work is not timed);
-  `held_share`: the frames answered with the points left (PlannerConfig.replan_points; 0 with
-  the default);
 - closed_loop_lap_s: wall time of one whole lap, rule-based, ticks_per_cycle 1 (the websocket
   lock-step workload minus the socket; skipped with --quick), and closed_loop_lap_s_k5 the same
   at 5 ticks per cycle (one frame per 0.1 s, what the training env uses). Both include the mock
@@ -21,8 +19,7 @@ from typing import Any
 import numpy as np
 
 
-def _plan_times_ms(frames: int, seed: int) -> tuple[list[float], list[bool]]:
-    """Per frame: the time to a control, and whether the frame was held (not re-planned)."""
+def _plan_times_ms(frames: int, seed: int) -> list[float]:
     from agent.rollout import make_controller
     from mock_sim.api import MockSim
     from planner.messages import Telemetry
@@ -31,17 +28,14 @@ def _plan_times_ms(frames: int, seed: int) -> tuple[list[float], list[bool]]:
     sim.reset(seed)
     controller = make_controller("rule-based", None, seed)
     times: list[float] = []
-    held: list[bool] = []
     for _ in range(frames):
         obj = sim.telemetry()
-        before = controller.stats.held_frames
         start = time.perf_counter_ns()
         control = controller.on_telemetry(Telemetry.model_validate(obj))
         times.append((time.perf_counter_ns() - start) / 1e6)
-        held.append(controller.stats.held_frames > before)
         sim.apply_control(control.next_x, control.next_y)
         sim.advance(1)
-    return times, held
+    return times
 
 
 def run(quick: bool) -> dict[str, Any]:
@@ -49,16 +43,13 @@ def run(quick: bool) -> dict[str, Any]:
     from planner.config import PlannerConfig
 
     frames = 2000 if quick else 15000
-    all_times, all_held = _plan_times_ms(frames, seed=0)
-    times = np.array(all_times[50:])  # skip start-up (imports, caches)
-    held = np.array(all_held[50:])
+    times = np.array(_plan_times_ms(frames, seed=0)[50:])  # skip start-up (imports, caches)
     figures: dict[str, Any] = {
         "plan_ms": {
             "p50": round(float(np.percentile(times, 50)), 4),
             "p99": round(float(np.percentile(times, 99)), 4),
             "frames": len(times),
-            "held_share": round(float(held.mean()), 3),
-        },
+        }
     }
     # Whole laps; --quick skips the K = 1 lap (about 16 000 frames).
     figures["closed_loop_lap"] = {"policy": "rule-based", "map": "generated", "traffic": "udacity"}

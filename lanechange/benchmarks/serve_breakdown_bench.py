@@ -43,7 +43,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from lanechange.benchmarks.serve_train_bench import LEARNING_STARTS, client_stamps
+from lanechange.benchmarks.serve_train_bench import LEARNING_STARTS, client_stamps, run_client
 
 _MODULE = "lanechange.benchmarks.serve_breakdown_bench"
 STAGES = ("to_server", "decode", "controller", "encode", "session_other", "send", "back")
@@ -162,13 +162,7 @@ def _breakdown(frames: int) -> dict[str, Any]:
             server = BackgroundServer(BridgeSettings(port=0), ops.wrap(factory))
             server.app = _StampedApp(server.app, stamps)  # type: ignore[assignment]
             with server:
-                done = subprocess.run(
-                    [sys.executable, "-m", _MODULE, "--client", server.sim_url, str(frames)],
-                    capture_output=True,
-                    text=True,
-                    timeout=600,
-                    check=False,
-                )
+                done = run_client(_MODULE, server.sim_url, frames)
             updates = learner.learning_side.counters()["updates"]
         finally:
             factory.restore()  # type: ignore[attr-defined]

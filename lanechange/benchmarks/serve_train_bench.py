@@ -81,6 +81,18 @@ async def _client(url: str, frames: int) -> list[float]:
     return [(end - start) * 1e3 for start, end in await client_stamps(url, frames)]
 
 
+def run_client(module: str, url: str, frames: int) -> subprocess.CompletedProcess[str]:
+    """`module`'s lock-step client (`python -m module --client URL FRAMES`), in its own process
+    so that it does not share the server's GIL; its output is captured."""
+    return subprocess.run(
+        [sys.executable, "-m", module, "--client", url, str(frames)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+
+
 def _measure(frames: int, learn_in: str, learning_starts: int = LEARNING_STARTS) -> dict[str, Any]:
     from agent.dqn import DQNConfig
     from agent.online import OnlineConfig, OnlineLearner
@@ -106,13 +118,7 @@ def _measure(frames: int, learn_in: str, learning_starts: int = LEARNING_STARTS)
                 ops.wrap(learner.controller_factory),
                 health_extras=[ops.health, learner.health],
             ) as server:
-                done = subprocess.run(
-                    [sys.executable, "-m", _MODULE, "--client", server.sim_url, str(frames)],
-                    capture_output=True,
-                    text=True,
-                    timeout=600,
-                    check=False,
-                )
+                done = run_client(_MODULE, server.sim_url, frames)
                 health = server.app.health()
                 learning = health.get("learning", {})
         finally:
