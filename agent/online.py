@@ -57,6 +57,7 @@ from agent.decision_step import Observation, OpenDecision, Transition, close_dec
 from agent.dqn import DQN, DQNConfig, epsilon
 from agent.lap_progress import LAP_SLACK_M, MAX_S_JUMP_M, LapProgress
 from agent.network import ACTIONS
+from agent.online_child import PRIORITIES
 from agent.online_process import ProcessLearning, ProcessStart, RemoteError
 from agent.online_records import (
     METRIC_FIELDS,
@@ -120,6 +121,8 @@ class OnlineConfig:
         (exploration and replay sampling then share one Generator, as in `lanechange train`);
         "thread" in a worker thread; "process" in a learner process (frames never wait on a
         gradient step). A worker samples the replay with its own Generator (seed [seed, 1]).
+    learner_priority: the learner process's CPU priority: "idle" (SCHED_IDLE: it learns on
+        spare CPU only, so a gradient step never takes a core from a frame) or "normal".
     """
 
     out: Path
@@ -134,6 +137,7 @@ class OnlineConfig:
     device: str = "cpu"
     torch_threads: int | None = None  # the network is tiny: 1 is fastest beside a server
     learn_in: Literal["inline", "thread", "process"] = "inline"
+    learner_priority: Literal["idle", "normal"] = "idle"
     dqn: DQNConfig = field(default_factory=DQNConfig)
     reward: RewardConfig = PAPER_REWARD
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -201,6 +205,8 @@ class OnlineLearner:
         self._lock = threading.Lock()
         if config.learn_in not in LEARN_IN:
             raise OnlineError(f"learn_in must be one of {', '.join(LEARN_IN)}")
+        if config.learner_priority not in PRIORITIES:
+            raise OnlineError(f"learner_priority must be one of {', '.join(PRIORITIES)}")
         self.wall_before_s = 0.0
         self.started = time.perf_counter()
         self._found: Path | None = None  # the checkpoint this run resumes
@@ -248,6 +254,7 @@ class OnlineLearner:
             recorder,
             len(self.replay),
             threads,
+            cfg.learner_priority,
         )
         self.replay = SplitReplayBuffer(1)  # the learner process holds the replay
         return ProcessLearning(start, self.dqn, self._learn_error)
@@ -513,6 +520,7 @@ class OnlineLearner:
                 "active": self.learning,
                 "stopped": side.stopped,
                 "mode": side.mode,
+                "learner_priority": getattr(side, "priority", None),
                 "episode": episode.index,
                 "episode_decisions": episode.steps,
                 "episode_progress_m": round(self.progress.progress_m, 1),

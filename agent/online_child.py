@@ -12,7 +12,15 @@ through its outbox as plain data:
     ("error", kind, traceback text)                           each error (the frame side counts)
     ("stopped", why)                                          learning stopped (diverged)
     ("drained", token)                                        everything before it is done
+    ("priority", applied)                                     first: the CPU priority it runs at
     ("bye",)                                                  the inbox said stop
+
+Its CPU priority (`ProcessStart.priority`): "idle" (the default) puts it under Linux's
+SCHED_IDLE, so it takes only CPU time no frame wants: a gradient step can then never make the
+simulator, the server or the bridge wait for a core (`serve_train_frame_ms` measures it), at the
+price that a machine with no spare CPU at all starves learning (the frame side warns when the
+inbox backs up). Without SCHED_IDLE (not Linux) it is the lowest nice value; "normal" keeps the
+frame side's priority.
 
 Weights go as numpy arrays (plain pickles; torch's own reducers would share memory through
 file descriptors whose lifetime the sender must manage).
@@ -21,6 +29,7 @@ file descriptors whose lifetime the sender must manage).
 from __future__ import annotations
 
 import multiprocessing
+import os
 import queue
 import signal
 import traceback
@@ -39,6 +48,8 @@ from agent.replay import SplitReplayBuffer
 
 Weights = dict[str, np.ndarray]
 PARENT_POLL_S = 1.0  # how often an idle learner looks whether the frame side is still there
+PRIORITIES = ("idle", "normal")
+LOWEST_NICE = 19
 
 
 def numpy_weights(net: torch.nn.Module) -> Weights:
@@ -66,6 +77,7 @@ class ProcessStart:
     paths: tuple[Path, Path, Path]
     replay_size: int
     torch_threads: int
+    priority: str = "idle"
 
     @classmethod
     def of(
@@ -77,6 +89,7 @@ class ProcessStart:
         recorder: Recorder,
         replay_size: int,
         torch_threads: int,
+        priority: str = "idle",
     ) -> ProcessStart:
         fresh = found is None
         return cls(
@@ -92,6 +105,7 @@ class ProcessStart:
             paths=recorder.paths,
             replay_size=replay_size,
             torch_threads=torch_threads,
+            priority=priority,
         )
 
     def build(self) -> tuple[DQN, SplitReplayBuffer, np.random.Generator]:
@@ -152,12 +166,34 @@ class _ChildLearning(InlineLearning):
         return {SAMPLE_RNG: self.sample_rng.bit_generator.state}
 
 
+def lower_priority(priority: str) -> str:
+    """Put this process (its threads to come included) at `priority`; returns what was applied:
+    "idle" (SCHED_IDLE), "nice 19" where there is no SCHED_IDLE, or "normal"."""
+    if priority not in PRIORITIES:
+        raise ValueError(f"learner priority must be one of {', '.join(PRIORITIES)}")
+    if priority == "normal":
+        return "normal"
+    if hasattr(os, "SCHED_IDLE"):
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        return "idle"
+    if hasattr(os, "nice"):
+        os.nice(LOWEST_NICE - os.nice(0))
+        return f"nice {os.nice(0)}"
+    return "normal"
+
+
 def child_main(start: ProcessStart, inbox: Any, outbox: Any) -> None:
     """The learner process's loop: until the inbox says stop (None) or the parent is gone."""
     # The frame side decides when learning stops (after the queued work, its close()): a Ctrl-C
     # or a SIGTERM sent to the whole process group must not kill the learner before that.
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
+    # First, while this is the only thread: threads started later inherit the policy.
+    try:
+        outbox.put(("priority", lower_priority(start.priority)))
+    except (OSError, ValueError) as error:  # learn at the frame side's priority, and say so
+        outbox.put(("error", type(error).__name__, f"learner priority not set: {error}"))
+        outbox.put(("priority", "normal"))
     torch.set_num_threads(start.torch_threads)
     try:
         side = _ChildLearning(start, outbox)

@@ -20,9 +20,11 @@ torch); the fork server preloads the child's modules, so a second learner starts
 any spawned child, a script that creates a learner must guard its entry point with
 `if __name__ == "__main__":` (the child imports the parent's main module). The child ignores
 SIGINT and SIGTERM (a Ctrl-C reaches the whole process group): this side stops it, after the
-queued work; it also stops when this process is gone. It runs at this process's priority: a
-learner niced 5 more (under the benchmark's nice 10, on the loaded 2-core machine) took no
-gradient step at all in a 30 s benchmark, and the frames do not need it: they never wait on it.
+queued work; it also stops when this process is gone. By default it runs under SCHED_IDLE
+(agent/online_child.py `lower_priority`): it learns on the CPU time the frames leave, so its
+gradient steps never take a core from them. On a machine with no spare CPU it then falls
+behind: when more than BEHIND_ITEMS items wait for it, one warning says so (and how to give it
+normal priority).
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ log = logging.getLogger("agent.online")
 # Never fork (the parent runs threads and torch); forkserver where the platform has it.
 START_METHOD = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
 POLL_S = 0.2  # how often the receiver looks whether the child is still alive
+BEHIND_ITEMS = 200  # a learner this many items behind is starved of CPU (about 5 min at 1 tick)
 JOIN_TIMEOUT_S = 10.0
 
 
@@ -95,6 +98,8 @@ class ProcessLearning:
         self._drains: dict[int, threading.Event] = {}
         self._closing = False
         self._closed = False
+        self.priority = "starting"  # what the child applied, once it says
+        self._warned_behind = False
         context = _context()
         self._inbox = context.Queue()
         self._outbox = context.Queue()
@@ -202,6 +207,14 @@ class ProcessLearning:
             return  # the child is gone: nothing would read it (the car drives greedily)
         self._sent += 1
         self._inbox.put((kind, value))
+        if not self._warned_behind and self._sent - self._done > BEHIND_ITEMS:
+            self._warned_behind = True
+            log.warning(
+                "the learner process is %d items behind at priority %s: it learns only on spare "
+                "CPU; give it more (--learner-priority normal) or less load beside it",
+                self._sent - self._done,
+                self.priority,
+            )
 
     def _receive(self) -> None:
         """The receiver thread: handle the child's reports until it says bye or dies."""
@@ -249,6 +262,8 @@ class ProcessLearning:
             self.learning = False
             self.stopped = message[1]
             log.error("%s; still driving greedily", message[1])
+        elif kind == "priority":
+            self.priority = message[1]
         elif kind == "drained":
             event = self._drains.get(message[1])
             if event is not None:

@@ -10,6 +10,8 @@ telemetry frame in 1016-byte fragments, waits for the control, applies it and ad
 Round trips are timed from the first fragment sent to the control received, after a warm-up of
 20 simulated seconds (so the gradient steps are running); `updates` says how many gradient steps
 the server took (`queued`: transitions still waiting for the learner when the client stopped).
+The learner process runs at `serve --train`'s default priority, idle (SCHED_IDLE);
+`serve_train_frame_ms_normal` is the same at normal priority (round seven's `serve --train`).
 For comparison, `serve_train_frame_ms_thread` learns in a worker thread of the server (the
 previous `serve --train`) and `serve_train_frame_ms_inline` on the event loop (the first one);
 `serve_train_frame_ms_no_updates` is the process mode with no gradient step at all (learning
@@ -93,7 +95,9 @@ def run_client(module: str, url: str, frames: int) -> subprocess.CompletedProces
     )
 
 
-def _measure(frames: int, learn_in: str, learning_starts: int = LEARNING_STARTS) -> dict[str, Any]:
+def _measure(
+    frames: int, learn_in: str, learning_starts: int = LEARNING_STARTS, priority: str = "idle"
+) -> dict[str, Any]:
     from agent.dqn import DQNConfig
     from agent.online import OnlineConfig, OnlineLearner
     from bridge.ops import OpsMonitor
@@ -108,6 +112,7 @@ def _measure(frames: int, learn_in: str, learning_starts: int = LEARNING_STARTS)
                 out=Path(folder),
                 torch_threads=1,
                 learn_in=learn_in,  # type: ignore[arg-type]
+                learner_priority=priority,  # type: ignore[arg-type]
                 dqn=DQNConfig(learning_starts=learning_starts),
             )
         )
@@ -129,6 +134,7 @@ def _measure(frames: int, learn_in: str, learning_starts: int = LEARNING_STARTS)
     result["updates"] = learning.get("updates")
     result["queued"] = learning.get("queued")
     result["update_ms_p50"] = learning.get("update_ms_p50")
+    result["learner_priority"] = learning.get("learner_priority")
     result["server_frame_latency_p99_ms"] = health.get("frame_latency_p99_ms")
     return result
 
@@ -142,6 +148,7 @@ def run(quick: bool) -> dict[str, Any]:
         ),
         "serve_train_frame_ms": _measure(frames, "process"),
     }
+    figures["serve_train_frame_ms_normal"] = _measure(frames, "process", priority="normal")
     figures["serve_train_frame_ms_thread"] = _measure(frames, "thread")
     figures["serve_train_frame_ms_inline"] = _measure(frames, "inline")
     figures["serve_train_frame_ms_no_updates"] = _measure(frames, "process", NEVER)

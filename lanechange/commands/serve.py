@@ -158,6 +158,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="E",
         help="exploration at the first decision (default 1.0; 0.1 with --model)",
     )
+    learn.add_argument(
+        "--learner-priority",
+        choices=("idle", "normal"),
+        default=None,
+        help="CPU priority of the learner process: idle (default; Linux SCHED_IDLE: it learns "
+        "on spare CPU only, so gradient steps never delay a frame) or normal (learning keeps "
+        "up on a machine with no spare CPU, at some frame latency)",
+    )
 
 
 def _online_learner(args: argparse.Namespace) -> OnlineLearner:
@@ -178,6 +186,7 @@ def _online_learner(args: argparse.Namespace) -> OnlineLearner:
         epsilon_start=args.epsilon_start,
         torch_threads=1,
         learn_in="process",  # gradient steps and checkpoints off the event loop and its GIL
+        learner_priority=args.learner_priority or "idle",
     )
     try:
         return OnlineLearner(config)
@@ -201,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
             ("--resume", args.resume),
             ("--max-steps", args.max_steps),
             ("--epsilon-start", args.epsilon_start),
+            ("--learner-priority", args.learner_priority),
         )
         if value
     ]

@@ -74,3 +74,9 @@ def test_bad_port_is_refused_by_the_parser(capsys: pytest.CaptureFixture[str]) -
         main(["serve", "--port", "70000"])
     assert caught.value.code != 0
     assert "port must be 0..65535" in capsys.readouterr().err
+
+
+def test_a_learning_option_without_train_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["serve", "--learner-priority", "normal", "--port", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--learner-priority" in err and "add --train" in err

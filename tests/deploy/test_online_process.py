@@ -19,10 +19,11 @@ import numpy as np
 import pytest
 import torch
 
-from agent import checkpoint
+from agent import checkpoint, online_process
 from agent.decision_step import Transition
 from agent.dqn import DQNConfig
 from agent.online import SAMPLE_RNG, OnlineConfig, OnlineError, OnlineLearner
+from agent.online_child import lower_priority
 from agent.online_process import ProcessLearning
 from agent.sim_telemetry import sim_telemetry
 from bridge.ops import OpsMonitor
@@ -114,8 +115,12 @@ def test_a_process_checkpoint_resumes_in_thread_mode_and_back(tmp_path: Path) ->
     assert [r["episode"] for r in again.rows] == [0, 1, 2, 3]
 
 
-def test_decisions_go_on_while_the_learner_process_is_stopped(tmp_path: Path) -> None:
-    # SIGSTOP stands for a gradient step that takes for ever: the frames must not notice.
+def test_decisions_go_on_while_the_learner_process_is_stopped(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # SIGSTOP stands for a gradient step that takes for ever (or a learner at idle priority
+    # that gets no CPU): the frames must not notice, and one warning says it fell behind.
+    monkeypatch.setattr(online_process, "BEHIND_ITEMS", 5)
     learner = OnlineLearner(config(tmp_path / "run", seed=2))
     side = process_side(learner)
     controller = learner.controller_factory()
@@ -132,6 +137,9 @@ def test_decisions_go_on_while_the_learner_process_is_stopped(tmp_path: Path) ->
         assert side.queue_size() >= 10  # the transitions wait, the frames do not
     finally:
         os.kill(pid, signal.SIGCONT)
+    behind = [r for r in caplog.records if "items behind" in r.getMessage()]
+    assert len(behind) == 1 and behind[0].levelno == logging.WARNING
+    assert "--learner-priority normal" in behind[0].getMessage()
     side.drain()
     counters = side.counters()
     assert counters["steps"] == counters["replay"] == learner.steps  # nothing lost
@@ -230,3 +238,32 @@ def test_healthz_shows_the_learner_process_and_frame_latency(tmp_path: Path) -> 
 def test_an_unknown_learning_mode_is_refused_in_one_line(tmp_path: Path) -> None:
     with pytest.raises(OnlineError, match="learn_in must be one of inline, thread, process"):
         OnlineLearner(config(tmp_path / "run", "gpu"))
+
+
+@pytest.mark.skipif(not hasattr(os, "SCHED_IDLE"), reason="SCHED_IDLE is Linux's")
+@pytest.mark.parametrize(
+    ("priority", "policy"), [("idle", "SCHED_IDLE"), ("normal", "SCHED_OTHER")]
+)
+def test_the_learner_process_runs_at_its_priority(
+    tmp_path: Path, priority: str, policy: str
+) -> None:
+    learner = OnlineLearner(config(tmp_path / "run", seed=5, learner_priority=priority))
+    side = process_side(learner)
+    try:
+        drive(learner.controller_factory(), MockSim(None, "udacity", 3), 150)
+        side.drain()  # the child's first report (its priority) is in by now
+        pid = side.pid
+        assert pid is not None
+        assert os.sched_getscheduler(pid) == getattr(os, policy)
+        assert os.sched_getscheduler(os.getpid()) == os.SCHED_OTHER  # the frames' is untouched
+        health = learner.health()["learning"]
+        assert health["learner_priority"] == priority and health["updates"] > 0
+    finally:
+        learner.close()
+
+
+def test_an_unknown_learner_priority_is_refused_in_one_line(tmp_path: Path) -> None:
+    with pytest.raises(OnlineError, match="learner_priority must be one of idle, normal"):
+        OnlineLearner(config(tmp_path / "run", learner_priority="realtime"))
+    with pytest.raises(ValueError, match="one of idle, normal"):
+        lower_priority("realtime")
