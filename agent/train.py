@@ -148,6 +148,15 @@ def metric_row(
     }
 
 
+def traffic_cycle(env: EnvConfig) -> list[str]:
+    """The traffic profiles a run trains on, one lap each in turn: `env.traffic` is one profile
+    ("udacity") or a comma-separated curriculum ("udacity,dense": even laps udacity, odd dense)."""
+    names = [name.strip() for name in env.traffic.split(",")]
+    if not all(names):
+        raise TrainError(f"--traffic {env.traffic!r} has an empty profile name")
+    return names
+
+
 def train(
     args: TrainArgs,
     progress: bool = True,
@@ -193,7 +202,7 @@ def train(
         raise TrainError(
             f"the network takes the {config.state!r} state, the env gives {args.env.state!r}"
         )
-    env = LaneChangeEnv(args.env)
+    envs = [LaneChangeEnv(replace(args.env, traffic=name)) for name in traffic_cycle(args.env)]
     nstep = NStepAccumulator(config.n_step, config.gamma)
     model_path = args.out / MODEL
     started = time.perf_counter()
@@ -207,6 +216,7 @@ def train(
         for episode in range(start, args.episodes):
             episode_started = time.perf_counter()
             sim_seed = train_seed(args.seed, episode)
+            env = envs[episode % len(envs)]  # a curriculum cycles its profiles lap by lap
             obs, info = env.reset(seed=sim_seed)
             steps, reward_sum, losses = 0, 0.0, []
             done = False
@@ -264,7 +274,8 @@ def train(
     finally:
         if bar is not None:
             bar.close()
-        env.close()
+        for env in envs:
+            env.close()
     figure = plots.plot_training(rows, args.out / FIGURE) if rows else None
     return TrainResult(
         episodes_done=len(rows),

@@ -66,7 +66,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--map", type=Path, default=None, help="highway_map.csv (default: generated track)"
     )
-    parser.add_argument("--traffic", default="udacity", help="traffic model (default: udacity)")
+    parser.add_argument(
+        "--traffic",
+        default="udacity",
+        help="traffic profile (default: udacity), or a curriculum that cycles profiles lap by "
+        "lap: udacity,dense",
+    )
     parser.add_argument(
         "--out", type=Path, default=Path("runs/train"), help="run folder (default: runs/train)"
     )
@@ -123,9 +128,12 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"map file {args.map} not found; pass a highway_map.csv or omit --map")
     from mock_sim.traffic import TRAFFIC_PROFILES
 
-    if args.traffic not in TRAFFIC_PROFILES:
-        names = ", ".join(sorted(TRAFFIC_PROFILES))
-        raise CliError(f"unknown traffic {args.traffic!r}; choose from {names}")
+    for name in args.traffic.split(","):
+        if name.strip() not in TRAFFIC_PROFILES:
+            names = ", ".join(sorted(TRAFFIC_PROFILES))
+            raise CliError(f"unknown traffic {name.strip()!r}; choose from {names}")
+    if "," in args.traffic and args.actors is not None:
+        raise CliError("a traffic curriculum (--traffic A,B) trains in one process; drop --actors")
     from lanechange.outputs import check_writable
 
     if args.ray is not None and args.actors is None:

@@ -12,9 +12,9 @@ import torch
 
 from agent import checkpoint, model_io
 from agent.dqn import DQNConfig
-from agent.env import EnvConfig
+from agent.env import EnvConfig, LaneChangeEnv
 from agent.policy import DQNPolicy
-from agent.train import TrainArgs, TrainError, train
+from agent.train import TrainArgs, TrainError, traffic_cycle, train
 from tests.agent.helpers import car, scene
 
 TINY = TrainArgs(
@@ -82,3 +82,24 @@ def test_tampered_model_is_refused(straight: tuple[Path, str], tmp_path: Path) -
     (tmp_path / "m.json").unlink()
     with pytest.raises(model_io.ModelError, match="manifest"):
         model_io.load(copy)
+
+
+def test_a_traffic_curriculum_cycles_its_profiles_lap_by_lap(tmp_path: Path) -> None:
+    args = replace(TINY, episodes=3, env=replace(TINY.env, traffic="udacity, dense"), out=tmp_path)
+    assert traffic_cycle(args.env) == ["udacity", "dense"]
+    seen: list[str] = []
+    real_reset = LaneChangeEnv.reset
+
+    def reset(env: LaneChangeEnv, **kwargs: object) -> object:
+        seen.append(env.config.traffic)
+        return real_reset(env, **kwargs)  # type: ignore[arg-type]
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(LaneChangeEnv, "reset", reset)
+        result = train(args, progress=False)
+    assert seen == ["udacity", "dense", "udacity"]
+    assert result.episodes_done == 3
+    # One profile is one env: the plain run.
+    assert traffic_cycle(TINY.env) == ["udacity"]
+    with pytest.raises(TrainError, match="empty profile"):
+        traffic_cycle(replace(TINY.env, traffic="udacity,,dense"))

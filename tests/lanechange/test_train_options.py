@@ -25,3 +25,26 @@ def test_an_unknown_preset_is_one_line(tmp_path: Path, capsys: pytest.CaptureFix
     code = main(["train", "--preset", "nope", "--out", str(tmp_path / "run")])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "unknown preset 'nope'" in err
+
+
+@pytest.mark.parametrize(
+    ("traffic", "message"),
+    [
+        ("udacity,nope", "unknown traffic 'nope'"),
+        ("udacity,", "unknown traffic ''"),
+    ],
+)
+def test_a_bad_traffic_curriculum_is_one_line(
+    traffic: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(["train", "--traffic", traffic, "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and message in err
+    assert not (tmp_path / "run").exists()  # refused before anything was written
+
+
+def test_a_curriculum_is_single_process(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    code = main(["train", "--traffic", "udacity,dense", "--actors", "2", "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "drop --actors" in err
