@@ -209,11 +209,17 @@ class ProcessLearning:
         self._inbox.put((kind, value))
         if not self._warned_behind and self._sent - self._done > BEHIND_ITEMS:
             self._warned_behind = True
+            advice = (
+                "it learns only on spare CPU: give it more (--learner-priority normal) or "
+                "put less load beside it"
+                if self.priority != "normal"
+                else "put less load beside it"
+            )
             log.warning(
-                "the learner process is %d items behind at priority %s: it learns only on spare "
-                "CPU; give it more (--learner-priority normal) or less load beside it",
+                "the learner process is %d items behind at priority %s; %s",
                 self._sent - self._done,
                 self.priority,
+                advice,
             )
 
     def _receive(self) -> None:

@@ -23,15 +23,25 @@ def _pyplot() -> Any:
     return plt
 
 
-def plot_training(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
-    """Mean speed and lane changes per training episode (Fig. 5 of the paper)."""
+def plot_training(
+    rows: Sequence[Mapping[str, Any]], path: Path, series: Sequence[str] | None = None
+) -> Path:
+    """Mean speed and lane changes per training episode (Fig. 5 of the paper). `series` names
+    each row's group (a curriculum's traffic profile): one line per group, with a legend."""
     plt = _pyplot()
-    episodes = [int(r["episode"]) + 1 for r in rows]
+    labels = list(series) if series is not None else [""] * len(rows)
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    top.plot(episodes, [float(r["avg_speed_mph"]) for r in rows], color="tab:red")
+    groups = list(dict.fromkeys(labels))
+    colours = ("tab:red", "tab:blue") if len(groups) == 1 else (None, None)
+    for group in groups:
+        mine = [r for r, label in zip(rows, labels, strict=True) if label == group]
+        episodes = [int(r["episode"]) + 1 for r in mine]
+        top.plot(episodes, [float(r["avg_speed_mph"]) for r in mine], color=colours[0], label=group)
+        bottom.plot(episodes, [int(r["lane_changes"]) for r in mine], color=colours[1], label=group)
+    if len(groups) > 1:
+        top.legend(title="traffic", fontsize="small")
     top.set_ylabel("average speed (MPH)")
     top.grid(alpha=0.3)
-    bottom.plot(episodes, [int(r["lane_changes"]) for r in rows], color="tab:blue")
     bottom.set_ylabel("lane changes")
     bottom.set_xlabel("episode")
     bottom.grid(alpha=0.3)

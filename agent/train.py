@@ -276,7 +276,9 @@ def train(
             bar.close()
         for env in envs:
             env.close()
-    figure = plots.plot_training(rows, args.out / FIGURE) if rows else None
+    cycle = traffic_cycle(args.env)
+    series = [cycle[int(r["episode"]) % len(cycle)] for r in rows] if len(cycle) > 1 else None
+    figure = plots.plot_training(rows, args.out / FIGURE, series) if rows else None
     return TrainResult(
         episodes_done=len(rows),
         rows=rows,

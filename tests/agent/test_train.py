@@ -99,6 +99,7 @@ def test_a_traffic_curriculum_cycles_its_profiles_lap_by_lap(tmp_path: Path) -> 
         result = train(args, progress=False)
     assert seen == ["udacity", "dense", "udacity"]
     assert result.episodes_done == 3
+    assert result.figure_path is not None and result.figure_path.stat().st_size > 1000
     # One profile is one env: the plain run.
     assert traffic_cycle(TINY.env) == ["udacity"]
     with pytest.raises(TrainError, match="empty profile"):
