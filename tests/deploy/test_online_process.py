@@ -241,12 +241,10 @@ def test_an_unknown_learning_mode_is_refused_in_one_line(tmp_path: Path) -> None
 
 
 @pytest.mark.skipif(not hasattr(os, "SCHED_IDLE"), reason="SCHED_IDLE is Linux's")
-@pytest.mark.parametrize(
-    ("priority", "policy"), [("idle", "SCHED_IDLE"), ("normal", "SCHED_OTHER")]
-)
-def test_the_learner_process_runs_at_its_priority(
-    tmp_path: Path, priority: str, policy: str
-) -> None:
+@pytest.mark.parametrize("priority", ["idle", "normal"])
+def test_the_learner_process_runs_at_its_priority(tmp_path: Path, priority: str) -> None:
+    ours = os.sched_getscheduler(0)
+    assert ours != os.SCHED_IDLE
     learner = OnlineLearner(config(tmp_path / "run", seed=5, learner_priority=priority))
     side = process_side(learner)
     try:
@@ -254,8 +252,9 @@ def test_the_learner_process_runs_at_its_priority(
         side.drain()  # the child's first report (its priority) is in by now
         pid = side.pid
         assert pid is not None
-        assert os.sched_getscheduler(pid) == getattr(os, policy)
-        assert os.sched_getscheduler(os.getpid()) == os.SCHED_OTHER  # the frames' is untouched
+        expected = os.SCHED_IDLE if priority == "idle" else ours
+        assert os.sched_getscheduler(pid) == expected
+        assert os.sched_getscheduler(0) == ours  # the frames' priority is untouched
         health = learner.health()["learning"]
         assert health["learner_priority"] == priority and health["updates"] > 0
     finally:
