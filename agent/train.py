@@ -148,10 +148,16 @@ def metric_row(
     }
 
 
+def traffic_names(traffic: str) -> list[str]:
+    """The profile names of a `--traffic` value: one ("udacity") or a comma-separated
+    curriculum ("udacity,dense"), stripped, empty names kept (for the caller to refuse)."""
+    return [name.strip() for name in traffic.split(",")]
+
+
 def traffic_cycle(env: EnvConfig) -> list[str]:
     """The traffic profiles a run trains on, one lap each in turn: `env.traffic` is one profile
     ("udacity") or a comma-separated curriculum ("udacity,dense": even laps udacity, odd dense)."""
-    names = [name.strip() for name in env.traffic.split(",")]
+    names = traffic_names(env.traffic)
     if not all(names):
         raise TrainError(f"--traffic {env.traffic!r} has an empty profile name")
     return names

@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     from agent.checkpoint import CheckpointError
     from agent.dqn import TrainingDiverged, configure_threads
     from agent.presets import preset, with_levers
-    from agent.train import TrainError, train
+    from agent.train import TrainError, traffic_names, train
     from lanechange.errors import CliError
     from planner.errors import MapError
 
@@ -128,11 +128,12 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"map file {args.map} not found; pass a highway_map.csv or omit --map")
     from mock_sim.traffic import TRAFFIC_PROFILES
 
-    for name in args.traffic.split(","):
-        if name.strip() not in TRAFFIC_PROFILES:
+    profiles = traffic_names(args.traffic)
+    for name in profiles:
+        if name not in TRAFFIC_PROFILES:
             names = ", ".join(sorted(TRAFFIC_PROFILES))
-            raise CliError(f"unknown traffic {name.strip()!r}; choose from {names}")
-    if "," in args.traffic and args.actors is not None:
+            raise CliError(f"unknown traffic {name!r}; choose from {names}")
+    if len(profiles) > 1 and args.actors is not None:
         raise CliError("a traffic curriculum (--traffic A,B) trains in one process; drop --actors")
     from lanechange.outputs import check_writable
 
