@@ -35,10 +35,12 @@ RUN pip install --no-deps . \
 USER lanechange
 WORKDIR /home/lanechange
 
-# The root is read-only under compose: matplotlib's config and the bridge's health record live
-# on the /tmp tmpfs. `lanechange serve` writes the port it listens on to LANECHANGE_HEALTH_FILE
-# and the HEALTHCHECK probes that port, so a bridge on another port is still checked right.
+# The root is read-only under compose: matplotlib's config, numba's cache of compiled kernels
+# and the bridge's health record live on the /tmp tmpfs. `lanechange serve` writes the port it
+# listens on to LANECHANGE_HEALTH_FILE and the HEALTHCHECK probes that port, so a bridge on
+# another port is still checked right.
 ENV MPLCONFIGDIR=/tmp/matplotlib \
+    NUMBA_CACHE_DIR=/tmp/numba \
     LANECHANGE_HEALTH_FILE=/tmp/lanechange-serve.json
 
 EXPOSE 4567

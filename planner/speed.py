@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -92,32 +93,80 @@ def speed_profile(
     (the constant deceleration that matches a leader's speed before the standstill gap, with
     a margin, and at least the comfortable one): being rear-ended is a collision too.
     """
-    # Plain floats and lists: at a few dozen steps, numpy's per-element cost dominates.
-    vs = [0.0] * n
-    accs = [0.0] * n
-    dist = [0.0] * n
+    leaders = list(leaders)
+    gaps_m = np.array([gap for gap, _ in leaders], dtype=np.float64)
+    leader_speeds_mps = np.array([v_l for _, v_l in leaders], dtype=np.float64)
+    a_max = config.max_accel_mps2
+    budget_sq = config.accel_budget_mps2**2
+    noise = config.accel_noise_mps2
+    a_min = _braking_floor(
+        v0 * v0 * path_curvature_per_m + noise,
+        budget_sq,
+        config.max_decel_mps2,
+        config.comfort_decel_mps2,
+    )
+    return _profile_kernel(
+        float(v0),
+        float(a0),
+        max(int(n), 0),
+        gaps_m,
+        leader_speeds_mps,
+        float(v_cap),
+        float(path_curvature_per_m),
+        bool(close_follower),
+        float(step_s),
+        a_min,
+        config.speed_gain_per_s,
+        a_max,
+        budget_sq,
+        noise,
+        config.max_decel_mps2,
+        config.comfort_decel_mps2,
+        config.min_gap_m,
+        config.time_gap_s,
+        1.0 / (2.0 * math.sqrt(a_max * config.comfort_decel_mps2)),
+        config.car_length_m,
+        config.max_jerk_mps3 * step_s,
+        config.emergency_jerk_mps3 * step_s,
+    )
+
+
+@numba.njit(cache=True)
+def _profile_kernel(
+    v0: float,
+    a0: float,
+    n: int,
+    gaps_m: FloatArray,
+    leader_speeds_mps: FloatArray,
+    v_cap: float,
+    path_curvature_per_m: float,
+    close_follower: bool,
+    dt: float,
+    a_min: float,
+    k: float,
+    a_max: float,
+    budget_sq: float,
+    noise: float,
+    max_decel: float,
+    comfort: float,
+    s0: float,
+    t_gap: float,
+    inv_2sqrt_ab: float,
+    length: float,
+    jerk_normal: float,
+    jerk_emergency: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """speed_profile's loop, compiled (numba): plain IEEE float arithmetic in the order the
+    Python source gives, so the compiled and the interpreted kernel agree bit for bit
+    (tests/planner/test_speed_kernel.py; NUMBA_DISABLE_JIT=1 runs the source itself)."""
+    vs = np.empty(n)
+    accs = np.empty(n)
+    dist = np.empty(n)
     v = v0
     a = a0
     travelled = 0.0
-    k = config.speed_gain_per_s
-    a_max = config.max_accel_mps2
-    # The braking allowed beside the lateral acceleration v^2 kappa (plus rounding noise), at
-    # each step's own speed: braking frees room for more braking.
-    budget_sq = config.accel_budget_mps2**2
-    noise = config.accel_noise_mps2
-    max_decel = config.max_decel_mps2
-    comfort = config.comfort_decel_mps2
-    bend = path_curvature_per_m > 0.0
-    a_min = _braking_floor(v0 * v0 * path_curvature_per_m + noise, budget_sq, max_decel, comfort)
     neg_comfort = -comfort
-    s0 = config.min_gap_m
-    t_gap = config.time_gap_s
-    inv_2sqrt_ab = 1.0 / (2.0 * math.sqrt(a_max * config.comfort_decel_mps2))
-    length = config.car_length_m
-    dt = step_s
-    jerk_normal = config.max_jerk_mps3 * dt
-    jerk_emergency = config.emergency_jerk_mps3 * dt
-    leaders = list(leaders)
+    bend = path_curvature_per_m > 0.0
     a_needed = 0.0
     for i in range(n):
         t = i * dt
@@ -128,9 +177,10 @@ def speed_profile(
         if a_max < a_cmd:
             a_cmd = a_max
         v_t_gap = v * t_gap  # the same for every leader
-        for gap0, v_l in leaders:
+        for j in range(gaps_m.shape[0]):
+            v_l = leader_speeds_mps[j]
             # IDM interaction term (see follow_accel), inlined: this loop is the hot path.
-            gap_net = gap0 + v_l * t - travelled - length
+            gap_net = gaps_m[j] + v_l * t - travelled - length
             closing = v_t_gap + v * (v - v_l) * inv_2sqrt_ab
             s_star = s0 + (closing if closing > 0.0 else 0.0)
             ratio = s_star / (gap_net if gap_net > 0.1 else 0.1)
@@ -180,4 +230,4 @@ def speed_profile(
         vs[i] = v
         accs[i] = a
         dist[i] = travelled
-    return np.array(vs), np.array(accs), np.array(dist)
+    return vs, accs, dist
