@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -243,7 +244,11 @@ def run(args: argparse.Namespace) -> int:
         uvicorn_log_level="info" if getattr(args, "verbose", False) else "warning",
     )
     from lanechange.healthcheck import announce, warn_if_wildcard
+    from lanechange.warmup import warm_kernels
 
+    # Compiled before a simulator connects: a first compile mid-lap would stall a frame.
+    warm_s = warm_kernels()
+    logging.getLogger("bridge").info("kernels ready in %.2f s", warm_s)
     warn_if_wildcard(args.host)
     announce(args.host, args.port)  # the container's HEALTHCHECK probes this port
     try:

@@ -1,0 +1,58 @@
+"""Compile the numba kernels before a real-time session needs them.
+
+The planner's and the simulator's hot loops are numba kernels, compiled on their first call
+(or loaded from numba's cache, a few ms). A kernel first reached mid-lap, at the first lane
+change say, would stall that frame for the compile (about half a second a kernel on a cold
+cache) while the real simulator drives on. So `lanechange serve` drives a short in-process lap
+first, with a policy that changes lanes, and every kernel is ready before a simulator connects.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import pkgutil
+import time
+from typing import Any
+
+# The lap that reaches every kernel: the random policy asks for changes from its first
+# decisions, and its first 15 s of udacity traffic start, watch and finish several.
+WARMUP_POLICY = "random"
+WARMUP_SIM_S = 15.0
+KERNEL_PACKAGES = ("planner", "mock_sim")
+
+
+def warm_kernels() -> float:
+    """Drive the warm-up lap in-process; returns its wall seconds."""
+    from agent.rollout import run_lap
+
+    started = time.perf_counter()
+    previous = logging.root.manager.disable
+    logging.disable(logging.INFO)  # the warm-up lap's decisions are not the session's
+    try:
+        run_lap(WARMUP_POLICY, None, "udacity", 0, ticks_per_cycle=1, max_sim_s=WARMUP_SIM_S)
+    finally:
+        logging.disable(previous)
+    return time.perf_counter() - started
+
+
+def kernels() -> dict[str, Any]:
+    """Every numba kernel (dispatcher) defined in the planner and the simulator, by name."""
+    from numba.core.registry import CPUDispatcher
+
+    found: dict[str, Any] = {}
+    for package_name in KERNEL_PACKAGES:
+        package = importlib.import_module(package_name)
+        for info in pkgutil.iter_modules(package.__path__, f"{package_name}."):
+            if info.name.endswith("__main__"):
+                continue  # a command line, not a library module
+            module = importlib.import_module(info.name)
+            for name, value in vars(module).items():
+                if isinstance(value, CPUDispatcher) and value.__module__ == info.name:
+                    found[f"{info.name}.{name}"] = value
+    return found
+
+
+def uncompiled_kernels() -> list[str]:
+    """The kernels that no call has compiled (or loaded) in this process yet."""
+    return sorted(name for name, kernel in kernels().items() if not kernel.signatures)
