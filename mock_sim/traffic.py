@@ -40,6 +40,7 @@ import numpy as np
 
 from mock_sim import raycast
 from mock_sim import traffic_safety as safety
+from mock_sim.sense_kernel import SENSED, sense_kernel
 from mock_sim.traffic_config import (
     ACCEL_FULL_MPS2,
     BRAKE_FULL_MPS2,
@@ -105,6 +106,8 @@ class Traffic(TrafficLanes):
         na = act.size
         if na == 0:
             return
+        if not self.plan_len and self._sense_compiled(tick, act, ego_x, ego_y, ego_v, ego_s, ego_d):
+            return
         cfg = self.config
         # With every car active (the usual case) plain rows replace the fancy-indexed copies.
         every = na == self.n
@@ -147,6 +150,63 @@ class Traffic(TrafficLanes):
         if any_blocked:
             ego = (ego_s, ego_d, ego_v)
             self._lane_decisions(tick, act, blocked, ego, s_all, lat_all, scales)
+
+    def _sense_compiled(
+        self,
+        tick: int,
+        act: np.ndarray,
+        ego_x: float,
+        ego_y: float,
+        ego_v: float,
+        ego_s: float,
+        ego_d: float,
+    ) -> bool:
+        """sense of a committed state by mock_sim.sense_kernel (the same bits as the numpy and
+        float forms below); False, having changed nothing, where the kernel cannot judge."""
+        na = act.size
+        flags = self._sense_flags
+        if flags is None:
+            cfg = self.config
+            flags = self._sense_flags = (
+                np.array([cfg.unit_bug, cfg.spontaneous_lane_changes, False]),
+                np.array([cfg.unit_bug, cfg.spontaneous_lane_changes, True]),
+                np.stack((self.track.s_cum, self.track.seg_len)),
+            )
+        ego = np.array(
+            [ego_x, ego_y, ego_v, ego_s, ego_d, self.track.max_s, self.scale_hi, self.scale_lo]
+        )
+        status, desired, blocked, safe, s_all, any_pairs = sense_kernel(
+            act,
+            self._pxy,
+            self._pv,
+            self._col,
+            self._u,
+            self.f,
+            self.k,
+            self.lat,
+            self.lat_target,
+            self.vmax_mph,
+            flags[2],
+            self._prev_wp,
+            ego,
+            flags[1] if na < FLOAT_SEARCH_CARS else flags[0],
+        )
+        if status != SENSED:
+            return False
+        every = na == self.n
+        phase = (self.noise_phase if every else self.noise_phase[act]) + tick * DT_S * 0.7
+        gain = ACCEL_FULL_MPS2 * (0.9 + 0.1 * (0.5 + 0.5 * np.sin(phase)))
+        if every:
+            self.desired_mph = desired
+            self._accel_gain = gain
+        else:
+            self.desired_mph[act] = desired
+            self._accel_gain[act] = gain
+        self.safe_accel = safe
+        if blocked.any():
+            scales = self.s_scales() if any_pairs else None
+            self._lane_decisions(tick, act, blocked, (ego_s, ego_d, ego_v), s_all, self.lat, scales)
+        return True
 
     def _brake_rule(
         self,

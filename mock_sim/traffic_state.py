@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from mock_sim.plan_kernel import plan_kernel
 from mock_sim.track import Track
 from mock_sim.traffic_config import (
     ACCEL_FULL_MPS2,
@@ -145,6 +146,8 @@ class TrafficState:
         self._candidate_rows: list[tuple[int, list[float], list[float]]] = []
         self.candidates_ref: tuple[float, float] | None = None
         self._spot_cache: dict[tuple[int, int, tuple[float, ...]], tuple[np.ndarray, ...]] = {}
+        # mock_sim.traffic's constant inputs of sense_kernel, made at the first sense.
+        self._sense_flags: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # -- the current tick's state: views of the plan's current column --------------------------
 
@@ -284,6 +287,34 @@ class TrafficState:
         Within a block the acceleration is the one the throttle/brake law gives at its start
         (a 10 Hz controller; a modelling choice), the lateral drift of a lane change is linear."""
         m = SENSE_TICKS - tick % SENSE_TICKS
+        pv, pd, on_next, pxy, plat = plan_kernel(
+            self._pv,
+            self._col,
+            self.desired_mph,
+            self._accel_gain,
+            self.safe_accel,
+            self.vmax,
+            self.f,
+            self.length,
+            self._a,
+            self._u,
+            self._a2,
+            self._u2,
+            self.lat,
+            self.lat_target,
+            m,
+            self.changing,
+        )
+        self.plan_start, self.plan_len, self.plan_j = tick, m, -1
+        self.candidates_ref = None
+        self._pv, self._pd, self._pxy = pv, pd, pxy
+        self._px, self._py = pxy
+        self._pnext, self._plat = on_next, plat
+
+    def _plan_numpy(self, tick: int) -> tuple[np.ndarray, ...]:
+        """_plan's arrays (pv, pd, on_next, pxy, plat) in numpy: the reference form of
+        mock_sim.plan_kernel (tests/mock_sim/test_compiled_kernels.py compares them)."""
+        m = SENSE_TICKS - tick % SENSE_TICKS
         v0 = self.v
         err = self.desired_mph - v0 * MPS_TO_MPH
         # Throttle gain 0.04 per MPH speeding up, 1 per MPH braking; clamped to [-1, 1].
@@ -310,11 +341,7 @@ class TrafficState:
             # Shift right of the chord direction (ux, uy) -> (uy, -ux).
             pxy[0] += plat * self.uy[:, None]
             pxy[1] -= plat * self.ux[:, None]
-        self.plan_start, self.plan_len, self.plan_j = tick, m, -1
-        self.candidates_ref = None
-        self._pv, self._pd, self._pxy = pv, pd, pxy
-        self._px, self._py = pxy
-        self._pnext, self._plat = on_next, plat
+        return pv, pd, on_next, pxy, plat
 
     def near_candidates(self, x: float, y: float, radius_m: float) -> np.ndarray:
         """Cars that may come within radius_m of (x, y) during the rest of the current plan,

@@ -1,0 +1,103 @@
+"""Traffic `_plan` compiled (numba): every car's speed and position for each tick of a block.
+
+`plan_kernel` does what mock_sim.traffic_state's _plan did in numpy, element by element: the
+same operations in the same order (tests/mock_sim/test_compiled_kernels.py compares it with
+its own source and with the numpy form). numpy's cumsum along a row is a sequential sum, and
+np.minimum / np.maximum are spelled out with numpy's answers for NaN (NaN wins) and for two
+zeros (the second argument wins): `np_min`, `np_max`.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from mock_sim.traffic_config import (
+    BRAKE_FULL_MPS2,
+    DRAG_PER_S,
+    DT_S,
+    LANE_CHANGE_RATE_MPS,
+    MPS_TO_MPH,
+)
+
+
+@numba.njit(cache=True)
+def np_min(a: float, b: float) -> float:
+    """np.minimum(a, b) on two floats: a NaN wins; of two equal values (0.0, -0.0) the second."""
+    return a if (a < b or a != a) else b
+
+
+@numba.njit(cache=True)
+def np_max(a: float, b: float) -> float:
+    """np.maximum(a, b) on two floats: a NaN wins; of two equal values (0.0, -0.0) the second."""
+    return a if (a > b or a != a) else b
+
+
+@numba.njit(cache=True)
+def plan_kernel(
+    pv_old: np.ndarray,
+    col: int,
+    desired: np.ndarray,
+    gain: np.ndarray,
+    safe: np.ndarray,
+    vmax: np.ndarray,
+    f: np.ndarray,
+    length: np.ndarray,
+    a: np.ndarray,
+    u: np.ndarray,
+    a2: np.ndarray,
+    u2: np.ndarray,
+    lat: np.ndarray,
+    lat_target: np.ndarray,
+    m: int,
+    changing: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The block plan of m ticks from the speeds in column `col` of pv_old (n, m_old).
+
+    Per car: desired_mph, accel gain, safe_accel, vmax, chord fraction f and length; a, u
+    (2, n): the current chord's start and unit direction, a2, u2 the next chord's; lat and
+    lat_target (read while `changing`). Returns pv, pd, on_next (n, m), pxy (2, n, m) and
+    plat ((n, m) while any car changes lanes, else a (1, 1) zero)."""
+    n = pv_old.shape[0]
+    ax, ay, ux, uy = a[0], a[1], u[0], u[1]
+    ax2, ay2, ux2, uy2 = a2[0], a2[1], u2[0], u2[1]
+    pv = np.empty((n, m))
+    pd = np.empty((n, m))
+    on_next = np.empty((n, m), dtype=np.bool_)
+    pxy = np.empty((2, n, m))
+    plat = np.zeros((n, m)) if changing else np.zeros((1, 1))
+    for i in range(n):
+        v0 = pv_old[i, col]
+        err = desired[i] - v0 * MPS_TO_MPH
+        accel = np_min(err * 0.04, 1.0) * gain[i] if err > 0.0 else 0.0
+        accel = accel + np_max(np_min(err, 0.0), -1.0) * BRAKE_FULL_MPS2
+        accel = accel - DRAG_PER_S * v0
+        accel = np_min(accel, safe[i])
+        start = f[i] * length[i]
+        total = 0.0
+        for c in range(m):
+            t = DT_S * float(c + 1)
+            v = np_max(np_min(v0 + accel * t, vmax[i]), 0.0)
+            pv[i, c] = v
+            total = v if c == 0 else total + v
+            d = start + total * DT_S
+            pd[i, c] = d
+            over = d - length[i]
+            nxt = over >= 0.0
+            on_next[i, c] = nxt
+            if nxt:
+                x = ax2[i] + ux2[i] * over
+                y = ay2[i] + uy2[i] * over
+            else:
+                x = ax[i] + ux[i] * d
+                y = ay[i] + uy[i] * d
+            if changing:
+                reach = LANE_CHANGE_RATE_MPS * t
+                shift = np_min(np_max(lat_target[i] - lat[i], -reach), reach)
+                plat[i, c] = shift
+                # Shift right of the chord direction (ux, uy) -> (uy, -ux).
+                x = x + shift * uy[i]
+                y = y - shift * ux[i]
+            pxy[0, i, c] = x
+            pxy[1, i, c] = y
+    return pv, pd, on_next, pxy, plat
