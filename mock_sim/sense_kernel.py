@@ -17,8 +17,8 @@ import math
 import numba
 import numpy as np
 
-from mock_sim.traffic_config import EGO_HALF_WIDTH_M, MPS_TO_MPH, SENSE_TICKS
 from mock_sim.raycast import HALF_LENGTH_M, RAY_HALF_WIDTH_M, RAY_LENGTH_M, SENSOR_AHEAD_M
+from mock_sim.traffic_config import EGO_HALF_WIDTH_M, MPS_TO_MPH, SENSE_TICKS
 from mock_sim.traffic_safety import (
     BRAKE_GUARANTEED_MPS2,
     CAR_LENGTH_M,
@@ -40,7 +40,7 @@ NEEDS_NUMPY = 1  # the s values hold what the float search cannot sort (NaN): us
 @numba.njit(cache=True)
 def _max0(x: float) -> float:
     """Python's max(x, 0.0): x unless 0.0 > x (a NaN x is returned)."""
-    return x if not 0.0 > x else 0.0
+    return x if not x < 0.0 else 0.0
 
 
 @numba.njit(cache=True)
@@ -69,7 +69,8 @@ def sense_kernel(
     floats_rule (the old float search's NaN test: a NaN sum of s, else any non-finite s).
 
     Returns (status, desired_mph (na), blocked (na), safe_accel (n), s_all (n), any_pairs:
-    whether some car has a body ahead in its band). With status NEEDS_NUMPY the other outputs are meaningless."""
+    whether some car has a body ahead in its band). With status NEEDS_NUMPY the other outputs
+    are meaningless."""
     n = pv.shape[0]
     na = act.size
     ego_x, ego_y, ego_v, ego_s, ego_d = ego[0], ego[1], ego[2], ego[3], ego[4]
@@ -184,10 +185,8 @@ def sense_kernel(
                     qc = v * v / two_b + dt_ticks * v - room
                     disc = qb * qb - four_qa * qc
                     root = (math.sqrt(_max0(disc)) - qb) / two_qa
-                    if disc >= 0.0:
-                        cap = root if not -bk > root else -bk
-                    else:
-                        cap = -bk
+                    # max(root, -bk) where the quadratic has a root, else full braking.
+                    cap = (root if not root < -bk else -bk) if disc >= 0.0 else -bk
                     # The smallest per follower; a NaN, once there, stays.
                     if cap < cap_best or cap != cap:
                         cap_best = cap

@@ -287,7 +287,16 @@ class TrafficState:
         Within a block the acceleration is the one the throttle/brake law gives at its start
         (a 10 Hz controller; a modelling choice), the lateral drift of a lane change is linear."""
         m = SENSE_TICKS - tick % SENSE_TICKS
-        pv, pd, on_next, pxy, plat = plan_kernel(
+        pv, pd, on_next, pxy, plat = self._plan_arrays(tick)
+        self.plan_start, self.plan_len, self.plan_j = tick, m, -1
+        self.candidates_ref = None
+        self._pv, self._pd, self._pxy = pv, pd, pxy
+        self._px, self._py = pxy
+        self._pnext, self._plat = on_next, plat
+
+    def _plan_arrays(self, tick: int) -> tuple[np.ndarray, ...]:
+        """_plan's arrays (pv, pd, on_next, pxy, plat) by mock_sim.plan_kernel."""
+        return plan_kernel(
             self._pv,
             self._col,
             self.desired_mph,
@@ -302,18 +311,13 @@ class TrafficState:
             self._u2,
             self.lat,
             self.lat_target,
-            m,
+            SENSE_TICKS - tick % SENSE_TICKS,
             self.changing,
         )
-        self.plan_start, self.plan_len, self.plan_j = tick, m, -1
-        self.candidates_ref = None
-        self._pv, self._pd, self._pxy = pv, pd, pxy
-        self._px, self._py = pxy
-        self._pnext, self._plat = on_next, plat
 
     def _plan_numpy(self, tick: int) -> tuple[np.ndarray, ...]:
-        """_plan's arrays (pv, pd, on_next, pxy, plat) in numpy: the reference form of
-        mock_sim.plan_kernel (tests/mock_sim/test_compiled_kernels.py compares them)."""
+        """_plan_arrays in numpy: the reference form of mock_sim.plan_kernel
+        (tests/mock_sim/test_compiled_kernels.py runs the world with each)."""
         m = SENSE_TICKS - tick % SENSE_TICKS
         v0 = self.v
         err = self.desired_mph - v0 * MPS_TO_MPH

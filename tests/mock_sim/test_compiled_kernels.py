@@ -1,0 +1,254 @@
+"""The simulator's compiled kernels (numba) give the bits of the code they replace.
+
+Each kernel is checked twice: against its own source (`kernel.py_func`, run by the
+interpreter), bytes equal, over arbitrary inputs (NaN, infinities and signed zeros included
+where the callers can pass them); and the world that uses them against the same world run
+with the earlier numpy/float forms (kept in mock_sim: TrafficState._plan_numpy, Traffic.sense
+past its compiled branch), state equal after every tick. The traffic digest
+(scripts/traffic_digest.py) and the lap fingerprint rely on it.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mock_sim.api import MockSim
+from mock_sim.driver import LaneKeeper
+from mock_sim.plan_kernel import np_max, np_min, plan_kernel
+from mock_sim.sense_kernel import NEEDS_NUMPY, SENSED, sense_kernel
+from mock_sim.track import load_track
+from mock_sim.traffic_config import SENSE_TICKS
+from mock_sim.traffic_state import TrafficState
+from tests.conftest import REAL_MAP_PATH
+
+MAP_PATH = REAL_MAP_PATH if REAL_MAP_PATH.is_file() else None
+SPECIAL = (0.0, -0.0, 1.0, -1.0, math.inf, -math.inf, math.nan, 1e-300, -5e-324)
+any_float = st.one_of(
+    st.sampled_from(SPECIAL), st.floats(allow_nan=True, allow_infinity=True, width=64)
+)
+
+
+def _canonical_nan(a: np.ndarray) -> np.ndarray:
+    """a with every NaN as the one quiet NaN: where two NaNs meet in a product or a sum, the
+    hardware returns one of them, and the compiler may swap the operands (a * b = b * a), so
+    a NaN's sign and payload are not kept; every other value is, bit for bit (signed zeros
+    included)."""
+    if a.dtype.kind != "f" or not np.isnan(a).any():
+        return a
+    return np.where(np.isnan(a), np.nan, a)
+
+
+def _same(a: object, b: object) -> bool:
+    """Bytes-equal results: arrays (dtype, shape and bytes), floats (their IEEE bits); NaNs
+    compare equal whatever their sign and payload (_canonical_nan)."""
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, np.ndarray) and isinstance(b, np.ndarray):
+        a, b = _canonical_nan(a), _canonical_nan(b)
+        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+    if isinstance(a, float | int | bool) and isinstance(b, float | int | bool):
+        return type(a) is type(b) and _same(np.array([a]), np.array([b]))
+    return False
+
+
+# -- np_min / np_max: numpy's answers on floats ---------------------------------------------
+
+
+@pytest.mark.parametrize("a", SPECIAL)
+@pytest.mark.parametrize("b", SPECIAL)
+def test_np_min_max_give_numpys_answers(a: float, b: float) -> None:
+    for kernel, ufunc in ((np_min, np.minimum), (np_max, np.maximum)):
+        want = ufunc(np.array([a] * 9), np.array([b] * 9))[0]  # an array loop, as the callers
+        for form in (kernel, kernel.py_func):
+            got = np.float64(form(a, b))
+            assert got.tobytes() == want.tobytes() or (np.isnan(got) and np.isnan(want))
+
+
+# -- plan_kernel ------------------------------------------------------------------------------
+
+
+def _plan_inputs(draw: st.DrawFn, n: int, values: st.SearchStrategy[float]) -> dict[str, object]:
+    def arr(shape: tuple[int, ...]) -> np.ndarray:
+        size = int(np.prod(shape))
+        return np.array(draw(st.lists(values, min_size=size, max_size=size))).reshape(shape)
+
+    m_old = draw(st.integers(min_value=1, max_value=SENSE_TICKS))
+    return {
+        "pv_old": arr((n, m_old)),
+        "col": draw(st.integers(min_value=0, max_value=m_old - 1)),
+        "desired": arr((n,)),
+        "gain": arr((n,)),
+        "safe": arr((n,)),
+        "vmax": arr((n,)),
+        "f": arr((n,)),
+        "length": arr((n,)),
+        "a": arr((2, n)),
+        "u": arr((2, n)),
+        "a2": arr((2, n)),
+        "u2": arr((2, n)),
+        "lat": arr((n,)),
+        "lat_target": arr((n,)),
+        "m": draw(st.integers(min_value=1, max_value=SENSE_TICKS)),
+        "changing": draw(st.booleans()),
+    }
+
+
+@st.composite
+def plan_inputs(draw: st.DrawFn) -> dict[str, object]:
+    n = draw(st.integers(min_value=0, max_value=6))
+    realistic = st.floats(min_value=-50.0, max_value=60.0, allow_nan=False)
+    return _plan_inputs(draw, n, draw(st.sampled_from([any_float, realistic])))
+
+
+def _plan_reference(args: dict[str, object]) -> tuple[np.ndarray, ...]:
+    """TrafficState._plan_numpy on the same inputs (the numpy form the kernel replaced)."""
+    a, u, a2, u2 = (np.asarray(args[k]) for k in ("a", "u", "a2", "u2"))
+    pv_old = np.asarray(args["pv_old"])
+    m = int(str(args["m"]))
+    state = SimpleNamespace(
+        v=pv_old[:, int(str(args["col"]))],
+        desired_mph=args["desired"],
+        _accel_gain=args["gain"],
+        safe_accel=args["safe"],
+        _cols=0.02 * np.arange(1, SENSE_TICKS + 1, dtype=np.float64),
+        vmax=args["vmax"],
+        f=args["f"],
+        length=args["length"],
+        _a=a,
+        _u=u,
+        _a2=a2,
+        _u2=u2,
+        ux=u[0],
+        uy=u[1],
+        changing=args["changing"],
+        lat=args["lat"],
+        lat_target=args["lat_target"],
+    )
+    tick = SENSE_TICKS - m  # a tick whose block has m ticks left
+    with np.errstate(all="ignore"):
+        out: tuple[np.ndarray, ...] = TrafficState._plan_numpy(state, tick)  # type: ignore[arg-type]
+    return out
+
+
+@settings(max_examples=300, deadline=None)
+@given(args=plan_inputs())
+def test_plan_kernel_matches_its_source_and_the_numpy_form(args: dict[str, object]) -> None:
+    got = plan_kernel(**args)
+    with np.errstate(all="ignore"):
+        assert _same(got, plan_kernel.py_func(**args))
+    assert _same(got, _plan_reference(args))
+
+
+# -- sense_kernel ---------------------------------------------------------------------------
+
+TRACK = load_track(MAP_PATH)
+
+
+@st.composite
+def sense_inputs(draw: st.DrawFn) -> tuple[object, ...]:
+    """A traffic state of n cars near one spot of the track (so rays hit and braking pairs
+    form), some of them active, in any plan column."""
+    n = draw(st.integers(min_value=1, max_value=24))
+    m = draw(st.integers(min_value=1, max_value=SENSE_TICKS))
+    col = draw(st.integers(min_value=0, max_value=m - 1))
+    act = np.array(sorted(draw(st.sets(st.integers(0, n - 1), min_size=1))), dtype=np.int64)
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    spread = draw(st.sampled_from([5.0, 30.0, 120.0]))
+    pxy = 1000.0 + rng.uniform(-spread, spread, size=(2, n, m))
+    pv = rng.uniform(0.0, 25.0, size=(n, m))
+    angle = rng.uniform(-math.pi, math.pi, size=n)
+    u = np.stack((np.cos(angle), np.sin(angle)))
+    car_f = rng.uniform(0.0, 1.0, size=n)
+    k0 = int(rng.integers(0, TRACK.n))
+    k = (k0 + rng.integers(0, 3, size=n)) % TRACK.n
+    lanes = np.array([2.0, 6.0, 10.0])
+    lat = lanes[rng.integers(0, 3, size=n)] + rng.choice([0.0, 0.0, 1.3], size=n)
+    lat_target = np.where(rng.uniform(size=n) < 0.2, lanes[rng.integers(0, 3, size=n)], lat)
+    vmax_mph = rng.uniform(0.0, 60.0, size=n)
+    if draw(st.booleans()):  # a NaN or an infinity where the state can hold one
+        where = draw(st.sampled_from(["f", "v", "lat"]))
+        bad = draw(st.sampled_from([math.nan, math.inf, -math.inf]))
+        {"f": car_f, "v": pv[:, col], "lat": lat}[where][int(rng.integers(0, n))] = bad
+    track_tables = np.stack((TRACK.s_cum, TRACK.seg_len))
+    prev_wp = np.roll(np.arange(TRACK.n), 1)
+    ego_s = float(TRACK.s_cum[k0]) + float(rng.uniform(-30.0, 30.0))
+    ego = np.array(
+        [
+            1000.0 + rng.uniform(-spread, spread),
+            1000.0 + rng.uniform(-spread, spread),
+            rng.uniform(0.0, 25.0),
+            ego_s,
+            rng.uniform(0.0, 12.0),
+            TRACK.max_s,
+            1.04,
+            0.97,
+        ]
+    )
+    flags = np.array([draw(st.booleans()) for _ in range(3)])
+    args = (act, pxy, pv, col, u, car_f, k, lat, lat_target, vmax_mph, track_tables, prev_wp)
+    return (*args, ego, flags)
+
+
+@settings(max_examples=300, deadline=None)
+@given(args=sense_inputs())
+def test_sense_kernel_matches_its_source(args: tuple[object, ...]) -> None:
+    got = sense_kernel(*args)
+    with np.errstate(all="ignore"):
+        want = sense_kernel.py_func(*args)
+    assert got[0] in (SENSED, NEEDS_NUMPY)
+    assert got[0] == want[0]
+    if got[0] == SENSED:
+        assert _same(got[1:], want[1:])
+
+
+# -- the world with the kernels against the world with the earlier forms --------------------
+
+
+def _reference_world(sim: MockSim) -> None:
+    """Make sim's traffic run the numpy/float forms the kernels replaced."""
+    tr = sim.world.traffic
+    tr._sense_compiled = lambda *args: False  # type: ignore[method-assign]
+    tr._plan_arrays = tr._plan_numpy  # type: ignore[method-assign]
+
+
+def _state(sim: MockSim) -> bytes:
+    tr = sim.world.traffic
+    rows = [tr.x, tr.y, tr.v, tr.lat, tr.lat_target, tr.desired_mph, tr.safe_accel, tr.f]
+    flags = (tr.active.tobytes(), tr.k.tobytes(), repr(sim.world.last_collider).encode())
+    return np.stack(rows).tobytes() + b"".join(flags)
+
+
+@pytest.mark.parametrize(
+    ("profile", "n_cars", "start", "tpf", "seed", "ticks"),
+    [
+        ("udacity", None, "scattered", 1, 0, 1500),
+        ("udacity", None, "parked", 3, 1, 1500),
+        ("dense", None, "scattered", 3, 2, 1500),
+        ("dense", None, "parked", 1, 0, 1500),
+        ("udacity", 200, "scattered", 1, 0, 200),
+        ("dense", 200, "scattered", 3, 1, 200),
+    ],
+)
+def test_world_with_kernels_matches_the_earlier_forms(
+    profile: str, n_cars: int | None, start: str, tpf: int, seed: int, ticks: int
+) -> None:
+    sims = [MockSim(MAP_PATH, profile, seed, n_cars=n_cars, start=start) for _ in range(2)]
+    _reference_world(sims[1])
+    keeper = LaneKeeper(sims[0].track)
+    consumed = 0
+    while sims[0].ticks < ticks:
+        x, y = keeper.points(consumed)
+        for sim in sims:
+            sim.apply_control(x, y)
+        for _ in range(tpf):
+            for sim in sims:
+                sim.advance(1)
+            assert _state(sims[0]) == _state(sims[1]), sims[0].ticks
+        consumed += tpf
+    assert sims[0].world.traffic.active.any()
