@@ -55,30 +55,38 @@ def sense_kernel(
     lat: np.ndarray,
     lat_target: np.ndarray,
     vmax_mph: np.ndarray,
+    length: np.ndarray,
+    last_change: np.ndarray,
+    tick: int,
+    min_change_steps: int,
     track_tables: np.ndarray,
     prev_wp: np.ndarray,
     ego: np.ndarray,
     flags: np.ndarray,
-) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """sense for the active cars `act` of a committed state (no plan in progress).
 
     pxy (2, n, m), pv (n, m): the plan arrays, column `col` the current state; u (2, n): the
-    chord directions; car_f, k: chord fraction and target waypoint; lat, lat_target: lane offsets
-    now and aimed at; track_tables (2, n_wp): s_cum and seg_len; ego: x, y, v, s, d, loop length,
-    follower scale, leader scale; flags: unit_bug, spontaneous lane changes,
-    floats_rule (the old float search's NaN test: a NaN sum of s, else any non-finite s).
+    chord directions; car_f, k, length: chord fraction, target waypoint and chord length; lat,
+    lat_target: lane offsets now and aimed at; vmax_mph: top speeds; last_change: each car's
+    last lane-change tick; tick, min_change_steps: now and the ticks between lane changes;
+    track_tables (2, n_wp): s_cum and seg_len; prev_wp: each waypoint's predecessor; ego: x, y,
+    v, s, d, loop length, follower scale, leader scale, the lowest speed (MPH) and the longest
+    distance to the next waypoint for a lane change; flags: unit_bug, spontaneous lane
+    changes, floats_rule (the old float search's NaN test: a NaN sum of s, else any
+    non-finite s).
 
-    Returns (status, desired_mph (na), blocked (na), safe_accel (n), s_all (n), any_pairs:
-    whether some car has a body ahead in its band). With status NEEDS_NUMPY the other outputs
-    are meaningless."""
+    Returns (status, desired_mph (na), cand (na): the lane-change candidates, safe_accel (n),
+    s_all (n)). With status NEEDS_NUMPY the other outputs are meaningless."""
     n = pv.shape[0]
     na = act.size
     ego_x, ego_y, ego_v, ego_s, ego_d = ego[0], ego[1], ego[2], ego[3], ego[4]
     loop_m, follow_scale, lead_scale = ego[5], ego[6], ego[7]
+    min_change_mph, waypoint_zone_m = ego[8], ego[9]
     unit_bug, spontaneous, floats_rule = flags[0], flags[1], flags[2]
     s_cum, seg_len = track_tables[0], track_tables[1]
     desired = np.empty(na)
-    blocked = np.zeros(na, dtype=np.bool_)
+    cand = np.zeros(na, dtype=np.bool_)
     safe = np.full(n, np.inf)
     # current_s_lat, committed: s = s_cum[chord] + f * seg_len[chord], chord = k - 1 (wrapped).
     s_all = np.empty(n)
@@ -108,7 +116,7 @@ def sense_kernel(
         if not math.isfinite(s_b[c]):
             finite = False
     if (floats_rule and math.isnan(total)) or (not floats_rule and not finite):
-        return NEEDS_NUMPY, desired, blocked, safe, s_all, False
+        return NEEDS_NUMPY, desired, cand, safe, s_all
     # The raycast (raycast.nearest_hit) over the bodies: cars then the ego.
     bx = np.empty(na + 1)
     by = np.empty(na + 1)
@@ -144,7 +152,15 @@ def sense_kernel(
         follow = has_hit and best < avoid_range
         lead_mph = lead_v if unit_bug else lead_v * MPS_TO_MPH
         desired[c] = lead_mph if follow else vmax
-        blocked[c] = follow or (spontaneous and not has_hit)
+        # A lane-change candidate (traffic_lanes._lane_decisions): blocked, settled, fast
+        # enough, not changed lately, near its next waypoint.
+        cand[c] = (
+            (follow or (spontaneous and not has_hit))
+            and abs(lat_target[i] - lat[i]) < 1e-9
+            and bv[c] * MPS_TO_MPH > min_change_mph
+            and tick - last_change[i] >= min_change_steps
+            and (1.0 - car_f[i]) * length[i] < waypoint_zone_m
+        )
     # The braking rule: traffic_safety.pairs_ahead_floats, then safe_accels_floats.
     order = np.argsort(s_b, kind="mergesort")  # stable, as Python's sorted
     where = np.empty(na + 1, dtype=np.int64)
@@ -161,7 +177,6 @@ def sense_kernel(
     two_b, four_qa, two_qa = 2.0 * bk, 4.0 * qa, 2.0 * qa
     dt_ticks = DT_S * ticks
     two_leader = 2.0 * LEADER_BRAKE_MPS2
-    any_pairs = False
     for f in range(na):
         s_f, lo_f, hi_f = s_b[f], lo_b[f], hi_margin[f]
         p = where[f]
@@ -190,6 +205,5 @@ def sense_kernel(
                     # The smallest per follower; a NaN, once there, stays.
                     if cap < cap_best or cap != cap:
                         cap_best = cap
-                    any_pairs = True
         safe[act[f]] = cap_best
-    return SENSED, desired, blocked, safe, s_all, any_pairs
+    return SENSED, desired, cand, safe, s_all

@@ -172,10 +172,22 @@ class Traffic(TrafficLanes):
                 np.array([cfg.unit_bug, cfg.spontaneous_lane_changes, True]),
                 np.stack((self.track.s_cum, self.track.seg_len)),
             )
+        cfg = self.config
         ego = np.array(
-            [ego_x, ego_y, ego_v, ego_s, ego_d, self.track.max_s, self.scale_hi, self.scale_lo]
+            [
+                ego_x,
+                ego_y,
+                ego_v,
+                ego_s,
+                ego_d,
+                self.track.max_s,
+                self.scale_hi,
+                self.scale_lo,
+                cfg.min_change_speed_mph,
+                cfg.waypoint_zone_m,
+            ]
         )
-        status, desired, blocked, safe, s_all, any_pairs = sense_kernel(
+        status, desired, cand, safe, s_all = sense_kernel(
             act,
             self._pxy,
             self._pv,
@@ -186,6 +198,10 @@ class Traffic(TrafficLanes):
             self.lat,
             self.lat_target,
             self.vmax_mph,
+            self.length,
+            self.last_change_tick,
+            tick,
+            cfg.lane_change_min_steps,
             flags[2],
             self._prev_wp,
             ego,
@@ -203,9 +219,9 @@ class Traffic(TrafficLanes):
             self.desired_mph[act] = desired
             self._accel_gain[act] = gain
         self.safe_accel = safe
-        if blocked.any():
-            scales = self.s_scales() if any_pairs else None
-            self._lane_decisions(tick, act, blocked, (ego_s, ego_d, ego_v), s_all, self.lat, scales)
+        if cand.any():
+            ego_sdv = (ego_s, ego_d, ego_v)
+            self._lane_choices(tick, act, cand, ego_sdv, s_all, self.lat, self.s_scales())
         return True
 
     def _brake_rule(

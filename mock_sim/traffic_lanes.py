@@ -41,8 +41,7 @@ class TrafficLanes(TrafficSpawning):
         lat_all: np.ndarray,
         scales: tuple[np.ndarray, np.ndarray] | None,
     ) -> None:
-        cfg, t = self.config, self.track
-        ego_s, ego_d, _ = ego
+        cfg = self.config
         # With every car active (the usual case) plain rows replace the fancy-indexed copies.
         every = act.size == self.n
         f, length, lat, lat_target = self.f, self.length, self.lat, self.lat_target
@@ -61,8 +60,23 @@ class TrafficLanes(TrafficSpawning):
         )
         if not cand.any():
             return
-        if scales is None:
-            scales = self.s_scales()
+        scales = scales if scales is not None else self.s_scales()
+        self._lane_choices(tick, act, cand, ego, s_all, lat_all, scales)
+
+    def _lane_choices(
+        self,
+        tick: int,
+        act: np.ndarray,
+        cand: np.ndarray,
+        ego: tuple[float, float, float],
+        s_all: np.ndarray,
+        lat_all: np.ndarray,
+        scales: tuple[np.ndarray, np.ndarray],
+    ) -> None:
+        """The lane choice of the candidate cars (`cand`, over act: blocked, settled, fast
+        enough, not changed lately and near their next waypoint; at least one)."""
+        cfg, t = self.config, self.track
+        ego_s, ego_d, _ = ego
         if act.size < FLOAT_LANE_CARS:
             self._decide_floats(tick, act[cand].tolist(), ego, s_all, lat_all, scales)
             return

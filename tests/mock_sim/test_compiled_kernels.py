@@ -171,6 +171,9 @@ def sense_inputs(draw: st.DrawFn) -> tuple[object, ...]:
     lat = lanes[rng.integers(0, 3, size=n)] + rng.choice([0.0, 0.0, 1.3], size=n)
     lat_target = np.where(rng.uniform(size=n) < 0.2, lanes[rng.integers(0, 3, size=n)], lat)
     vmax_mph = rng.uniform(0.0, 60.0, size=n)
+    length = rng.uniform(5.0, 90.0, size=n)
+    tick = int(rng.integers(0, 3000))
+    last_change = np.where(rng.uniform(size=n) < 0.5, -(10**9), rng.integers(0, 3000, size=n))
     if draw(st.booleans()):  # a NaN or an infinity where the state can hold one
         where = draw(st.sampled_from(["f", "v", "lat"]))
         bad = draw(st.sampled_from([math.nan, math.inf, -math.inf]))
@@ -188,11 +191,14 @@ def sense_inputs(draw: st.DrawFn) -> tuple[object, ...]:
             TRACK.max_s,
             1.04,
             0.97,
+            float(rng.choice([0.0, 15.0])),
+            float(rng.choice([15.0, 30.0, 1e9])),
         ]
     )
     flags = np.array([draw(st.booleans()) for _ in range(3)])
-    args = (act, pxy, pv, col, u, car_f, k, lat, lat_target, vmax_mph, track_tables, prev_wp)
-    return (*args, ego, flags)
+    cars = (car_f, k, lat, lat_target, vmax_mph, length, last_change.astype(np.int64))
+    rules = (tick, int(rng.choice([60, 100])), track_tables, prev_wp)
+    return (act, pxy, pv, col, u, *cars, *rules, ego, flags)
 
 
 @settings(max_examples=300, deadline=None)
