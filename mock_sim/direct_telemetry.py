@@ -82,7 +82,7 @@ class DirectTelemetry:
             end_s, end_d = 0.0, 0.0
         s, d = frenet.frenet_from_waypoint(t, x, y, c)
         car_x, car_y = tr.x, tr.y
-        car_s, car_d = self.cars.frenet(car_x.tolist(), car_y.tolist())
+        car_s, car_d = self.cars.frenet(car_x, car_y)
         vel = tr.velocity_rows()
         yaw_deg = math.degrees(w.yaw_rad) % 360.0
         scalars = (x, y, yaw_deg, w.speed_mps * MPS_TO_MPH, s, d, end_s, end_d)

@@ -13,7 +13,10 @@ it only costs less, for two reasons, neither of which can change a result:
 
 The projection repeats the reference's operations in the same order over Python floats (IEEE
 +, -, *, / round alike in numpy and Python); the hypotenuses, where math.hypot and numpy's
-(the C library's) may differ in the last bit, are all taken in one np.hypot call.
+(the C library's) may differ in the last bit, are all np.hypot's: the C library's hypot,
+which numba's np.hypot calls too (`car_frenet_kernel`, the compiled form of the per-car loop;
+tests/mock_sim/test_compiled_kernels.py holds it equal to its source and to the earlier
+float loop).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 
 from mock_sim.frenet import MAP_CENTRE_XY
@@ -56,6 +60,10 @@ class NearestWaypoints:
         self.by_dist = [tuple(zip(d, w, strict=True)) for d, w in zip(near_d, near_w, strict=True)]
         # A bound below this reach of c is answered by the list alone.
         self.reach = [row[-1][0] if row else 0.0 for row in self.by_dist]
+        # The same tables as arrays, for car_frenet_kernel.
+        self.near_d = np.array(near_d, dtype=np.float64).reshape(n, keep)
+        self.near_w = np.array(near_w, dtype=np.int64).reshape(n, keep)
+        self.reach_a = np.array(self.reach, dtype=np.float64)
 
     def closest(self, x: float, y: float, hint: int) -> int:
         """The index the reference gives for point (x, y); `hint` is any waypoint index (the
@@ -97,44 +105,125 @@ class CarFrenet:
         self.seg = track.seg_l
         # A zero-length segment would divide by zero in Python (numpy gives inf/NaN there).
         self.usable = all(seg[4] > 0.0 for seg in track.seg_l)
-        self.hint = [0] * n_cars
-        self.last_x: list[float] = [math.nan] * n_cars
-        self.last_y: list[float] = [math.nan] * n_cars
-        self.last_s: list[float] = [0.0] * n_cars
-        self.last_d: list[float] = [0.0] * n_cars
+        self.hint = np.zeros(n_cars, dtype=np.int64)
+        self.last_x = np.full(n_cars, math.nan)
+        self.last_y = np.full(n_cars, math.nan)
+        self.last_s = np.zeros(n_cars)
+        self.last_d = np.zeros(n_cars)
+        self._wp_dir = np.array(track.wp_dir_l, dtype=np.float64).reshape(-1, 4)
+        self._seg = np.array(track.seg_l, dtype=np.float64).reshape(-1, 6)
 
-    def frenet(self, xs: Sequence[float], ys: Sequence[float]) -> tuple[list[float], list[float]]:
+    def frenet(self, xs: Sequence[float], ys: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         """(s, d) per car as float64 values before the reference's float32 cast (the caller
-        casts: float32(s) of these equals the reference's float32 arrays)."""
-        cx, cy = MAP_CENTRE_XY
-        n = self.n_wp
-        wp_dir, seg = self.wp_dir, self.seg
-        nearest = self.nearest
-        hint, last_x, last_y = self.hint, self.last_x, self.last_y
-        last_s, last_d = self.last_s, self.last_d
-        moved: list[tuple[int, float, float, float]] = []  # (car, s0, x, y)
-        hyp_a: list[float] = []
-        hyp_b: list[float] = []
-        for i, (px, py) in enumerate(zip(xs, ys, strict=True)):
-            if px == last_x[i] and py == last_y[i]:
-                continue  # the same point (NaN never compares equal: recomputed)
-            hint[i] = c = nearest.closest(px, py, hint[i])
-            wx, wy, dirx, diry = wp_dir[c]
-            # frenet_many: nxt = c + 1 when p is ahead of waypoint c, else c; prv = nxt - 1.
-            prv = c if (wx - px) * dirx + (wy - py) * diry < 0.0 else (c - 1) % n
-            ax, ay, vx, vy, vv, s0 = seg[prv]
-            qx, qy = px - ax, py - ay
-            t = (qx * vx + qy * vy) / vv
-            projx, projy = t * vx, t * vy
-            # The four hypotenuses: d, the s along the segment, the two centre distances.
-            hyp_a += (qx - projx, projx, cx - px, cx - (ax + projx))
-            hyp_b += (qy - projy, projy, cy - py, cy - (ay + projy))
-            moved.append((i, s0, px, py))
-        if moved:
-            h = np.hypot(hyp_a, hyp_b).tolist()
-            rows = zip(moved, h[0::4], h[1::4], h[2::4], h[3::4], strict=True)
-            for (i, s0, px, py), d, along, to_car, to_proj in rows:
-                last_s[i] = s0 + along
-                last_d[i] = -d if to_car <= to_proj else d
-                last_x[i], last_y[i] = px, py
-        return last_s, last_d
+        casts: float32(s) of these equals the reference's float32 arrays). The arrays
+        returned are the cache itself: read them before the next call."""
+        near = self.nearest
+        car_frenet_kernel(
+            np.asarray(xs, dtype=np.float64),
+            np.asarray(ys, dtype=np.float64),
+            self.track.x,
+            self.track.y,
+            near.near_d,
+            near.near_w,
+            near.reach_a,
+            self._wp_dir,
+            self._seg,
+            self.hint,
+            self.last_x,
+            self.last_y,
+            self.last_s,
+            self.last_d,
+        )
+        return self.last_s, self.last_d
+
+
+@numba.njit(cache=True)
+def _closest(
+    x: float,
+    y: float,
+    hint: int,
+    wx: np.ndarray,
+    wy: np.ndarray,
+    near_d: np.ndarray,
+    near_w: np.ndarray,
+    reach: np.ndarray,
+) -> int:
+    """NearestWaypoints.closest (its reference included: numpy's argmin, the first NaN or
+    else the first smallest), the same operations in the same order."""
+    dx, dy = wx[hint] - x, wy[hint] - y
+    best_d2 = dx * dx + dy * dy
+    limit = 2.0 * math.sqrt(best_d2) * (1.0 + _BOUND_REL) + _BOUND_ABS_M
+    if not limit < reach[hint]:
+        best = 0
+        best_v = math.inf
+        for w in range(wx.size):
+            ex, ey = wx[w] - x, wy[w] - y
+            v = ex * ex + ey * ey
+            if v != v:
+                return w
+            if w == 0 or v < best_v:
+                best, best_v = w, v
+        return best
+    best = hint
+    for j in range(near_d.shape[1]):
+        if near_d[hint, j] > limit:
+            break
+        w = near_w[hint, j]
+        dx, dy = wx[w] - x, wy[w] - y
+        d2 = dx * dx + dy * dy
+        if d2 < best_d2 or (d2 == best_d2 and w < best):
+            best, best_d2 = w, d2
+    return best
+
+
+@numba.njit(cache=True)
+def car_frenet_kernel(
+    xs: np.ndarray,
+    ys: np.ndarray,
+    wx: np.ndarray,
+    wy: np.ndarray,
+    near_d: np.ndarray,
+    near_w: np.ndarray,
+    reach: np.ndarray,
+    wp_dir: np.ndarray,
+    seg: np.ndarray,
+    hint: np.ndarray,
+    last_x: np.ndarray,
+    last_y: np.ndarray,
+    last_s: np.ndarray,
+    last_d: np.ndarray,
+) -> None:
+    """CarFrenet.frenet's loop over the cars, updating the cache arrays (hint, last_*) in
+    place: cars at their last position keep their answer (NaN never equals: recomputed)."""
+    cx, cy = MAP_CENTRE_XY
+    n = wx.size
+    for i in range(xs.size):
+        px, py = xs[i], ys[i]
+        if px == last_x[i] and py == last_y[i]:
+            continue
+        c = _closest(px, py, hint[i], wx, wy, near_d, near_w, reach)
+        hint[i] = c
+        # frenet_many: nxt = c + 1 when p is ahead of waypoint c, else c; prv = nxt - 1.
+        ahead = (wp_dir[c, 0] - px) * wp_dir[c, 2] + (wp_dir[c, 1] - py) * wp_dir[c, 3] < 0.0
+        prv = c if ahead else (c - 1 if c > 0 else n - 1)
+        ax, ay, vx, vy, vv, s0 = (
+            seg[prv, 0],
+            seg[prv, 1],
+            seg[prv, 2],
+            seg[prv, 3],
+            seg[prv, 4],
+            seg[prv, 5],
+        )
+        qx, qy = px - ax, py - ay
+        t = (qx * vx + qy * vy) / vv
+        projx, projy = t * vx, t * vy
+        # The four hypotenuses, np.hypot's (the C library's, in numba and in numpy; not
+        # math.hypot, which differs in the last bit): d, the s along the segment, the two
+        # centre distances.
+        d = np.hypot(qx - projx, qy - projy)
+        along = np.hypot(projx, projy)
+        to_car = np.hypot(cx - px, cy - py)
+        to_proj = np.hypot(cx - (ax + projx), cy - (ay + projy))
+        last_s[i] = s0 + along
+        last_d[i] = -d if to_car <= to_proj else d
+        last_x[i], last_y[i] = px, py

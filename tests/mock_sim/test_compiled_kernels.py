@@ -19,10 +19,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mock_sim.api import MockSim
+from mock_sim.direct_telemetry import nearest_waypoints
 from mock_sim.driver import LaneKeeper
+from mock_sim.frenet import MAP_CENTRE_XY
+from mock_sim.fusion_frenet import CarFrenet, car_frenet_kernel
 from mock_sim.plan_kernel import np_max, np_min, plan_kernel
 from mock_sim.sense_kernel import NEEDS_NUMPY, SENSED, sense_kernel
-from mock_sim.track import load_track
+from mock_sim.track import Track, load_track
 from mock_sim.traffic_config import SENSE_TICKS
 from mock_sim.traffic_state import TrafficState
 from tests.conftest import REAL_MAP_PATH
@@ -211,6 +214,108 @@ def test_sense_kernel_matches_its_source(args: tuple[object, ...]) -> None:
     assert got[0] == want[0]
     if got[0] == SENSED:
         assert _same(got[1:], want[1:])
+
+
+# -- car_frenet_kernel ---------------------------------------------------------------------
+
+
+class FloatCarFrenet:
+    """CarFrenet.frenet as it was before car_frenet_kernel (plain floats, one np.hypot call
+    for all the hypotenuses): the reference of the kernel's wrapper."""
+
+    def __init__(self, track: Track, n_cars: int) -> None:
+        self.nearest = nearest_waypoints(track)
+        self.n_wp = len(track.xl)
+        self.wp_dir, self.seg = track.wp_dir_l, track.seg_l
+        self.hint = [0] * n_cars
+        self.last_x, self.last_y = [math.nan] * n_cars, [math.nan] * n_cars
+        self.last_s, self.last_d = [0.0] * n_cars, [0.0] * n_cars
+
+    def frenet(self, xs: list[float], ys: list[float]) -> tuple[list[float], list[float]]:
+        cx, cy = MAP_CENTRE_XY
+        n, wp_dir, seg = self.n_wp, self.wp_dir, self.seg
+        hint, last_x, last_y = self.hint, self.last_x, self.last_y
+        moved: list[tuple[int, float, float, float]] = []
+        hyp_a: list[float] = []
+        hyp_b: list[float] = []
+        for i, (px, py) in enumerate(zip(xs, ys, strict=True)):
+            if px == last_x[i] and py == last_y[i]:
+                continue
+            hint[i] = c = self.nearest.closest(px, py, hint[i])
+            wx, wy, dirx, diry = wp_dir[c]
+            prv = c if (wx - px) * dirx + (wy - py) * diry < 0.0 else (c - 1) % n
+            ax, ay, vx, vy, vv, s0 = seg[prv]
+            qx, qy = px - ax, py - ay
+            t = (qx * vx + qy * vy) / vv
+            projx, projy = t * vx, t * vy
+            hyp_a += (qx - projx, projx, cx - px, cx - (ax + projx))
+            hyp_b += (qy - projy, projy, cy - py, cy - (ay + projy))
+            moved.append((i, s0, px, py))
+        if moved:
+            h = np.hypot(hyp_a, hyp_b).tolist()
+            rows = zip(moved, h[0::4], h[1::4], h[2::4], h[3::4], strict=True)
+            for (i, s0, px, py), d, along, to_car, to_proj in rows:
+                self.last_s[i] = s0 + along
+                self.last_d[i] = -d if to_car <= to_proj else d
+                last_x[i], last_y[i] = px, py
+        return self.last_s, self.last_d
+
+
+point_coord = st.one_of(
+    st.floats(min_value=-500.0, max_value=3500.0),
+    st.sampled_from([0.0, -0.0, math.nan, math.inf, -math.inf, 1e300]),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    frames=st.lists(
+        st.lists(st.tuples(point_coord, point_coord), min_size=5, max_size=5),
+        min_size=1,
+        max_size=4,
+    ),
+    moves=st.lists(st.floats(min_value=-3.0, max_value=3.0), min_size=10, max_size=10),
+)
+def test_car_frenet_kernel_matches_its_source_and_the_float_loop(
+    frames: list[list[tuple[float, float]]], moves: list[float]
+) -> None:
+    """Five cars over a few frames (some cars still, some moved a little, some anywhere):
+    the kernel, its source and the earlier float loop give the same (s, d) and keep the same
+    waypoint hints."""
+    cars = CarFrenet(TRACK, nearest_waypoints(TRACK), 5)
+    source = CarFrenet(TRACK, nearest_waypoints(TRACK), 5)
+    floats = FloatCarFrenet(TRACK, 5)
+    # Every car on the road, then moved a little (cars 0 and 1 stay), then the frames.
+    wps = (0, 30, 60, 90, 120)
+    start_x, start_y = [TRACK.xl[k] for k in wps], [TRACK.yl[k] for k in wps]
+    moved_x = [x + (moves[j] if j > 1 else 0.0) for j, x in enumerate(start_x)]
+    moved_y = [y + (moves[5 + j] if j > 1 else 0.0) for j, y in enumerate(start_y)]
+    later = [([p[0] for p in f], [p[1] for p in f]) for f in frames]
+    for xs, ys in [(start_x, start_y), (moved_x, moved_y), *later]:
+        with np.errstate(all="ignore"):  # far points overflow the reference's squares
+            want_s, want_d = floats.frenet(list(xs), list(ys))
+        got_s, got_d = cars.frenet(xs, ys)
+        near = source.nearest
+        with np.errstate(all="ignore"):
+            car_frenet_kernel.py_func(
+                np.asarray(xs, dtype=np.float64),
+                np.asarray(ys, dtype=np.float64),
+                TRACK.x,
+                TRACK.y,
+                near.near_d,
+                near.near_w,
+                near.reach_a,
+                source._wp_dir,
+                source._seg,
+                source.hint,
+                source.last_x,
+                source.last_y,
+                source.last_s,
+                source.last_d,
+            )
+        assert _same((got_s, got_d), (source.last_s, source.last_d))
+        assert _same((got_s, got_d), (np.array(want_s), np.array(want_d)))
+        assert cars.hint.tolist() == floats.hint == source.hint.tolist()
 
 
 # -- the world with the kernels against the world with the earlier forms --------------------
