@@ -113,7 +113,9 @@ class CarFrenet:
         self._wp_dir = np.array(track.wp_dir_l, dtype=np.float64).reshape(-1, 4)
         self._seg = np.array(track.seg_l, dtype=np.float64).reshape(-1, 6)
 
-    def frenet(self, xs: Sequence[float], ys: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    def frenet(
+        self, xs: Sequence[float] | np.ndarray, ys: Sequence[float] | np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(s, d) per car as float64 values before the reference's float32 cast (the caller
         casts: float32(s) of these equals the reference's float32 arrays). The arrays
         returned are the cache itself: read them before the next call."""
