@@ -1,12 +1,11 @@
 """`World.telemetry_direct`'s builder: the wire's decoded values with the work per frame
 proportional to what changed since the previous frame.
 
-What is kept between frames, each an invisible cache (an answer is a function of its inputs
-alone, so a frame built with them equals one built from scratch, whatever happened between):
-- the wire value of every path point, by value (`_path_memo`): a point re-sent frame after
-  frame is rounded to the wire's digits once;
-- the closest waypoint of the ego and of every car, as a hint for an exact search, and every
-  car's Frenet answer for its last position (mock_sim.fusion_frenet).
+What is kept between frames, an invisible cache (an answer is a function of its inputs
+alone, so a frame built with it equals one built from scratch, whatever happened between):
+the closest waypoint of the ego and of every car, as a hint for an exact search, and every
+car's Frenet answer for its last position (mock_sim.fusion_frenet). Every number of a frame,
+path included, is rounded to the wire's digits in one compiled pass (wire_fast).
 
 Reference: `World.telemetry` (print, then parse); tests/mock_sim/test_telemetry_direct.py
 holds the two equal, bit for bit, over arbitrary states and over random control sequences.
@@ -22,13 +21,12 @@ import numpy as np
 from mock_sim import frenet
 from mock_sim.fusion_frenet import CarFrenet, NearestWaypoints
 from mock_sim.track import Track
-from mock_sim.wire_fast import wire_number, wire_numbers_f32
+from mock_sim.wire_fast import wire_numbers_f32
 
 if TYPE_CHECKING:
     from mock_sim.world import World
 
 MPS_TO_MPH = 2.23693629
-_MEMO_SLACK = 256  # the path memo is dropped once it holds this many more values than a path
 
 # One NearestWaypoints per track (its table costs a few ms; tracks are immutable and cached).
 _NEAREST: dict[int, tuple[Track, NearestWaypoints]] = {}
@@ -50,21 +48,10 @@ class DirectTelemetry:
         self.nearest = nearest_waypoints(track)
         self.cars = CarFrenet(track, self.nearest, n_cars)
         self.n_cars = n_cars
-        self._path_memo: dict[float, float | str] = {}
 
     @property
     def usable(self) -> bool:
         return self.cars.usable
-
-    def _path_wire(self, values: list[float]) -> list[float | str]:
-        """wire.wire_numbers(values), through the memo."""
-        memo = self._path_memo
-        if len(memo) > len(values) + _MEMO_SLACK:
-            memo.clear()
-        # New points (usually the last few); 0.0 and -0.0 share a key, as they share a value.
-        for value in set(values).difference(memo):
-            memo[value] = wire_number(value)
-        return list(map(memo.__getitem__, values))
 
     def build(self, w: World) -> dict[str, Any]:
         t = self.track
@@ -86,13 +73,17 @@ class DirectTelemetry:
         vel = tr.velocity_rows()
         yaw_deg = math.degrees(w.yaw_rad) % 360.0
         scalars = (x, y, yaw_deg, w.speed_mps * MPS_TO_MPH, s, d, end_s, end_d)
-        columns = (scalars, car_x, car_y, vel[0], vel[1], car_s, car_d)
+        # Every number of the frame in one float32 buffer, the path last (its values are
+        # float32 already: World.apply_control stores them so).
+        columns = (scalars, car_x, car_y, vel[0], vel[1], car_s, car_d, left_x, left_y)
         buf = np.concatenate(columns, dtype=np.float32)
         n = self.n_cars
-        frenet_part = buf[8 + 4 * n :]
+        frenet_part = buf[8 + 4 * n : 8 + 6 * n]
         if not np.isfinite(frenet_part).all():  # rare: as the reference, NaN 0, inf the max
             frenet_part[:] = np.nan_to_num(frenet_part, nan=0.0)
         v = wire_numbers_f32(buf)
+        path_at = 8 + 6 * n
+        n_path = len(left_x)
         rows = map(
             list,
             zip(
@@ -102,7 +93,7 @@ class DirectTelemetry:
                 v[8 + 2 * n : 8 + 3 * n],
                 v[8 + 3 * n : 8 + 4 * n],
                 v[8 + 4 * n : 8 + 5 * n],
-                v[8 + 5 * n :],
+                v[8 + 5 * n : path_at],
                 strict=True,
             ),
         )
@@ -113,8 +104,8 @@ class DirectTelemetry:
             "speed": v[3],
             "s": v[4],
             "d": v[5],
-            "previous_path_x": self._path_wire(left_x),
-            "previous_path_y": self._path_wire(left_y),
+            "previous_path_x": v[path_at : path_at + n_path],
+            "previous_path_y": v[path_at + n_path :],
             "end_path_s": v[6],
             "end_path_d": v[7],
             "sensor_fusion": list(rows),

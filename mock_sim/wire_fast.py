@@ -17,6 +17,7 @@ import bisect
 import math
 import struct
 
+import numba
 import numpy as np
 
 from mock_sim import wire
@@ -32,29 +33,45 @@ _SCALE = np.concatenate(([1e300], _POW10[13 - np.arange(1, 14)]))
 
 
 def wire_numbers_f32(v32: np.ndarray) -> list[float | str]:
-    """wire.wire_numbers(v32) for a float32 array.
-
-    The reference's steps, regrouped: its 13 - searchsorted and _POW10[k] are one lookup in
-    `_SCALE` (whose first entry, for |v| < 1e-6 where the reference's k < 13 test fails,
-    sends every nonzero magnitude past 1e7 instead, so the range test alone rejects it and
-    zero still gives 0.0); copysign(rint(|v| s) / s, v) is rint(v s) / s (rint and the
-    product are odd functions, and no nonzero v in range rounds to 0)."""
-    v = v32.astype(np.float64)
-    a = np.abs(v)
-    scale = _SCALE[np.searchsorted(_DECADES, a, side="right")]
-    m = a * scale
-    ok = (m >= 1e6) & (m < 1e7)
-    out = np.rint(v * scale)
-    out /= scale
-    out += 0.0  # -0.0 (v = -0.0) becomes 0.0, as the printer prints it
+    """wire.wire_numbers(v32) for a float32 array (the numbers by `wire_f32_kernel`, the
+    values outside its exact range by the printer's rule, `_fallback`)."""
+    out, ok, n_bad = wire_f32_kernel(v32)
     result: list[float | str] = out.tolist()
-    size = ok.size
-    if np.count_nonzero(ok) != size:
-        ok |= m == 0.0
-        if np.count_nonzero(ok) != size:
-            for i in np.flatnonzero(~ok).tolist():
-                result[i] = _fallback(float(v[i]))
+    if n_bad:
+        for i in np.flatnonzero(~ok).tolist():
+            result[i] = _fallback(float(v32[i]))
     return result
+
+
+@numba.njit(cache=True)
+def wire_f32_kernel(v32: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """The reference's steps per value, regrouped (numpy's form of them was this function
+    until it was compiled; tests/mock_sim/test_compiled_kernels.py keeps it as the reference):
+    its 13 - searchsorted and _POW10[k] are one lookup in `_SCALE` (whose first entry, for
+    |v| < 1e-6 where the reference's k < 13 test fails, sends every nonzero magnitude past
+    1e7 instead, so the range test alone rejects it and zero still gives 0.0);
+    copysign(rint(|v| s) / s, v) is rint(v s) / s (rint and the product are odd functions,
+    and no nonzero v in range rounds to 0). Returns the values (-0.0 as 0.0, as the printer
+    prints it), which of them are exact (ok) and how many are not."""
+    n = v32.size
+    out = np.empty(n)
+    ok = np.empty(n, dtype=np.bool_)
+    n_bad = 0
+    n_dec = _DECADES.size
+    for i in range(n):
+        v = np.float64(v32[i])
+        a = abs(v)
+        j = 0  # searchsorted(_DECADES, a, side="right"); a NaN goes past the end
+        while j < n_dec and not a < _DECADES[j]:
+            j += 1
+        scale = _SCALE[j]
+        m = a * scale
+        good = (m >= 1e6 and m < 1e7) or m == 0.0
+        ok[i] = good
+        if not good:
+            n_bad += 1
+        out[i] = np.rint(v * scale) / scale + 0.0
+    return out, ok, n_bad
 
 
 def _fallback(f: float) -> float | str:

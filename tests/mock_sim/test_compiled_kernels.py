@@ -28,6 +28,7 @@ from mock_sim.sense_kernel import NEEDS_NUMPY, SENSED, sense_kernel
 from mock_sim.track import Track, load_track
 from mock_sim.traffic_config import SENSE_TICKS
 from mock_sim.traffic_state import TrafficState
+from mock_sim.wire_fast import _DECADES, _SCALE, _fallback, wire_f32_kernel, wire_numbers_f32
 from tests.conftest import REAL_MAP_PATH
 
 MAP_PATH = REAL_MAP_PATH if REAL_MAP_PATH.is_file() else None
@@ -55,6 +56,8 @@ def _same(a: object, b: object) -> bool:
     if isinstance(a, np.ndarray) and isinstance(b, np.ndarray):
         a, b = _canonical_nan(a), _canonical_nan(b)
         return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+    if isinstance(a, str) and isinstance(b, str):  # the wire's NaN and INFINITY
+        return a == b
     if isinstance(a, float | int | bool) and isinstance(b, float | int | bool):
         return type(a) is type(b) and _same(np.array([a]), np.array([b]))
     return False
@@ -316,6 +319,52 @@ def test_car_frenet_kernel_matches_its_source_and_the_float_loop(
         assert _same((got_s, got_d), (source.last_s, source.last_d))
         assert _same((got_s, got_d), (np.array(want_s), np.array(want_d)))
         assert cars.hint.tolist() == floats.hint == source.hint.tolist()
+
+
+# -- wire_f32_kernel ----------------------------------------------------------------------
+
+
+def _wire_numbers_f32_numpy(v32: np.ndarray) -> list[float | str]:
+    """wire_fast.wire_numbers_f32 as it was in numpy, before wire_f32_kernel: the reference
+    of the compiled form."""
+    v = v32.astype(np.float64)
+    a = np.abs(v)
+    scale = _SCALE[np.searchsorted(_DECADES, a, side="right")]
+    m = a * scale
+    ok = (m >= 1e6) & (m < 1e7)
+    out = np.rint(v * scale)
+    out /= scale
+    out += 0.0
+    result: list[float | str] = out.tolist()
+    size = ok.size
+    if np.count_nonzero(ok) != size:
+        ok |= m == 0.0
+        if np.count_nonzero(ok) != size:
+            for i in np.flatnonzero(~ok).tolist():
+                result[i] = _fallback(float(v[i]))
+    return result
+
+
+float32_value = st.one_of(
+    st.floats(width=32),
+    st.sampled_from([0.0, -0.0, 1e-6, 9.999999e-7, 1e7, 9999999.0, 0.5, 2.5, -2.5, 1.4e-45]),
+    st.floats(min_value=-1e4, max_value=1e4, width=32),
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(values=st.lists(float32_value, max_size=40))
+def test_wire_kernel_matches_its_source_and_the_numpy_form(values: list[float]) -> None:
+    v32 = np.array(values, dtype=np.float32)
+    got = wire_f32_kernel(v32)
+    with np.errstate(all="ignore"):
+        want = wire_f32_kernel.py_func(v32)
+    assert _same(got[:2], want[:2]) and got[2] == want[2]
+    with np.errstate(all="ignore"):
+        reference = _wire_numbers_f32_numpy(v32)
+    fast = wire_numbers_f32(v32)
+    assert [type(x) for x in fast] == [type(x) for x in reference]
+    assert _same(tuple(fast), tuple(reference))
 
 
 # -- the world with the kernels against the world with the earlier forms --------------------
