@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from mock_sim import frenet, wire
-from mock_sim.control_parse import parse_control_pair
+from mock_sim.control_parse import parse_and_trim
 from mock_sim.direct_telemetry import DirectTelemetry
 from mock_sim.monitors import (
     CAR_LENGTH_M,
@@ -94,15 +94,12 @@ class World:
             self.path_x, self.path_y, self.path_i = [], [], 0
             self.controls_applied += 1
             return
-        both = parse_control_pair([*next_x, *next_y[:n]])
-        if both is None:
-            raise ValueError("control values must be finite numbers")
-        dist = np.hypot(both[:n] - self.x, both[n:] - self.y)
-        best = int(dist.argmin())  # first index wins on ties
         # Drop 0..best-1 and the closest point itself; keep all when point 0 is ahead of the car
-        # ("behind path": closest is point 0 at a distance > 0).
-        start = best + 1 if best != 0 or dist[0] == 0.0 else 0
-        values = both.tolist()
+        # ("behind path": closest is point 0 at a distance > 0): mock_sim.control_parse.
+        parsed = parse_and_trim([*next_x, *next_y[:n]], n, self.x, self.y)
+        if parsed is None:
+            raise ValueError("control values must be finite numbers")
+        values, start = parsed
         self.path_x = values[start:n]
         self.path_y = values[n + start :]
         self.path_i = 0

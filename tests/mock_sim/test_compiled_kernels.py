@@ -19,6 +19,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mock_sim.api import MockSim
+from mock_sim.control_parse import (
+    _abs_in_range,
+    _round_and_trim,
+    parse_and_trim,
+    parse_control_pair,
+)
 from mock_sim.direct_telemetry import nearest_waypoints
 from mock_sim.driver import LaneKeeper
 from mock_sim.frenet import MAP_CENTRE_XY
@@ -365,6 +371,60 @@ def test_wire_kernel_matches_its_source_and_the_numpy_form(values: list[float]) 
     fast = wire_numbers_f32(v32)
     assert [type(x) for x in fast] == [type(x) for x in reference]
     assert _same(tuple(fast), tuple(reference))
+
+
+# -- control parsing: _abs_in_range, _round_and_trim ----------------------------------------
+
+
+def _parse_and_trim_numpy(
+    values: list[float], n: int, x: float, y: float
+) -> tuple[list[float], int] | None:
+    """World.apply_control's parsing and trimming as they were before the kernels."""
+    both = parse_control_pair(values)
+    if both is None:
+        return None
+    dist = np.hypot(both[:n] - x, both[n:] - y)
+    best = int(dist.argmin())
+    start = best + 1 if best != 0 or dist[0] == 0.0 else 0
+    kept: list[float] = both.tolist()
+    return kept, start
+
+
+control_value = st.one_of(
+    st.floats(min_value=900.0, max_value=1100.0),
+    st.floats(min_value=-2e6, max_value=2e6),
+    st.sampled_from([0.0, -0.0, 1e-7, 999999.9, 1e6, math.nan, math.inf, 1e40]),
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    points=st.lists(st.tuples(control_value, control_value), min_size=1, max_size=30),
+    car=st.tuples(st.floats(min_value=900.0, max_value=1100.0), control_value),
+)
+def test_control_kernels_match_their_source_and_the_numpy_form(
+    points: list[tuple[float, float]], car: tuple[float, float]
+) -> None:
+    n = len(points)
+    values = [p[0] for p in points] + [p[1] for p in points]
+    x, y = car
+    with np.errstate(all="ignore"):
+        v = np.array(values, dtype=np.float32).astype(np.float64)
+        a, usual = _abs_in_range(v)
+        a_src, usual_src = _abs_in_range.py_func(v)
+        assert _same(a, a_src) and usual == usual_src
+        if usual:
+            scale = 10.0 ** (6.0 - np.floor(np.log10(a)))
+            out, start = _round_and_trim(v, scale, n, x, y)
+            out_src, start_src = _round_and_trim.py_func(v, scale, n, x, y)
+            assert _same(out, out_src) and start == start_src
+        want = _parse_and_trim_numpy(values, n, x, y)
+        got = parse_and_trim(values, n, x, y)  # both warn of values beyond float32
+    if want is None:
+        assert got is None
+    else:
+        assert got is not None
+        assert got[1] == want[1] and _same(tuple(got[0]), tuple(want[0]))
 
 
 # -- the world with the kernels against the world with the earlier forms --------------------
