@@ -1,4 +1,5 @@
-"""Traffic `_plan` compiled (numba): every car's speed and position for each tick of a block.
+"""Traffic `_plan` compiled (numba): every car's speed and position for each tick of a block,
+and the ego's collision candidates over the block (`near_kernel`).
 
 `plan_kernel` does what mock_sim.traffic_state's _plan did in numpy, element by element: the
 same operations in the same order (tests/mock_sim/test_compiled_kernels.py compares it with
@@ -101,3 +102,36 @@ def plan_kernel(
             pxy[0, i, c] = x
             pxy[1, i, c] = y
     return pv, pd, on_next, pxy, plat
+
+
+@numba.njit(cache=True)
+def near_kernel(pxy: np.ndarray, active: np.ndarray, x: float, y: float, r2: float) -> np.ndarray:
+    """The active cars whose planned positions (pxy (2, n, m)) come within sqrt(r2) of (x, y)
+    at some column: numpy's minimum.reduce of dx * dx + dy * dy over the row, <= r2 (a NaN in
+    the row makes the minimum NaN: not near). Ascending indices, as nonzero gives them."""
+    n, m = pxy.shape[1], pxy.shape[2]
+    near = np.zeros(n, dtype=np.bool_)
+    count = 0
+    for i in range(n):
+        if not active[i]:
+            continue
+        hit = False
+        for c in range(m):
+            dx = pxy[0, i, c] - x
+            dy = pxy[1, i, c] - y
+            d2 = dx * dx + dy * dy
+            if d2 != d2:
+                hit = False
+                break
+            if d2 <= r2:
+                hit = True
+        if hit:
+            near[i] = True
+            count += 1
+    out = np.empty(count, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        if near[i]:
+            out[k] = i
+            k += 1
+    return out

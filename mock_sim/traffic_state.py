@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from mock_sim.plan_kernel import plan_kernel
+from mock_sim.plan_kernel import near_kernel, plan_kernel
 from mock_sim.track import Track
 from mock_sim.traffic_config import (
     ACCEL_FULL_MPS2,
@@ -347,16 +347,26 @@ class TrafficState:
             pxy[1] -= plat * self.ux[:, None]
         return pv, pd, on_next, pxy, plat
 
+    def _near(self, x: float, y: float, r2: float) -> np.ndarray:
+        """The active cars that come within sqrt(r2) of (x, y) during the plan (near_kernel)."""
+        candidates: np.ndarray = near_kernel(self._pxy, self.active, x, y, r2)
+        return candidates
+
+    def _near_numpy(self, x: float, y: float, r2: float) -> np.ndarray:
+        """_near in numpy: the reference form (tests/mock_sim/test_compiled_kernels.py)."""
+        dx = self._px - x
+        dy = self._py - y
+        near = _min_rows(dx * dx + dy * dy, axis=1) <= r2
+        candidates: np.ndarray = (near & self.active).nonzero()[0]
+        return candidates
+
     def near_candidates(self, x: float, y: float, radius_m: float) -> np.ndarray:
         """Cars that may come within radius_m of (x, y) during the rest of the current plan,
         provided (x, y) stays within SLACK_M of where it was at the first call for this plan."""
         ref = self.candidates_ref
         if ref is None or (ref[0] - x) ** 2 + (ref[1] - y) ** 2 > SLACK_M * SLACK_M:
             r = radius_m + SLACK_M
-            dx = self._px - x
-            dy = self._py - y
-            near = _min_rows(dx * dx + dy * dy, axis=1) <= r * r
-            self.candidates = (near & self.active).nonzero()[0]
+            self.candidates = self._near(x, y, r * r)
             self.candidate_list = self.candidates.tolist()
             # Each candidate's planned positions as plain floats, for cars_within.
             self._candidate_rows = [

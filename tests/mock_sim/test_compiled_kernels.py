@@ -29,7 +29,7 @@ from mock_sim.direct_telemetry import nearest_waypoints
 from mock_sim.driver import LaneKeeper
 from mock_sim.frenet import MAP_CENTRE_XY
 from mock_sim.fusion_frenet import CarFrenet, car_frenet_kernel
-from mock_sim.plan_kernel import np_max, np_min, plan_kernel
+from mock_sim.plan_kernel import near_kernel, np_max, np_min, plan_kernel
 from mock_sim.sense_kernel import NEEDS_NUMPY, SENSED, sense_kernel
 from mock_sim.track import Track, load_track
 from mock_sim.traffic_config import SENSE_TICKS
@@ -155,6 +155,41 @@ def test_plan_kernel_matches_its_source_and_the_numpy_form(args: dict[str, objec
     with np.errstate(all="ignore"):
         assert _same(got, plan_kernel.py_func(**args))
     assert _same(got, _plan_reference(args))
+
+
+# -- near_kernel ----------------------------------------------------------------------------
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    n=st.integers(min_value=0, max_value=8),
+    m=st.integers(min_value=1, max_value=SENSE_TICKS),
+    seed=st.integers(min_value=0, max_value=2**32 - 1),
+    specials=st.lists(st.tuples(st.integers(0, 200), any_float), max_size=3),
+    point=st.tuples(st.floats(-50.0, 50.0), st.floats(-50.0, 50.0)),
+    r2=st.one_of(st.floats(min_value=0.0, max_value=2000.0), st.sampled_from([0.0, math.inf])),
+)
+def test_near_kernel_matches_its_source_and_the_numpy_form(
+    n: int,
+    m: int,
+    seed: int,
+    specials: list[tuple[int, float]],
+    point: tuple[float, float],
+    r2: float,
+) -> None:
+    rng = np.random.default_rng(seed)
+    pxy = rng.uniform(-60.0, 60.0, size=(2, n, m))
+    for where, value in specials:
+        if pxy.size:
+            pxy.flat[where % pxy.size] = value
+    active = rng.uniform(size=n) < 0.8
+    x, y = point
+    got = near_kernel(pxy, active, x, y, r2)
+    with np.errstate(all="ignore"):
+        assert _same(got, near_kernel.py_func(pxy, active, x, y, r2))
+        state = SimpleNamespace(_px=pxy[0], _py=pxy[1], active=active)
+        want = TrafficState._near_numpy(state, x, y, r2)  # type: ignore[arg-type]
+    assert _same(got, want)
 
 
 # -- sense_kernel ---------------------------------------------------------------------------
@@ -435,6 +470,7 @@ def _reference_world(sim: MockSim) -> None:
     tr = sim.world.traffic
     tr._sense_compiled = lambda *args: False  # type: ignore[method-assign]
     tr._plan_arrays = tr._plan_numpy  # type: ignore[method-assign]
+    tr._near = tr._near_numpy  # type: ignore[method-assign]
 
 
 def _state(sim: MockSim) -> bytes:
