@@ -2,8 +2,9 @@
 
 One kernel, `sense_kernel`, does what mock_sim.traffic's sense did in numpy and plain floats
 for the active cars: raycast.nearest_hit (the nearest body ahead, the lowest body index on
-ties), the desired speed of the follower law, current_s_lat of a committed state, and the
-braking caps of traffic_safety.pairs_ahead_floats + safe_accels_floats with the NaN-sticky
+ties), the desired speed and the throttle gain of the follower law, current_s_lat of a
+committed state, the lane-change candidates (traffic_lanes._lane_decisions), and the braking
+caps of traffic_safety.pairs_ahead_floats + safe_accels_floats with the NaN-sticky
 minimum per follower. The same operations in the same order, so the same bits
 (tests/mock_sim/test_compiled_kernels.py compares it with its own source and the wrapper with
 the numpy/float path it replaces). Python's max(x, c) is spelled out (`x if not c > x else c`:
@@ -18,7 +19,7 @@ import numba
 import numpy as np
 
 from mock_sim.raycast import HALF_LENGTH_M, RAY_HALF_WIDTH_M, RAY_LENGTH_M, SENSOR_AHEAD_M
-from mock_sim.traffic_config import EGO_HALF_WIDTH_M, MPS_TO_MPH, SENSE_TICKS
+from mock_sim.traffic_config import ACCEL_FULL_MPS2, EGO_HALF_WIDTH_M, MPS_TO_MPH, SENSE_TICKS
 from mock_sim.traffic_safety import (
     BRAKE_GUARANTEED_MPS2,
     CAR_LENGTH_M,
@@ -46,6 +47,7 @@ def _max0(x: float) -> float:
 @numba.njit(cache=True)
 def sense_kernel(
     act: np.ndarray,
+    sin_phase: np.ndarray,
     pxy: np.ndarray,
     pv: np.ndarray,
     col: int,
@@ -63,9 +65,10 @@ def sense_kernel(
     prev_wp: np.ndarray,
     ego: np.ndarray,
     flags: np.ndarray,
-) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """sense for the active cars `act` of a committed state (no plan in progress).
 
+    sin_phase (na): the sine of each active car's noise phase (numpy's, computed outside);
     pxy (2, n, m), pv (n, m): the plan arrays, column `col` the current state; u (2, n): the
     chord directions; car_f, k, length: chord fraction, target waypoint and chord length; lat,
     lat_target: lane offsets now and aimed at; vmax_mph: top speeds; last_change: each car's
@@ -76,8 +79,9 @@ def sense_kernel(
     changes, floats_rule (the old float search's NaN test: a NaN sum of s, else any
     non-finite s).
 
-    Returns (status, desired_mph (na), cand (na): the lane-change candidates, safe_accel (n),
-    s_all (n)). With status NEEDS_NUMPY the other outputs are meaningless."""
+    Returns (status, desired_mph (na), the accel gain (na), cand (na): the lane-change
+    candidates, safe_accel (n), s_all (n)). With status NEEDS_NUMPY the other outputs are
+    meaningless."""
     n = pv.shape[0]
     na = act.size
     ego_x, ego_y, ego_v, ego_s, ego_d = ego[0], ego[1], ego[2], ego[3], ego[4]
@@ -86,6 +90,9 @@ def sense_kernel(
     unit_bug, spontaneous, floats_rule = flags[0], flags[1], flags[2]
     s_cum, seg_len = track_tables[0], track_tables[1]
     desired = np.empty(na)
+    gain = np.empty(na)
+    for c in range(na):
+        gain[c] = ACCEL_FULL_MPS2 * (0.9 + 0.1 * (0.5 + 0.5 * sin_phase[c]))
     cand = np.zeros(na, dtype=np.bool_)
     safe = np.full(n, np.inf)
     # current_s_lat, committed: s = s_cum[chord] + f * seg_len[chord], chord = k - 1 (wrapped).
@@ -116,7 +123,7 @@ def sense_kernel(
         if not math.isfinite(s_b[c]):
             finite = False
     if (floats_rule and math.isnan(total)) or (not floats_rule and not finite):
-        return NEEDS_NUMPY, desired, cand, safe, s_all
+        return NEEDS_NUMPY, desired, gain, cand, safe, s_all
     # The raycast (raycast.nearest_hit) over the bodies: cars then the ego.
     bx = np.empty(na + 1)
     by = np.empty(na + 1)
@@ -206,4 +213,4 @@ def sense_kernel(
                     if cap < cap_best or cap != cap:
                         cap_best = cap
         safe[act[f]] = cap_best
-    return SENSED, desired, cand, safe, s_all
+    return SENSED, desired, gain, cand, safe, s_all

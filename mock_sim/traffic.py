@@ -187,8 +187,11 @@ class Traffic(TrafficLanes):
                 cfg.waypoint_zone_m,
             ]
         )
-        status, desired, cand, safe, s_all = sense_kernel(
+        every = na == self.n
+        phase = (self.noise_phase if every else self.noise_phase[act]) + tick * DT_S * 0.7
+        status, desired, gain, cand, safe, s_all = sense_kernel(
             act,
+            np.sin(phase),  # numpy's sine (numba's may differ in the last bit)
             self._pxy,
             self._pv,
             self._col,
@@ -209,9 +212,6 @@ class Traffic(TrafficLanes):
         )
         if status != SENSED:
             return False
-        every = na == self.n
-        phase = (self.noise_phase if every else self.noise_phase[act]) + tick * DT_S * 0.7
-        gain = ACCEL_FULL_MPS2 * (0.9 + 0.1 * (0.5 + 0.5 * np.sin(phase)))
         if every:
             self.desired_mph = desired
             self._accel_gain = gain

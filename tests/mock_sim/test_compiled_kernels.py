@@ -245,7 +245,8 @@ def sense_inputs(draw: st.DrawFn) -> tuple[object, ...]:
     flags = np.array([draw(st.booleans()) for _ in range(3)])
     cars = (car_f, k, lat, lat_target, vmax_mph, length, last_change.astype(np.int64))
     rules = (tick, int(rng.choice([60, 100])), track_tables, prev_wp)
-    return (act, pxy, pv, col, u, *cars, *rules, ego, flags)
+    sin_phase = np.sin(rng.uniform(0.0, 100.0, size=act.size))
+    return (act, sin_phase, pxy, pv, col, u, *cars, *rules, ego, flags)
 
 
 @settings(max_examples=300, deadline=None)
