@@ -26,6 +26,7 @@ from collections.abc import Sequence
 
 import numba
 import numpy as np
+from numba.extending import register_jitable
 
 from mock_sim.frenet import MAP_CENTRE_XY
 from mock_sim.track import Track
@@ -139,7 +140,7 @@ class CarFrenet:
         return self.last_s, self.last_d
 
 
-@numba.njit(cache=True)
+@register_jitable  # compiled into the kernels that call it
 def _closest(
     x: float,
     y: float,

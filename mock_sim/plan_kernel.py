@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from numba.extending import register_jitable
 
 from mock_sim.traffic_config import (
     BRAKE_FULL_MPS2,
@@ -22,13 +23,13 @@ from mock_sim.traffic_config import (
 )
 
 
-@numba.njit(cache=True)
+@register_jitable  # compiled into the kernels that call it
 def np_min(a: float, b: float) -> float:
     """np.minimum(a, b) on two floats: a NaN wins; of two equal values (0.0, -0.0) the second."""
     return a if (a < b or a != a) else b
 
 
-@numba.njit(cache=True)
+@register_jitable  # compiled into the kernels that call it
 def np_max(a: float, b: float) -> float:
     """np.maximum(a, b) on two floats: a NaN wins; of two equal values (0.0, -0.0) the second."""
     return a if (a > b or a != a) else b

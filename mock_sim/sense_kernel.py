@@ -17,6 +17,7 @@ import math
 
 import numba
 import numpy as np
+from numba.extending import register_jitable
 
 from mock_sim.raycast import HALF_LENGTH_M, RAY_HALF_WIDTH_M, RAY_LENGTH_M, SENSOR_AHEAD_M
 from mock_sim.traffic_config import ACCEL_FULL_MPS2, EGO_HALF_WIDTH_M, MPS_TO_MPH, SENSE_TICKS
@@ -38,7 +39,7 @@ SENSED = 0  # every output filled
 NEEDS_NUMPY = 1  # the s values hold what the float search cannot sort (NaN): use numpy
 
 
-@numba.njit(cache=True)
+@register_jitable  # compiled into the kernels that call it
 def _max0(x: float) -> float:
     """Python's max(x, 0.0): x unless 0.0 > x (a NaN x is returned)."""
     return x if not x < 0.0 else 0.0

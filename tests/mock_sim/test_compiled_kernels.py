@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from types import SimpleNamespace
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -72,12 +73,20 @@ def _same(a: object, b: object) -> bool:
 # -- np_min / np_max: numpy's answers on floats ---------------------------------------------
 
 
+# The helpers are register_jitable (compiled into their callers); these compile them alone.
+_compiled_min = numba.njit(lambda a, b: np_min(a, b))
+_compiled_max = numba.njit(lambda a, b: np_max(a, b))
+
+
 @pytest.mark.parametrize("a", SPECIAL)
 @pytest.mark.parametrize("b", SPECIAL)
 def test_np_min_max_give_numpys_answers(a: float, b: float) -> None:
-    for kernel, ufunc in ((np_min, np.minimum), (np_max, np.maximum)):
+    for helper, compiled, ufunc in (
+        (np_min, _compiled_min, np.minimum),
+        (np_max, _compiled_max, np.maximum),
+    ):
         want = ufunc(np.array([a] * 9), np.array([b] * 9))[0]  # an array loop, as the callers
-        for form in (kernel, kernel.py_func):
+        for form in (compiled, helper):
             got = np.float64(form(a, b))
             assert got.tobytes() == want.tobytes() or (np.isnan(got) and np.isnan(want))
 
