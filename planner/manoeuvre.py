@@ -28,6 +28,7 @@ import math
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -113,9 +114,17 @@ def straddle_run(
 ) -> int:
     """Longest run of simulator steps astride a lane line over samples `steps_per_sample`
     steps apart, the first run starting from `spent_steps` (steps already spent astride)."""
+    d = np.ascontiguousarray(d_m, dtype=np.float64).reshape(-1)
+    return int(_straddle_kernel(d, int(spent_steps), int(steps_per_sample)))
+
+
+@numba.njit(cache=True)
+def _straddle_kernel(d_m: FloatArray, spent_steps: int, steps_per_sample: int) -> int:
+    """straddle_run's loop, compiled."""
     run = spent_steps
     longest = 0  # a run already over when the prediction starts is history, not a risk
-    for d in np.asarray(d_m, dtype=np.float64).tolist():
+    for k in range(d_m.shape[0]):
+        d = d_m[k]
         if (3.05 < d < 4.95) or (7.05 < d < 8.95):  # STRADDLE_BANDS_M
             run += steps_per_sample
             if run > longest:
@@ -123,6 +132,16 @@ def straddle_run(
         else:
             run = 0
     return longest
+
+
+@numba.njit(cache=True)
+def _stop_index_kernel(v_mps: FloatArray, d_m: FloatArray, destination_m: float) -> int:
+    """The first sample predicted stopped (under STOPPED_MPS) further than 0.3 m from the
+    destination d, or -1."""
+    for k in range(d_m.shape[0]):
+        if v_mps[k] < STOPPED_MPS and abs(d_m[k] - destination_m) > 0.3:
+            return k
+    return -1
 
 
 def follower_offsets_m(v0_mps: float, times_s: FloatArray, uncertain: bool) -> FloatArray:
@@ -146,105 +165,135 @@ def follower_speeds_mps(v0_mps: float, times_s: FloatArray, uncertain: bool) -> 
     return out
 
 
-@dataclass(frozen=True, slots=True)
-class _Cars:
-    """The checked cars as columns (one row per car), built once per assessment."""
-
-    ids: list[int]
-    gap_m: FloatArray  # (n, 1)
-    speed_mps: FloatArray  # (n, 1)
-    d_m: FloatArray  # (n, 1): the car's d now
-    rate_mps: FloatArray  # (n, 1): its lateral speed
-    d_lo_m: FloatArray  # (n, 1): its d is predicted within [d_lo, d_hi] (now .. destination)
-    d_hi_m: FloatArray
-    uncertain_behind: list[bool]  # uncertain speed and behind us now (speeds up, scenario 0)
-    contact_only: list[bool]
-
-    @classmethod
-    def of(
-        cls,
-        cars: Sequence[SceneCar],
-        lateral_speeds: Mapping[int, float],
-        uncertain_ids: Collection[int],
-        contact_only_ids: Collection[int],
-    ) -> _Cars:
-        rates = [lateral_speeds.get(c.id, 0.0) for c in cars]
-        dests = [lateral_destination_m(c.d_m, r) for c, r in zip(cars, rates, strict=True)]
-        d_now = [c.d_m for c in cars]
-
-        def col(values: list[float]) -> FloatArray:
-            return np.array(values, dtype=np.float64)[:, None]
-
-        return cls(
-            ids=[c.id for c in cars],
-            gap_m=col([c.gap_m for c in cars]),
-            speed_mps=col([c.speed_mps for c in cars]),
-            d_m=col(d_now),
-            rate_mps=col(rates),
-            d_lo_m=col([min(d, e) for d, e in zip(d_now, dests, strict=True)]),
-            d_hi_m=col([max(d, e) for d, e in zip(d_now, dests, strict=True)]),
-            uncertain_behind=[c.id in uncertain_ids and c.gap_m < 0.0 for c in cars],
-            contact_only=[c.id in contact_only_ids for c in cars],
-        )
+def _car_table(
+    cars: Sequence[SceneCar],
+    lateral_speeds: Mapping[int, float],
+    uncertain_ids: Collection[int],
+    contact_only_ids: Collection[int],
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """The checked cars as rows, built once per assessment: (n, 6) floats gap, speed, d now,
+    lateral speed, and the band [d_lo, d_hi] its d is predicted within (now .. destination);
+    (n, 2) flags: uncertain speed and behind us now (speeds up, scenario 0), contact only."""
+    rows = []
+    flags = []
+    for c in cars:
+        rate = lateral_speeds.get(c.id, 0.0)
+        d = c.d_m
+        dest = lateral_destination_m(d, rate)
+        rows.append((c.gap_m, c.speed_mps, d, rate, min(d, dest), max(d, dest)))
+        flags.append((c.id in uncertain_ids and c.gap_m < 0.0, c.id in contact_only_ids))
+    return np.array(rows, dtype=np.float64), np.array(flags, dtype=np.bool_)
 
 
-def _margins(
-    ego: EgoPrediction,
+@numba.njit(cache=True)
+def _worst_kernel(
+    times_s: FloatArray,
+    ego_ds_m: FloatArray,
+    ego_d_m: FloatArray,
     ego_v: FloatArray,
-    cars: _Cars,
+    cars: FloatArray,
+    flags: NDArray[np.bool_],
     uncertain: bool,
     threshold_m: float,
     followers_only: bool,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(margin, distance, required), cars x times, of every car against one ego trajectory.
-    Element by element the operations of `follower_offsets_m`, `follower_speeds_mps` and a
-    car's clipped lateral motion, for all cars at once (`uncertain`: the speeding-up rule
-    applies to the cars flagged uncertain_behind)."""
-    t = ego.times_s
-    v0 = cars.speed_mps
-    pos = v0 * t
-    v_car = np.repeat(v0, len(t), axis=1)
-    if uncertain:
-        rows = [
-            j
-            for j, flag in enumerate(cars.uncertain_behind)
-            if flag and float(v0[j, 0]) < TRAFFIC_MAX_SPEED_MPS
-        ]
-        if rows:
-            v = v0[rows]
-            t_up = (TRAFFIC_MAX_SPEED_MPS - v) / FOLLOWER_ACCEL_MPS2
-            early = v * t + 0.5 * FOLLOWER_ACCEL_MPS2 * t * t
-            at_up = v * t_up + 0.5 * FOLLOWER_ACCEL_MPS2 * t_up * t_up
-            late = at_up + TRAFFIC_MAX_SPEED_MPS * (t - t_up)
-            pos[rows] = np.where(t < t_up, early, late)
-            v_car[rows] = np.minimum(TRAFFIC_MAX_SPEED_MPS, v + FOLLOWER_ACCEL_MPS2 * t)
-    along = cars.gap_m + pos - ego.ds_m
-    car_d = np.clip(cars.d_m + cars.rate_mps * t, cars.d_lo_m, cars.d_hi_m)
-    across = np.abs(car_d - ego.d_m)
-    dist = np.hypot(along, across)
-    behind = along < 0.0
-    conflict = behind & (across < LATERAL_CONFLICT_M)
-    closing = np.maximum(v_car - ego_v, 0.0)
-    extra = closing * closing / (2.0 * FOLLOWER_BRAKE_MPS2)
-    required = threshold_m + np.where(conflict, extra, 0.0)
-    margin = dist - required
-    # A follower that has seen us (nearly in its lane) for its reaction time brakes for us:
-    # nothing after that moment is its prediction's to judge.
-    sees = behind & (across < FOLLOWER_SEES_M)
-    react = round(FOLLOWER_REACTION_S / max(float(t[1] - t[0]), 1e-3)) if len(t) > 1 else 0
-    # From the first time it has seen us on react + 1 samples in a row (a full window).
-    window = react + 1
-    seen = np.cumsum(sees, axis=1, dtype=np.int64)
-    seen[:, window:] -= seen[:, :-window].copy()
-    full = seen >= window
-    after = np.logical_or.accumulate(full, axis=1)
-    margin = np.where(after & behind, np.inf, margin)
-    if followers_only:
-        margin = np.where(behind, margin, np.inf)
-    contact = [j for j, flag in enumerate(cars.contact_only) if flag]
-    if contact:
-        margin[contact] = np.where(across[contact] < LATERAL_CONFLICT_M, margin[contact], np.inf)
-    return margin, dist, required
+    window: int,
+    best_m: float,
+) -> tuple[float, int, int, float, float, int]:
+    """Every car (rows of `_car_table`) against one ego trajectory, car by car, time by time:
+    margin = distance - required, the rules of `follower_offsets_m`, `follower_speeds_mps`,
+    a car's clipped lateral motion and its reaction (a follower that has seen us on `window`
+    samples in a row brakes for us: nothing after is its prediction's to judge).
+
+    Returns (margin, car row, time index, distance, required) of the first car whose worst
+    moment (its first, on ties) is below `best_m`, then of every later car below that (row
+    -1 when none is), and the first time index with any margin below zero (-1: none).
+    Plain float64 arithmetic in the order of the numpy form it replaced (numpy's
+    maximum/minimum/clip, NaN included; np.hypot is the C library's in both)."""
+    m = times_s.shape[0]
+    if ego_ds_m.shape[0] != m or ego_d_m.shape[0] != m or ego_v.shape[0] != m:
+        raise ValueError("an ego prediction's arrays differ in length")
+    half_accel = 0.5 * FOLLOWER_ACCEL_MPS2
+    best_row = -1
+    best_k = -1
+    best_dist = 0.0
+    best_required = 0.0
+    first_k = -1
+    for j in range(cars.shape[0]):
+        gap = cars[j, 0]
+        v0 = cars[j, 1]
+        d0 = cars[j, 2]
+        rate = cars[j, 3]
+        d_lo = cars[j, 4]
+        d_hi = cars[j, 5]
+        speeds_up = uncertain and flags[j, 0] and v0 < TRAFFIC_MAX_SPEED_MPS
+        contact_only = flags[j, 1]
+        t_up = 0.0
+        at_up = 0.0
+        if speeds_up:
+            t_up = (TRAFFIC_MAX_SPEED_MPS - v0) / FOLLOWER_ACCEL_MPS2
+            at_up = v0 * t_up + half_accel * t_up * t_up
+        run = 0
+        after = False
+        worst = math.inf
+        worst_k = -1
+        worst_dist = 0.0
+        worst_required = 0.0
+        for k in range(m):
+            t = times_s[k]
+            if speeds_up:
+                if t < t_up:
+                    pos = v0 * t + half_accel * t * t
+                else:
+                    pos = at_up + TRAFFIC_MAX_SPEED_MPS * (t - t_up)
+                v_up = v0 + FOLLOWER_ACCEL_MPS2 * t
+                v_car = (
+                    v_up
+                    if (math.isnan(v_up) or v_up < TRAFFIC_MAX_SPEED_MPS)
+                    else (TRAFFIC_MAX_SPEED_MPS)
+                )
+            else:
+                pos = v0 * t
+                v_car = v0
+            along = gap + pos - ego_ds_m[k]
+            car_d = d0 + rate * t
+            if not math.isnan(car_d) and not car_d > d_lo:  # np.clip's max, then min
+                car_d = d_lo
+            if not math.isnan(car_d) and not car_d < d_hi:
+                car_d = d_hi
+            across = abs(car_d - ego_d_m[k])
+            dist = np.hypot(along, across)
+            behind = along < 0.0
+            closing = v_car - ego_v[k]
+            if not (closing >= 0.0 or math.isnan(closing)):  # np.maximum(closing, 0.0)
+                closing = 0.0
+            extra = closing * closing / (2.0 * FOLLOWER_BRAKE_MPS2)
+            if behind and across < LATERAL_CONFLICT_M:
+                required = threshold_m + extra
+            else:
+                required = threshold_m + 0.0
+            margin = dist - required
+            run = run + 1 if (behind and across < FOLLOWER_SEES_M) else 0
+            if run >= window:
+                after = True
+            if (after and behind) or (followers_only and not behind):
+                margin = math.inf
+            if contact_only and not across < LATERAL_CONFLICT_M:
+                margin = math.inf
+            if margin < 0.0 and (first_k < 0 or k < first_k):
+                first_k = k
+            # np.argmin: the first minimum, or the first NaN.
+            if worst_k < 0 or (not math.isnan(worst) and (margin < worst or math.isnan(margin))):
+                worst = margin
+                worst_k = k
+                worst_dist = dist
+                worst_required = required
+        if worst_k >= 0 and worst < best_m:
+            best_m = worst
+            best_row = j
+            best_k = worst_k
+            best_dist = worst_dist
+            best_required = worst_required
+    return best_m, best_row, best_k, best_dist, best_required, first_k
 
 
 def assess(
@@ -272,46 +321,53 @@ def assess(
     Frenet, planner/monitor_frenet.py), for the straddle rule; the nominal d if None.
     """
     vd = lateral_speeds or {}
-    best: tuple[float, int | None, float | None, float, float, str] = (
-        math.inf,
+    best_m = math.inf
+    best: tuple[int | None, float | None, float, float, str] = (
         None,
         None,
         math.inf,
         threshold_m,
         scenarios[0][0],
     )
-    table = _Cars.of(cars, vd, uncertain_ids, contact_only_ids) if cars else None
     first_conflict = math.inf
-    for index, (name, ego, ego_v) in enumerate(scenarios):
-        if table is None:
-            break
-        margin, dist, required = _margins(
-            ego, ego_v, table, index == 0, threshold_m, followers_only=index > 0
-        )
-        bites = np.flatnonzero((margin < 0.0).any(axis=0))
-        if len(bites):
-            first_conflict = min(first_conflict, float(ego.times_s[int(bites[0])]))
-        # Each car's worst moment, then the worst car (the first one on ties, as car by car).
-        worst = np.argmin(margin, axis=1).tolist()
-        for j, k in enumerate(worst):
-            if margin[j, k] < best[0]:
-                best = (
-                    float(margin[j, k]),
-                    table.ids[j],
-                    float(ego.times_s[k]),
-                    float(dist[j, k]),
-                    float(required[j, k]),
-                    name,
-                )
+    if cars:
+        table, flags = _car_table(cars, vd, uncertain_ids, contact_only_ids)
+        for index, (name, ego, ego_v) in enumerate(scenarios):
+            t = _floats(ego.times_s)
+            react = round(FOLLOWER_REACTION_S / max(float(t[1] - t[0]), 1e-3)) if len(t) > 1 else 0
+            best_m, row, k, dist, required, first_k = _worst_kernel(
+                t,
+                _floats(ego.ds_m),
+                _floats(ego.d_m),
+                _floats(ego_v),
+                table,
+                flags,
+                index == 0,
+                float(threshold_m),
+                index > 0,
+                react + 1,
+                best_m,
+            )
+            if first_k >= 0:
+                first_conflict = min(first_conflict, float(t[first_k]))
+            if row >= 0:
+                best = (cars[row].id, float(t[k]), dist, required, name)
     _, nominal, nominal_v = scenarios[0]
     sample = max(1, round(float(nominal.times_s[1] - nominal.times_s[0]) / DT_S))
     monitor_d = nominal.d_m if straddle_d_m is None else straddle_d_m
     straddle = straddle_run(monitor_d, spent_straddle_steps, sample)
     stops_at = None
     if destination_m is not None:
-        stuck = (nominal_v < STOPPED_MPS) & (np.abs(nominal.d_m - destination_m) > 0.3)
-        if stuck.any():
-            stops_at = float(nominal.d_m[int(np.argmax(stuck))])
-    return Assessment(
-        best[0], best[1], best[2], best[3], best[4], best[5], straddle, stops_at, first_conflict
-    )
+        nominal_d = _floats(nominal.d_m)
+        nominal_v = _floats(nominal_v)
+        if nominal_v.shape != nominal_d.shape:
+            raise ValueError("the nominal speeds and d differ in length")
+        stop = _stop_index_kernel(nominal_v, nominal_d, float(destination_m))
+        if stop >= 0:
+            stops_at = float(nominal_d[stop])
+    return Assessment(best_m, *best, straddle, stops_at, first_conflict)
+
+
+def _floats(values: FloatArray) -> FloatArray:
+    """A contiguous float64 array (the kernels' one signature), without a copy when it is."""
+    return np.ascontiguousarray(values, dtype=np.float64)
