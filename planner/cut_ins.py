@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from planner.safety import CHANGING_LANES_MPS, lateral_destination_m
-from planner.scene import LANE_COUNT, Scene, lane_centre_m, lane_of
+from planner.scene import LANE_COUNT, Scene, SceneCar, lane_centre_m, lane_of
 
 MPH_TO_MPS = 0.44704
 TRAFFIC_LATERAL_MPS = 2.0  # traffic moves sideways at about 1.6 m/s; a margin on top
@@ -40,18 +40,25 @@ def potential_cut_ins(
     (not the ego's lane) that could start moving into it now."""
     centre = lane_centre_m(target)
     ego_lane = lane_of(ego_d_m)
-    sides = [lane for lane in (target - 1, target + 1) if 0 <= lane < LANE_COUNT]
+    # The centres of the lanes beside the target, not the ego's: a car settled near one
+    # (within SETTLED_M) is in that lane by lane_of too.
+    side_centres = [
+        lane_centre_m(lane)
+        for lane in (target - 1, target + 1)
+        if 0 <= lane < LANE_COUNT and lane != ego_lane
+    ]
     ego_seen = abs(ego_d_m - centre) <= EGO_SEEN_M
-    in_target = [c for c in scene.cars if abs(c.d_m - centre) <= LANE_BAND_M]
+    in_target: list[SceneCar] | None = None  # built when first needed
     out: dict[int, float] = {}
     for car in scene.cars:
-        lane = lane_of(car.d_m)
-        if lane == ego_lane or lane not in sides:
-            continue
-        if abs(car.d_m - lane_centre_m(lane)) > SETTLED_M:
+        d = car.d_m
+        for side_centre in side_centres:
+            if abs(d - side_centre) <= SETTLED_M:
+                break
+        else:
             continue
         rate = lateral_speeds.get(car.id, 0.0)
-        if abs(rate) >= CHANGING_LANES_MPS and lateral_destination_m(car.d_m, rate) == centre:
+        if abs(rate) >= CHANGING_LANES_MPS and lateral_destination_m(d, rate) == centre:
             continue  # already moving in: the check follows its own lateral speed
         # A car that has just arrived from the target lane still shows its old lateral speed,
         # and may turn back once its minimum time between changes has passed (PROTOCOL.md §8:
@@ -60,10 +67,12 @@ def potential_cut_ins(
             continue
         if ego_seen and abs(car.gap_m) <= EGO_CLEAR_GAP_M:
             continue  # it sees us: the lane is not clear for it
+        if in_target is None:
+            in_target = [c for c in scene.cars if abs(c.d_m - centre) <= LANE_BAND_M]
         if any(
             other.id != car.id and abs(other.gap_m - car.gap_m) <= LANE_CLEAR_GAP_M
             for other in in_target
         ):
             continue
-        out[car.id] = TRAFFIC_LATERAL_MPS if centre > car.d_m else -TRAFFIC_LATERAL_MPS
+        out[car.id] = TRAFFIC_LATERAL_MPS if centre > d else -TRAFFIC_LATERAL_MPS
     return out

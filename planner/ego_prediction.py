@@ -17,13 +17,20 @@ import dataclasses
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from planner.config import PlannerConfig
 from planner.lateral import LateralPlan
 from planner.manoeuvre import LATERAL_CONFLICT_M, Assessment
-from planner.safety import EgoPrediction, cars_to_check, lateral_destination_m, predict_ego
+from planner.safety import (
+    EgoPrediction,
+    cars_to_check,
+    ego_d_at,
+    lateral_destination_m,
+    plan_params,
+)
 from planner.scene import Scene, SceneCar
 from planner.sent_path import PointState
 from planner.speed import speed_profile
@@ -59,16 +66,36 @@ def predict_scenarios(
     times = np.arange(n + 1, dtype=np.float64) * PREDICTION_STEP_S
     out = []
     braking = [(gap, v * LEADER_BRAKE_FACTOR) for gap, v in leaders]
+    params = plan_params(plan)
     for name, ahead in (("nominal", leaders), ("leaders brake", braking)):
         v, _, dist = speed_profile(
             car.v, car.a, n, ahead, v_cap, config, kappa, close_follower, step_s=PREDICTION_STEP_S
         )
-        ds = np.concatenate([[0.0], dist])
-        speeds = np.concatenate([[car.v], v])
-        out.append((name, predict_ego(plan, car.s, times, ds), speeds))
+        ds, speeds, d = _along_plan_kernel(float(car.v), float(car.s), v, dist, params)
+        out.append((name, EgoPrediction(times, ds, d), speeds))
         if not leaders:
             break  # nobody ahead to brake
     return out
+
+
+@numba.njit(cache=True)
+def _along_plan_kernel(
+    v0_mps: float, s_now_m: float, v_mps: FloatArray, dist_m: FloatArray, params: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """A speed profile as a prediction: distances and speeds from the start (0 and v0 first)
+    and the ego's d along the plan (planner/safety.py `predict_ego`, the same bits)."""
+    n = dist_m.shape[0]
+    ds = np.empty(n + 1)
+    speeds = np.empty(n + 1)
+    d = np.empty(n + 1)
+    ds[0] = 0.0
+    speeds[0] = v0_mps
+    for k in range(n):
+        ds[k + 1] = dist_m[k]
+        speeds[k + 1] = v_mps[k]
+    for k in range(n + 1):
+        d[k] = ego_d_at(s_now_m, ds[k], params)
+    return ds, speeds, d
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,7 +143,14 @@ def stop_risk(
         for c in cars_to_check(scene, lane, cfg.follow_corridor_m, lateral_speeds):
             if c.gap_m > 0.0:
                 ahead[c.id] = c
-    if not ahead:
+    # The cars ahead that may brake fully, and what for; the ego's braking profile only when
+    # one may (most moves have none).
+    triggers = []
+    for c in ahead.values():
+        trigger = brake_trigger(c, scene.cars, lateral_speeds, horizon_s)
+        if trigger is not None:
+            triggers.append((c, trigger))
+    if not triggers:
         return None
     n = max(1, round(cfg.safety_horizon_s / PREDICTION_STEP_S))
     react = min(n, max(1, round(STOP_REACTION_S / PREDICTION_STEP_S)))
@@ -128,10 +162,7 @@ def stop_risk(
     t_react = react * PREDICTION_STEP_S
     later = [(gap + v_l * t_react - moved, v_l) for gap, v_l in leaders]
     worst: StopRisk | None = None
-    for c in ahead.values():
-        trigger = brake_trigger(c, scene.cars, lateral_speeds, horizon_s)
-        if trigger is None:
-            continue
+    for c, trigger in triggers:
         floor = braked_speed_mps(trigger, trigger.id in braking_ids)
         gap_eq, v_eq = equivalent_leader(c.gap_m + c.speed_mps * t_react, c.speed_mps, floor)
         _, _, d2 = speed_profile(

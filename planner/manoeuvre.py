@@ -32,7 +32,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.safety import EgoPrediction, lateral_destination_m
+from planner.safety import CHANGING_LANES_MPS, EgoPrediction, lateral_destination_m
 from planner.scene import SceneCar
 
 FloatArray = NDArray[np.float64]
@@ -179,8 +179,11 @@ def _car_table(
     for c in cars:
         rate = lateral_speeds.get(c.id, 0.0)
         d = c.d_m
-        dest = lateral_destination_m(d, rate)
-        rows.append((c.gap_m, c.speed_mps, d, rate, min(d, dest), max(d, dest)))
+        if abs(rate) < CHANGING_LANES_MPS:  # lateral_destination_m: its own d
+            rows.append((c.gap_m, c.speed_mps, d, rate, d, d))
+        else:
+            dest = lateral_destination_m(d, rate)
+            rows.append((c.gap_m, c.speed_mps, d, rate, min(d, dest), max(d, dest)))
         flags.append((c.id in uncertain_ids and c.gap_m < 0.0, c.id in contact_only_ids))
     return np.array(rows, dtype=np.float64), np.array(flags, dtype=np.bool_)
 

@@ -12,6 +12,7 @@ import math
 import weakref
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -59,10 +60,11 @@ class MapTables:
 
     def monitor_d_many(self, s_m: FloatArray, d_m: FloatArray) -> FloatArray:
         """monitor_d of every (s_m[i], d_m[i])."""
-        table = self.monitor_offset_m
-        i = np.fmod(s_m, self.max_s).astype(np.int64) % table.shape[1]
-        result: FloatArray = d_m + np.where(d_m < 6.0, table[0, i], table[1, i])
-        return result
+        s = np.ascontiguousarray(s_m, dtype=np.float64)
+        d = np.ascontiguousarray(d_m, dtype=np.float64)
+        if s.shape != d.shape or s.ndim != 1:
+            raise ValueError(f"monitor_d_many wants two 1-D arrays alike, not {s.shape}, {d.shape}")
+        return _monitor_d_kernel(self.monitor_offset_m, self.max_s, s, d)
 
     def curvature_ahead(self, s_m: float, v_mps: float) -> float:
         """Worst |curvature| of the road over the next second (from the 1 m table)."""
@@ -101,3 +103,18 @@ def _monitor_offsets(track: Track, s_m: FloatArray) -> FloatArray:
         x, y = track.to_xy(s_m, np.full_like(s_m, line_d))
         rows.append(monitor_d_m(track.waypoints_xy, directions, x, y) - line_d)
     return np.array(rows)
+
+
+@numba.njit(cache=True)
+def _monitor_d_kernel(
+    offsets_m: FloatArray, max_s: float, s_m: FloatArray, d_m: FloatArray
+) -> FloatArray:
+    """MapTables.monitor_d_many's loop: the row of the nearer line, at the 1 m index of
+    fmod(s, max_s) truncated (numpy's astype) and wrapped (a floor modulo, as numpy's %)."""
+    n = offsets_m.shape[1]
+    out = np.empty(s_m.shape[0])
+    for k in range(s_m.shape[0]):
+        i = int(np.fmod(s_m[k], max_s)) % n
+        d = d_m[k]
+        out[k] = d + (offsets_m[0, i] if d < 6.0 else offsets_m[1, i])
+    return out

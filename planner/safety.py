@@ -12,9 +12,11 @@ controller decides what to do with the verdict (cancel and keep the lane, count,
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -50,11 +52,51 @@ def predict_ego(
     plan: LateralPlan, s_now_m: float, times_s: FloatArray, ds_m: FloatArray
 ) -> EgoPrediction:
     """The ego along `plan` from unwrapped s_now, having driven ds_m[k] by times_s[k]."""
+    ds = np.asarray(ds_m, dtype=np.float64)
+    d = _ego_d_kernel(float(s_now_m), np.ascontiguousarray(ds).reshape(-1), plan_params(plan))
+    return EgoPrediction(np.asarray(times_s, dtype=np.float64), ds, d.reshape(ds.shape))
+
+
+def plan_params(plan: LateralPlan) -> FloatArray:
+    """What the kernels need of a lateral plan: s0, s1, d_end, then its six coefficients."""
+    return np.array((plan.s0_m, plan.s1_m, plan.d_end_m, *plan.coef), dtype=np.float64)
+
+
+@numba.njit(cache=True)
+def plan_d_at(params: FloatArray, s_m: float) -> float:
+    """`LateralPlan.d` at one s, params from `plan_params`: the same operations (numpy's
+    maximum and minimum, NaN included), so the same bits. Past s1 the polynomial at u = 1
+    is what `d` returns there too."""
+    s0 = params[0]
+    s1 = params[1]
+    if s1 <= s0:
+        return params[2]
+    u = (s_m - s0) / (s1 - s0)
+    if not (u >= 0.0 or math.isnan(u)):
+        u = 0.0
+    if not (u <= 1.0 or math.isnan(u)):
+        u = 1.0
+    c0, c1, c2, c3, c4, c5 = params[3], params[4], params[5], params[6], params[7], params[8]
+    return c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
+
+
+@numba.njit(cache=True)
+def ego_d_at(s_now_m: float, ds_m: float, params: FloatArray) -> float:
+    """predict_ego's d after driving ds_m from s_now_m: the plan at max(s, s0)."""
     s = s_now_m + ds_m
-    d = plan.d(np.maximum(s, plan.s0_m))
-    return EgoPrediction(
-        np.asarray(times_s, dtype=np.float64), np.asarray(ds_m, dtype=np.float64), d
-    )
+    s0 = params[0]
+    if not (s >= s0 or math.isnan(s)):  # np.maximum(s, s0)
+        s = s0
+    return plan_d_at(params, s)
+
+
+@numba.njit(cache=True)
+def _ego_d_kernel(s_now_m: float, ds_m: FloatArray, params: FloatArray) -> FloatArray:
+    """predict_ego's d at every ds_m."""
+    out = np.empty(ds_m.shape[0])
+    for k in range(ds_m.shape[0]):
+        out[k] = ego_d_at(s_now_m, ds_m[k], params)
+    return out
 
 
 def lateral_destination_m(d_m: float, lateral_speed_mps: float) -> float:
@@ -81,13 +123,19 @@ def cars_to_check(
     known) changing lanes into it."""
     centre = lane_centre_m(target_lane)
     vd = lateral_speeds or {}
-    return [
-        c
-        for c in scene.cars
-        if c.lane == target_lane
-        or abs(c.d_m - centre) < corridor_m
-        or abs(lateral_destination_m(c.d_m, vd.get(c.id, 0.0)) - centre) < corridor_m
-    ]
+    out = []
+    for c in scene.cars:
+        if c.lane == target_lane or abs(c.d_m - centre) < corridor_m:
+            out.append(c)
+            continue
+        # A car not changing lanes has its own d as destination: judged just above.
+        rate = vd.get(c.id, 0.0)
+        if (
+            not abs(rate) < CHANGING_LANES_MPS
+            and abs(lateral_destination_m(c.d_m, rate) - centre) < corridor_m
+        ):
+            out.append(c)
+    return out
 
 
 def predicted_distances(
