@@ -17,7 +17,6 @@ import dataclasses
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -26,8 +25,8 @@ from planner.lateral import LateralPlan
 from planner.manoeuvre import LATERAL_CONFLICT_M, Assessment
 from planner.safety import (
     EgoPrediction,
+    along_plan,
     cars_to_check,
-    ego_d_at,
     lateral_destination_m,
     plan_params,
 )
@@ -71,31 +70,11 @@ def predict_scenarios(
         v, _, dist = speed_profile(
             car.v, car.a, n, ahead, v_cap, config, kappa, close_follower, step_s=PREDICTION_STEP_S
         )
-        ds, speeds, d = _along_plan_kernel(float(car.v), float(car.s), v, dist, params)
+        ds, speeds, d = along_plan(float(car.v), float(car.s), v, dist, params)
         out.append((name, EgoPrediction(times, ds, d), speeds))
         if not leaders:
             break  # nobody ahead to brake
     return out
-
-
-@numba.njit(cache=True)
-def _along_plan_kernel(
-    v0_mps: float, s_now_m: float, v_mps: FloatArray, dist_m: FloatArray, params: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """A speed profile as a prediction: distances and speeds from the start (0 and v0 first)
-    and the ego's d along the plan (planner/safety.py `predict_ego`, the same bits)."""
-    n = dist_m.shape[0]
-    ds = np.empty(n + 1)
-    speeds = np.empty(n + 1)
-    d = np.empty(n + 1)
-    ds[0] = 0.0
-    speeds[0] = v0_mps
-    for k in range(n):
-        ds[k + 1] = dist_m[k]
-        speeds[k + 1] = v_mps[k]
-    for k in range(n + 1):
-        d[k] = ego_d_at(s_now_m, ds[k], params)
-    return ds, speeds, d
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,6 +105,7 @@ def stop_risk(
     braking_ids: Collection[int],
     lateral_speeds: Mapping[int, float],
     config: PlannerConfig,
+    checked: Sequence[SceneCar] | None = None,
 ) -> StopRisk | None:
     """The worst car ahead in `lanes` (the target lane, and mid-move the lane being left)
     that may brake fully during the move with no room for the ego, driving `plan`, to stop
@@ -134,15 +114,20 @@ def stop_risk(
     the controller would (its equivalent leader), with the braking the path allows beside
     the plan. Sweep laps adversarial 7000062 and 7000098 changed lanes behind such a car,
     which then braked at 11 m/s^2 mid-change; adversarial 9000007 turned back into its lane
-    behind one, random 9000030 turned back while still behind one in the lane it left."""
+    behind one, random 9000030 turned back while still behind one in the lane it left.
+    `checked`: the cars of `lanes` by `cars_to_check` under `lateral_speeds`, lane by lane
+    without repeats, when the caller has them (the safety check's own list)."""
     cfg = config
     v_start = max(car.v, cfg.lane_change_min_speed_mps)
     horizon_s = max(0.0, plan.s1_m - car.s) / v_start + cfg.lane_change_slack_s
     ahead: dict[int, SceneCar] = {}
-    for lane in lanes:
-        for c in cars_to_check(scene, lane, cfg.follow_corridor_m, lateral_speeds):
-            if c.gap_m > 0.0:
-                ahead[c.id] = c
+    if checked is None:
+        for lane in lanes:
+            for c in cars_to_check(scene, lane, cfg.follow_corridor_m, lateral_speeds):
+                if c.gap_m > 0.0:
+                    ahead[c.id] = c
+    else:
+        ahead = {c.id: c for c in checked if c.gap_m > 0.0}
     # The cars ahead that may brake fully, and what for; the ego's braking profile only when
     # one may (most moves have none).
     triggers = []

@@ -342,6 +342,8 @@ class LaneChangeController:
                 self._braking,
                 self._lateral_speed,
                 self.config,
+                # The same cars as above when no car was taken to start cutting in.
+                None if starts else cars,
             )
             assessment = with_stop_risk(assessment, risk)
         if assessment.car_id in starts and not assessment.collision_safe:

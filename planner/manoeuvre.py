@@ -357,11 +357,11 @@ def assess(
                 best = (cars[row].id, float(t[k]), dist, required, name)
     _, nominal, nominal_v = scenarios[0]
     sample = max(1, round(float(nominal.times_s[1] - nominal.times_s[0]) / DT_S))
-    monitor_d = nominal.d_m if straddle_d_m is None else straddle_d_m
-    straddle = straddle_run(monitor_d, spent_straddle_steps, sample)
+    nominal_d = _floats(nominal.d_m)
+    monitor_d = nominal_d if straddle_d_m is None else _floats(straddle_d_m)
+    straddle = int(_straddle_kernel(monitor_d, int(spent_straddle_steps), sample))
     stops_at = None
     if destination_m is not None:
-        nominal_d = _floats(nominal.d_m)
         nominal_v = _floats(nominal_v)
         if nominal_v.shape != nominal_d.shape:
             raise ValueError("the nominal speeds and d differ in length")

@@ -99,6 +99,29 @@ def _ego_d_kernel(s_now_m: float, ds_m: FloatArray, params: FloatArray) -> Float
     return out
 
 
+@numba.njit(cache=True)
+def along_plan(
+    v0_mps: float, s_now_m: float, v_mps: FloatArray, dist_m: FloatArray, params: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """A speed profile (planner/speed.py, from speed v0) as a prediction along the plan of
+    `params`: distances and speeds from the start (0 and v0 first) and the ego's d there,
+    as `predict_ego` gives it (the same bits)."""
+    n = dist_m.shape[0]
+    if v_mps.shape[0] != n:
+        raise ValueError("a speed profile's speeds and distances differ in length")
+    ds = np.empty(n + 1)
+    speeds = np.empty(n + 1)
+    d = np.empty(n + 1)
+    ds[0] = 0.0
+    speeds[0] = v0_mps
+    for k in range(n):
+        ds[k + 1] = dist_m[k]
+        speeds[k + 1] = v_mps[k]
+    for k in range(n + 1):
+        d[k] = ego_d_at(s_now_m, ds[k], params)
+    return ds, speeds, d
+
+
 def lateral_destination_m(d_m: float, lateral_speed_mps: float) -> float:
     """Where a car ends up laterally: the next lane centre in the direction it moves, if it is
     changing lanes; its own d otherwise."""
