@@ -69,10 +69,10 @@ def potential_cut_ins(
             continue  # it sees us: the lane is not clear for it
         if in_target is None:
             in_target = [c for c in scene.cars if abs(c.d_m - centre) <= LANE_BAND_M]
-        if any(
-            other.id != car.id and abs(other.gap_m - car.gap_m) <= LANE_CLEAR_GAP_M
-            for other in in_target
-        ):
-            continue
-        out[car.id] = TRAFFIC_LATERAL_MPS if centre > d else -TRAFFIC_LATERAL_MPS
+        gap = car.gap_m
+        for other in in_target:
+            if other.id != car.id and abs(other.gap_m - gap) <= LANE_CLEAR_GAP_M:
+                break  # the target lane is not clear for it
+        else:
+            out[car.id] = TRAFFIC_LATERAL_MPS if centre > d else -TRAFFIC_LATERAL_MPS
     return out

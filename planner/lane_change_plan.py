@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
 from planner.config import PlannerConfig
 from planner.lateral import LateralPlan
@@ -24,6 +25,7 @@ MAX_LENGTHEN_S = 0.5  # the most a plan is lengthened for its lateral accelerati
 SWITCH_GAIN_M = 1.0  # both ways out unsafe: switch only for this much more predicted margin
 SWITCH_GAIN_STEPS = 10  # (or, both collision-safe, this many fewer steps astride)
 DT_S = 0.02
+FloatArray = NDArray[np.float64]
 # Both ways out unsafe: the other way is taken (even after a turn) when the way we head for
 # conflicts within IMMINENT_S and the other way only IMMINENT_GAIN_S later or more (random lap
 # 7000063: a car cut into the lane a way back headed for, alongside; braking could not help).
@@ -53,7 +55,7 @@ def lane_change_plan(
     if min_duration_s is not None:
         v = min(v, max(anchor.v, floor_v) + 0.5 * cfg.max_accel_mps2 * min_duration_s)
     # Worst road curvature over the longest change, at this speed.
-    s_probe = anchor.s + np.linspace(0.0, v * cfg.lane_change_max_s, 24)
+    s_probe = anchor.s + probe_grid(v * cfg.lane_change_max_s)
     a_road = float(np.abs(track.curvature(s_probe)).max()) * v * v * 1.1
     budget = max(cfg.lane_change_lateral_budget_mps2 - a_road, 0.8)
     # A way back may use the whole monitor budget less the rounding noise (not comfort).
@@ -78,6 +80,25 @@ def lane_change_plan(
             anchor.s, d0, slope, curv, anchor.s + v * duration, lane_centre_m(target)
         )
     return plan
+
+
+PROBE_POINTS = 24  # road curvature samples over the longest change
+_PROBE_STEPS = np.arange(PROBE_POINTS, dtype=np.float64)
+
+
+def probe_grid(stop_m: float) -> FloatArray:
+    """np.linspace(0.0, stop_m, PROBE_POINTS), the same bits without its general set-up
+    (a third of a plan's cost): numpy's own steps for a start of 0."""
+    div = PROBE_POINTS - 1
+    step = stop_m / div
+    if step == 0:
+        grid = _PROBE_STEPS / div
+        grid = grid * stop_m
+    else:
+        grid = _PROBE_STEPS * step
+    grid += 0.0
+    grid[-1] = stop_m
+    return grid
 
 
 def shortened_change(
