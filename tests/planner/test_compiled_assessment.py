@@ -486,7 +486,11 @@ def tables(generated_track: Track) -> MapTables:
 @settings(max_examples=100, deadline=None)
 @given(
     pairs=st.lists(
-        st.tuples(st.floats(-3.0 * 7000.0, 3.0 * 7000.0), st.floats(-2.0, 14.0)), max_size=60
+        st.tuples(
+            st.one_of(st.floats(-3.0 * 7000.0, 3.0 * 7000.0), st.integers(-7000, 7000).map(float)),
+            st.one_of(st.floats(-2.0, 14.0), st.sampled_from([4.0, 6.0, 8.0])),
+        ),
+        max_size=60,
     )
 )
 def test_monitor_d_kernel_matches_its_source_and_numpy(
