@@ -442,15 +442,17 @@ class LaneChangeController:
         elif step != 0 and not self.settled:
             reason = "lane change in progress"
         elif step != 0:
-            candidate = self._lane_change_plan(target)
+            candidate: LateralPlan | None = None  # planned only when it may be taken
             if self._car.v < cfg.lane_change_min_speed_mps:
                 vetoed = True
                 reason = f"speed {self._car.v:.1f} m/s below {cfg.lane_change_min_speed_mps} m/s"
-            elif self.scene is not None:
-                verdict = self._assess(candidate, target, cfg.safety_distance_m)
-                if not verdict.safe:
-                    vetoed = True
-                    reason = verdict.reason()
+            else:
+                candidate = self._lane_change_plan(target)
+                if self.scene is not None:
+                    verdict = self._assess(candidate, target, cfg.safety_distance_m)
+                    if not verdict.safe:
+                        vetoed = True
+                        reason = verdict.reason()
             if vetoed:
                 self.stats.vetoes += 1
                 # Debug only: the serve command's ops log already writes one line per decision.
@@ -458,6 +460,7 @@ class LaneChangeController:
                     "lane change %s vetoed at t=%.2f s: %s", asked.name, self.sim_time_s, reason
                 )
             else:
+                assert candidate is not None
                 taken = asked
                 self._plan = candidate
                 self._target_lane = target

@@ -138,6 +138,8 @@ def _straddle_kernel(d_m: FloatArray, spent_steps: int, steps_per_sample: int) -
 def _stop_index_kernel(v_mps: FloatArray, d_m: FloatArray, destination_m: float) -> int:
     """The first sample predicted stopped (under STOPPED_MPS) further than 0.3 m from the
     destination d, or -1."""
+    if v_mps.shape[0] != d_m.shape[0]:
+        raise ValueError("the nominal speeds and d differ in length")
     for k in range(d_m.shape[0]):
         if v_mps[k] < STOPPED_MPS and abs(d_m[k] - destination_m) > 0.3:
             return k
@@ -207,11 +209,12 @@ def _worst_kernel(
     a car's clipped lateral motion and its reaction (a follower that has seen us on `window`
     samples in a row brakes for us: nothing after is its prediction's to judge).
 
-    Returns (margin, car row, time index, distance, required) of the first car whose worst
-    moment (its first, on ties) is below `best_m`, then of every later car below that (row
-    -1 when none is), and the first time index with any margin below zero (-1: none).
-    Plain float64 arithmetic in the order of the numpy form it replaced (numpy's
-    maximum/minimum/clip, NaN included; np.hypot is the C library's in both)."""
+    Returns (margin, car row, time index, distance, required) at the worst moment of the
+    worst car, if its margin is below `best_m` (the best so far; row -1 otherwise), ties
+    going to the first car and the first moment, as numpy's argmin, then the first time
+    index with any margin below zero (-1: none). Plain float64 arithmetic in the order of
+    the numpy form it replaced (numpy's maximum/minimum/clip, NaN included; np.hypot calls
+    the C library's hypot, as numpy does)."""
     m = times_s.shape[0]
     if ego_ds_m.shape[0] != m or ego_d_m.shape[0] != m or ego_v.shape[0] != m:
         raise ValueError("an ego prediction's arrays differ in length")
@@ -249,11 +252,9 @@ def _worst_kernel(
                 else:
                     pos = at_up + TRAFFIC_MAX_SPEED_MPS * (t - t_up)
                 v_up = v0 + FOLLOWER_ACCEL_MPS2 * t
-                v_car = (
-                    v_up
-                    if (math.isnan(v_up) or v_up < TRAFFIC_MAX_SPEED_MPS)
-                    else (TRAFFIC_MAX_SPEED_MPS)
-                )
+                # np.minimum(TRAFFIC_MAX_SPEED_MPS, v_up)
+                nan_or_below = math.isnan(v_up) or v_up < TRAFFIC_MAX_SPEED_MPS
+                v_car = v_up if nan_or_below else TRAFFIC_MAX_SPEED_MPS
             else:
                 pos = v0 * t
                 v_car = v0
@@ -362,10 +363,7 @@ def assess(
     straddle = int(_straddle_kernel(monitor_d, int(spent_straddle_steps), sample))
     stops_at = None
     if destination_m is not None:
-        nominal_v = _floats(nominal_v)
-        if nominal_v.shape != nominal_d.shape:
-            raise ValueError("the nominal speeds and d differ in length")
-        stop = _stop_index_kernel(nominal_v, nominal_d, float(destination_m))
+        stop = _stop_index_kernel(_floats(nominal_v), nominal_d, float(destination_m))
         if stop >= 0:
             stops_at = float(nominal_d[stop])
     return Assessment(best_m, *best, straddle, stops_at, first_conflict)

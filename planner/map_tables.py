@@ -111,6 +111,8 @@ def _monitor_d_kernel(
 ) -> FloatArray:
     """MapTables.monitor_d_many's loop: the row of the nearer line, at the 1 m index of
     fmod(s, max_s) truncated (numpy's astype) and wrapped (a floor modulo, as numpy's %)."""
+    if d_m.shape[0] != s_m.shape[0]:
+        raise ValueError("monitor_d_many wants as many d as s")
     n = offsets_m.shape[1]
     out = np.empty(s_m.shape[0])
     for k in range(s_m.shape[0]):

@@ -64,9 +64,10 @@ def plan_params(plan: LateralPlan) -> FloatArray:
 
 @numba.njit(cache=True)
 def plan_d_at(params: FloatArray, s_m: float) -> float:
-    """`LateralPlan.d` at one s, params from `plan_params`: the same operations (numpy's
-    maximum and minimum, NaN included), so the same bits. Past s1 the polynomial at u = 1
-    is what `d` returns there too."""
+    """`LateralPlan.d` (planner/lateral.py) at one s, params from `plan_params`: the same
+    operations (numpy's maximum and minimum, NaN included), so the same bits; past s1 the
+    polynomial at u = 1, which `d` returns there too. Change the two together
+    (tests/planner/test_compiled_assessment.py holds them to the same bits)."""
     s0 = params[0]
     s1 = params[1]
     if s1 <= s0:
