@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from numba.extending import register_jitable
 from numpy.typing import NDArray
 
 from planner.lateral import LateralPlan
@@ -51,10 +52,13 @@ class SafetyVerdict:
 def predict_ego(
     plan: LateralPlan, s_now_m: float, times_s: FloatArray, ds_m: FloatArray
 ) -> EgoPrediction:
-    """The ego along `plan` from unwrapped s_now, having driven ds_m[k] by times_s[k]."""
-    ds = np.asarray(ds_m, dtype=np.float64)
-    d = _ego_d_kernel(float(s_now_m), np.ascontiguousarray(ds).reshape(-1), plan_params(plan))
-    return EgoPrediction(np.asarray(times_s, dtype=np.float64), ds, d.reshape(ds.shape))
+    """The ego along `plan` from unwrapped s_now, having driven ds_m[k] by times_s[k]
+    (`along_plan` is the compiled form the check's predictions use)."""
+    s = s_now_m + ds_m
+    d = plan.d(np.maximum(s, plan.s0_m))
+    return EgoPrediction(
+        np.asarray(times_s, dtype=np.float64), np.asarray(ds_m, dtype=np.float64), d
+    )
 
 
 def plan_params(plan: LateralPlan) -> FloatArray:
@@ -62,7 +66,9 @@ def plan_params(plan: LateralPlan) -> FloatArray:
     return np.array((plan.s0_m, plan.s1_m, plan.d_end_m, *plan.coef), dtype=np.float64)
 
 
-@numba.njit(cache=True)
+# Plain functions that kernels compile in (register_jitable: no dispatcher of their own, so
+# nothing to warm up, and the interpreter runs them as they read).
+@register_jitable
 def plan_d_at(params: FloatArray, s_m: float) -> float:
     """`LateralPlan.d` (planner/lateral.py) at one s, params from `plan_params`: the same
     operations (numpy's maximum and minimum, NaN included), so the same bits; past s1 the
@@ -81,7 +87,7 @@ def plan_d_at(params: FloatArray, s_m: float) -> float:
     return c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
 
 
-@numba.njit(cache=True)
+@register_jitable
 def ego_d_at(s_now_m: float, ds_m: float, params: FloatArray) -> float:
     """predict_ego's d after driving ds_m from s_now_m: the plan at max(s, s0)."""
     s = s_now_m + ds_m
@@ -89,15 +95,6 @@ def ego_d_at(s_now_m: float, ds_m: float, params: FloatArray) -> float:
     if not (s >= s0 or math.isnan(s)):  # np.maximum(s, s0)
         s = s0
     return plan_d_at(params, s)
-
-
-@numba.njit(cache=True)
-def _ego_d_kernel(s_now_m: float, ds_m: FloatArray, params: FloatArray) -> FloatArray:
-    """predict_ego's d at every ds_m."""
-    out = np.empty(ds_m.shape[0])
-    for k in range(ds_m.shape[0]):
-        out[k] = ego_d_at(s_now_m, ds_m[k], params)
-    return out
 
 
 @numba.njit(cache=True)

@@ -5,7 +5,7 @@ scripts/lap_fingerprint.py, relies on them):
 - every `@numba.njit` kernel against its own source run by the interpreter (`kernel.py_func`),
   over arbitrary inputs, NaN and infinities included where the caller could pass them;
 - every restructured wrapper against the earlier implementation, kept below as a reference
-  (the matrix margins of planner/manoeuvre.py, predict_ego's numpy form, the list forms of
+  (the matrix margins of planner/manoeuvre.py, the list forms of
   cars_to_check and potential_cut_ins, stop_risk's earlier order, numpy's linspace).
 """
 
@@ -61,7 +61,6 @@ from planner.map_tables import MapTables, _monitor_d_kernel, map_tables
 from planner.safety import (
     CHANGING_LANES_MPS,
     EgoPrediction,
-    _ego_d_kernel,
     along_plan,
     cars_to_check,
     ego_d_at,
@@ -274,16 +273,6 @@ def _reference_monitor_d_many(tables: MapTables, s_m: FloatArray, d_m: FloatArra
     return result
 
 
-def _reference_predict_ego(
-    plan: LateralPlan, s_now_m: float, times_s: FloatArray, ds_m: FloatArray
-) -> EgoPrediction:
-    s = s_now_m + ds_m
-    d = plan.d(np.maximum(s, plan.s0_m))
-    return EgoPrediction(
-        np.asarray(times_s, dtype=np.float64), np.asarray(ds_m, dtype=np.float64), d
-    )
-
-
 def _reference_cars_to_check(
     scene: Scene, target_lane: int, corridor_m: float, lateral_speeds: Mapping[int, float]
 ) -> list[SceneCar]:
@@ -348,7 +337,7 @@ def _reference_predict_scenarios(
         )
         ds = np.concatenate([[0.0], dist])
         speeds = np.concatenate([[car.v], v])
-        out.append((name, _reference_predict_ego(plan, car.s, times, ds), speeds))
+        out.append((name, predict_ego(plan, car.s, times, ds), speeds))
         if not leaders:
             break
     return out
@@ -444,19 +433,23 @@ def _plans() -> st.SearchStrategy[LateralPlan]:
 
 @settings(max_examples=300, deadline=None)
 @given(plan=_plans(), s_now=st.floats(-200.0, 7200.0), ds=st.lists(finite, max_size=30))
-def test_plan_kernels_match_their_source_and_predict_ego_its_numpy_form(
+def test_the_compiled_plan_gives_the_plans_own_d(
     plan: LateralPlan, s_now: float, ds: list[float]
 ) -> None:
+    """along_plan (compiled), its source and its helpers run by the interpreter, and
+    predict_ego's numpy form (LateralPlan.d): one d, bit for bit, holds and finished plans,
+    and points before the plan's start included."""
     params = plan_params(plan)
     ds_arr = np.array(ds, dtype=np.float64)
+    want = predict_ego(plan, s_now, ds_arr, ds_arr).d_m
+    assert _same(np.array([ego_d_at(s_now, x, params) for x in ds], dtype=np.float64), want)
     for x in ds:
-        assert _same(plan_d_at(params, s_now + x), plan_d_at.py_func(params, s_now + x))
-        assert _same(ego_d_at(s_now, x, params), ego_d_at.py_func(s_now, x, params))
-    assert _same(_ego_d_kernel(s_now, ds_arr, params), _ego_d_kernel.py_func(s_now, ds_arr, params))
-    times = np.arange(len(ds), dtype=np.float64)
-    got = predict_ego(plan, s_now, times, ds_arr)
-    want = _reference_predict_ego(plan, s_now, times, ds_arr)
-    assert _same(astuple(got), astuple(want))
+        s = max(s_now + x, plan.s0_m)
+        assert _same(plan_d_at(params, s), float(plan.d(np.array([s]))[0]))
+    zeros = np.zeros(len(ds))
+    compiled = along_plan(0.0, s_now, zeros, ds_arr, params)
+    assert _same(compiled, along_plan.py_func(0.0, s_now, zeros, ds_arr, params))
+    assert _same(compiled[2][1:], want)
 
 
 @settings(max_examples=200, deadline=None)
@@ -475,7 +468,7 @@ def test_along_plan_is_the_concatenation_and_predict_ego(
     want_ds = np.concatenate([[0.0], dist])
     assert _same(ds, want_ds)
     assert _same(speeds, np.concatenate([[v0], v]))
-    assert _same(d, _reference_predict_ego(plan, s_now, want_ds, want_ds).d_m)
+    assert _same(d, predict_ego(plan, s_now, want_ds, want_ds).d_m)
 
 
 @pytest.fixture(scope="module")
