@@ -23,7 +23,13 @@ from numpy.typing import NDArray
 from planner.config import PlannerConfig
 from planner.lateral import LateralPlan
 from planner.manoeuvre import LATERAL_CONFLICT_M, Assessment
-from planner.safety import EgoPrediction, cars_to_check, lateral_destination_m, predict_ego
+from planner.safety import (
+    EgoPrediction,
+    along_plan,
+    cars_to_check,
+    lateral_destination_m,
+    plan_params,
+)
 from planner.scene import Scene, SceneCar
 from planner.sent_path import PointState
 from planner.speed import speed_profile
@@ -59,13 +65,13 @@ def predict_scenarios(
     times = np.arange(n + 1, dtype=np.float64) * PREDICTION_STEP_S
     out = []
     braking = [(gap, v * LEADER_BRAKE_FACTOR) for gap, v in leaders]
+    params = plan_params(plan)
     for name, ahead in (("nominal", leaders), ("leaders brake", braking)):
         v, _, dist = speed_profile(
             car.v, car.a, n, ahead, v_cap, config, kappa, close_follower, step_s=PREDICTION_STEP_S
         )
-        ds = np.concatenate([[0.0], dist])
-        speeds = np.concatenate([[car.v], v])
-        out.append((name, predict_ego(plan, car.s, times, ds), speeds))
+        ds, speeds, d = along_plan(float(car.v), float(car.s), v, dist, params)
+        out.append((name, EgoPrediction(times, ds, d), speeds))
         if not leaders:
             break  # nobody ahead to brake
     return out
@@ -99,6 +105,7 @@ def stop_risk(
     braking_ids: Collection[int],
     lateral_speeds: Mapping[int, float],
     config: PlannerConfig,
+    checked: Sequence[SceneCar] | None = None,
 ) -> StopRisk | None:
     """The worst car ahead in `lanes` (the target lane, and mid-move the lane being left)
     that may brake fully during the move with no room for the ego, driving `plan`, to stop
@@ -107,16 +114,28 @@ def stop_risk(
     the controller would (its equivalent leader), with the braking the path allows beside
     the plan. Sweep laps adversarial 7000062 and 7000098 changed lanes behind such a car,
     which then braked at 11 m/s^2 mid-change; adversarial 9000007 turned back into its lane
-    behind one, random 9000030 turned back while still behind one in the lane it left."""
+    behind one, random 9000030 turned back while still behind one in the lane it left.
+    `checked`: the cars of `lanes` by `cars_to_check` under `lateral_speeds`, lane by lane
+    without repeats, when the caller has them (the safety check's own list)."""
     cfg = config
     v_start = max(car.v, cfg.lane_change_min_speed_mps)
     horizon_s = max(0.0, plan.s1_m - car.s) / v_start + cfg.lane_change_slack_s
     ahead: dict[int, SceneCar] = {}
-    for lane in lanes:
-        for c in cars_to_check(scene, lane, cfg.follow_corridor_m, lateral_speeds):
-            if c.gap_m > 0.0:
-                ahead[c.id] = c
-    if not ahead:
+    if checked is None:
+        for lane in lanes:
+            for c in cars_to_check(scene, lane, cfg.follow_corridor_m, lateral_speeds):
+                if c.gap_m > 0.0:
+                    ahead[c.id] = c
+    else:
+        ahead = {c.id: c for c in checked if c.gap_m > 0.0}
+    # The cars ahead that may brake fully, and what for; the ego's braking profile only when
+    # one may (most moves have none).
+    triggers = []
+    for c in ahead.values():
+        trigger = brake_trigger(c, scene.cars, lateral_speeds, horizon_s)
+        if trigger is not None:
+            triggers.append((c, trigger))
+    if not triggers:
         return None
     n = max(1, round(cfg.safety_horizon_s / PREDICTION_STEP_S))
     react = min(n, max(1, round(STOP_REACTION_S / PREDICTION_STEP_S)))
@@ -128,10 +147,7 @@ def stop_risk(
     t_react = react * PREDICTION_STEP_S
     later = [(gap + v_l * t_react - moved, v_l) for gap, v_l in leaders]
     worst: StopRisk | None = None
-    for c in ahead.values():
-        trigger = brake_trigger(c, scene.cars, lateral_speeds, horizon_s)
-        if trigger is None:
-            continue
+    for c, trigger in triggers:
         floor = braked_speed_mps(trigger, trigger.id in braking_ids)
         gap_eq, v_eq = equivalent_leader(c.gap_m + c.speed_mps * t_react, c.speed_mps, floor)
         _, _, d2 = speed_profile(
