@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean sweep-safety
+.PHONY: demo test lint bench clean clean-kernels sweep-safety
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,5 +31,11 @@ bench: $(STAMP)
 sweep-safety: $(STAMP)
 	nice -n 10 $(BIN)/python scripts/sweep_safety.py $(SWEEP_ARGS)
 
-clean:
+# numba's cache of compiled kernels (*.nbi, *.nbc in __pycache__) is checked against the
+# kernel's own source file only: after editing a module that a kernel imports constants or
+# helpers from, drop the cache so that every kernel compiles again.
+clean-kernels:
+	find bridge planner agent mock_sim lanechange -name '*.nb[ic]' -delete
+
+clean: clean-kernels
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis

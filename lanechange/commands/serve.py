@@ -247,8 +247,9 @@ def run(args: argparse.Namespace) -> int:
     from lanechange.warmup import warm_kernels
 
     # Compiled before a simulator connects: a first compile mid-lap would stall a frame.
-    warm_s = warm_kernels()
-    logging.getLogger("bridge").info("kernels ready in %.2f s", warm_s)
+    log = logging.getLogger("bridge")
+    log.info("compiling the planner's kernels (seconds on a first start, then cached)")
+    log.info("kernels ready in %.2f s", warm_kernels())
     warn_if_wildcard(args.host)
     announce(args.host, args.port)  # the container's HEALTHCHECK probes this port
     try:
