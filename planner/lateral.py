@@ -27,6 +27,9 @@ class LateralPlan:
     _d_past_end: float = field(init=False, repr=False, compare=False)
     # max |d''(s)| over the plan (sampled): every plan made is asked for it, often per frame.
     _peak_curvature: float = field(init=False, repr=False, compare=False)
+    # (s0, s1, d_end, d past s1, c0, ..., c5): the plan as the compiled kernels take it
+    # (planner/spline_kernels.py), built once.
+    kernel_params: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         c0, c1, c2, c3, c4, c5 = self.coef
@@ -40,6 +43,8 @@ class LateralPlan:
             duu = 2 * c2 + us * (6 * c3 + us * (12 * c4 + us * 20 * c5))
             peak = float(np.abs(duu).max()) / (self.length_m * self.length_m)
         object.__setattr__(self, "_peak_curvature", peak)
+        params = np.array((self.s0_m, self.s1_m, self.d_end_m, self._d_past_end, *self.coef))
+        object.__setattr__(self, "kernel_params", params)
 
     @classmethod
     def hold(cls, d_m: float, s_m: float) -> LateralPlan:

@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
 from planner.errors import MapError, MapMismatchError
+from planner.spline_kernels import project_kernel, xy_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -99,13 +100,12 @@ class Track:
     # The map's (dx, dy) right-vectors when read from a file: the simulator's own Frenet uses
     # them (planner/monitor_frenet.py); None for a track built from bare points.
     waypoint_normals: FloatArray | None = field(default=None, repr=False)
-    # `_rows` as one tuple of 14 floats per interval, for the plain-float projection of a few
-    # points (`_project_checked_floats`).
-    _rows_by_interval: list[tuple[float, ...]] = field(init=False, repr=False)
+    # `_rows` transposed, one contiguous row of 14 floats per interval: the compiled kernels'
+    # table (planner/spline_kernels.py).
+    kernel_rows: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        by_interval = [tuple(row) for row in self._rows.T.tolist()]
-        object.__setattr__(self, "_rows_by_interval", by_interval)
+        object.__setattr__(self, "kernel_rows", np.ascontiguousarray(self._rows.T))
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -220,7 +220,12 @@ class Track:
         return self._rows[:, i], u - i
 
     def _xy(self, s: FloatArray, d: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """to_xy on 1-D float64 arrays of equal length (the same maths as `_eval`)."""
+        """to_xy on 1-D float64 arrays of equal length (the same maths as `_eval`), compiled
+        (planner/spline_kernels.py `xy_kernel`; `_xy_numpy` is its numpy form)."""
+        return xy_kernel(self.kernel_rows, self.knot_spacing_m, self.max_s, s, d)
+
+    def _xy_numpy(self, s: FloatArray, d: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """`_xy` in numpy (the reference of the compiled form)."""
         (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _), t = self._gather(s)
         px = ((x3 * t + x2) * t + x1) * t + x0
         py = ((y3 * t + y2) * t + y1) * t + y0
@@ -316,57 +321,19 @@ class Track:
     def _project_checked_floats(
         self, px: Sequence[float], py: Sequence[float], s: Sequence[float], iterations: int = 3
     ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-        """`_project_checked` point by point over Python floats, for a few points (a scene's
-        cars), where numpy's cost per call dominates: the same operations in the same order
-        (Python's float % is np.mod, int() truncates like astype, the clamps are
-        np.minimum(np.maximum(.)) for finite values), and the one call that could round
-        differently, hypot, still numpy's. The same bits (tests/planner/test_fast_paths.py)."""
-        h = self.knot_spacing_m
-        hh = h * h
-        max_s = self.max_s
-        rows = self._rows_by_interval
-        last = len(rows) - 1
-        s_out, rx_out, ry_out, tx_out, ty_out = [], [], [], [], []
-        for x, y, si in zip(px, py, s, strict=True):
-            for _ in range(iterations):
-                u = (si % max_s) / h
-                k = int(u)
-                if k > last:
-                    k = last
-                t = u - k
-                x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, x3e, y3e = rows[k]
-                rx = ((x3 * t + x2) * t + x1) * t + x0 - x
-                ry = ((y3 * t + y2) * t + y1) * t + y0 - y
-                c1x = ((x3c * t + x2b) * t + x1) / h
-                c1y = ((y3c * t + y2b) * t + y1) / h
-                c2x = (x3e * t + x2b) / hh
-                c2y = (y3e * t + y2b) / hh
-                f = rx * c1x + ry * c1y
-                fp = (c1x * c1x + c1y * c1y) + (rx * c2x + ry * c2y)
-                step = f / (fp if fp > 0.1 else 0.1)
-                if step > h:
-                    step = h
-                elif step < -h:
-                    step = -h
-                si = si - step
-            u = (si % max_s) / h
-            k = int(u)
-            if k > last:
-                k = last
-            t = u - k
-            x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _ = rows[k]
-            rx_out.append(x - (((x3 * t + x2) * t + x1) * t + x0))
-            ry_out.append(y - (((y3 * t + y2) * t + y1) * t + y0))
-            tx_out.append((x3c * t + x2b) * t + x1)
-            ty_out.append((y3c * t + y2b) * t + y1)
-            s_out.append(si % max_s)
-        rx_a, ry_a = np.array(rx_out), np.array(ry_out)
-        tx_a, ty_a = np.array(tx_out), np.array(ty_out)
-        norm = np.hypot(tx_a, ty_a)
-        d = (rx_a * ty_a - ry_a * tx_a) / norm
-        along = np.abs(rx_a * tx_a + ry_a * ty_a) / norm
-        ok = (along < 1e-5) & (np.abs(d) < 60.0)
-        return np.array(s_out), d, ok
+        """`_project_checked` of a few points (a scene's cars), where numpy's cost per call
+        dominates: compiled, point by point, with the same operations in the same order
+        (planner/spline_kernels.py `project_kernel`; the same bits:
+        tests/planner/test_compiled_keep.py)."""
+        return project_kernel(
+            self.kernel_rows,
+            self.knot_spacing_m,
+            self.max_s,
+            np.array(px, dtype=np.float64),
+            np.array(py, dtype=np.float64),
+            np.array(s, dtype=np.float64),
+            int(iterations),
+        )
 
     # ---- helpers ------------------------------------------------------------------------
     def wrap_gap(self, ds: ArrayLike) -> FloatArray:

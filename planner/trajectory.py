@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from planner.lateral import LateralPlan
 from planner.sent_path import PointState
+from planner.spline_kernels import place_kernel
 from planner.track import Track
 
 FloatArray = NDArray[np.float64]
@@ -39,10 +40,27 @@ def place_points(
     track: Track, plan: LateralPlan, anchor: PointState, dist_m: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """(s, d, x, y) of the points at cumulative distances `dist_m` (> 0, increasing) driven
-    from the anchor along `plan`."""
+    from the anchor along `plan`: compiled (planner/spline_kernels.py `place_kernel`), the
+    bits of `place_points_numpy`."""
+    return place_kernel(
+        track.kernel_rows,
+        track.knot_spacing_m,
+        track.max_s,
+        plan.kernel_params,
+        np.array((anchor.s, anchor.x, anchor.y)),
+        np.ascontiguousarray(dist_m, dtype=np.float64),
+        GRID_MARGIN,
+        GRID_STEP_M,
+    )
+
+
+def place_points_numpy(
+    track: Track, plan: LateralPlan, anchor: PointState, dist_m: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """`place_points` in numpy: linspace, diff, hypot, cumsum, interp (its reference form)."""
     span = float(dist_m[-1]) * GRID_MARGIN + 1.0
     s_grid = anchor.s + _linspace(span, max(8, int(span / GRID_STEP_M) + 2))
-    xg, yg = track.to_xy(s_grid, plan.d(s_grid))
+    xg, yg = track._xy_numpy(s_grid, plan.d(s_grid))
     xg[0] = anchor.x
     yg[0] = anchor.y
     cum = np.empty(len(s_grid))
@@ -50,5 +68,5 @@ def place_points(
     np.cumsum(np.hypot(xg[1:] - xg[:-1], yg[1:] - yg[:-1]), out=cum[1:])
     s_new = np.interp(dist_m, cum, s_grid)
     d_new = plan.d(s_new)
-    x_new, y_new = track.to_xy(s_new, d_new)
+    x_new, y_new = track._xy_numpy(s_new, d_new)
     return s_new, d_new, x_new, y_new
