@@ -56,7 +56,7 @@ from planner.sent_path import PointState, SentPath, matches, search_match
 from planner.speed import speed_profile
 from planner.track import MAP_MISMATCH_M, Track
 from planner.traffic_history import TrafficHistory
-from planner.trajectory import place_points
+from planner.trajectory import extend_path
 from planner.view_snapshot import decision_snapshot, safety_snapshot
 
 __all__ = ["ControllerStats", "Decision", "LaneChangeController"]
@@ -543,12 +543,9 @@ class LaneChangeController:
         kappa, v_cap = self._path_limits(self._plan, anchor)
         close = self._close_follower()
         v, a, dist = speed_profile(anchor.v, anchor.a, n_new, leaders, v_cap, cfg, kappa, close)
-        s_new, d_new, x_new, y_new = place_points(self.track, self._plan, anchor, dist)
         # Kept points unchanged, then the new ones: one (6, n) block (planner/sent_path.py).
-        block = np.concatenate(
-            (self._remaining.block[:, :keep], np.array((x_new, y_new, s_new, d_new, v, a))),
-            axis=1,
-        )
+        kept = self._remaining.block[:, :keep]
+        block = extend_path(self.track, self._plan, anchor, kept, v, a, dist)
         self._sent = SentPath(block)
         self._driven_since_plan = 0
         return Control(tuple(block[0].tolist()), tuple(block[1].tolist()))

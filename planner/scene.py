@@ -8,10 +8,15 @@ just past the start/finish line is still "ahead". Parked (off-road) and far cars
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from itertools import chain
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
+from numpy.typing import NDArray
+
+from planner.spline_kernels import project_point
 
 if TYPE_CHECKING:
     from planner.messages import Telemetry
@@ -20,6 +25,9 @@ if TYPE_CHECKING:
 LANE_WIDTH_M = 4.0
 LANE_COUNT = 3
 MPH_TO_MPS = 0.44704
+SENSOR_COLUMNS = 7  # a sensor_fusion row: id, x, y, vx, vy, s, d
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,35 +100,28 @@ def build_scene(
     used to drop parked cars (d < 0, off-road at start). `end_path_s/d` are never read: the
     simulator computes them against the wrong segment (PROTOCOL.md §5.3).
     """
-    rows = [r for r in telemetry.sensor_fusion if 0.0 <= r[6] <= 16.0]
-    # Columns id, x, y, vx, vy, s, d as tuples of Python floats (a scene has a few dozen cars
-    # at most: plain floats are faster than arrays here, with numpy's bits: Track).
-    _, xs, ys, vxs, vys, sim_s, _ = zip(*rows, strict=True) if rows else ((),) * 7
-    # The simulator's s is within a few metres of ours: a good Newton start (glitches fall back).
-    s_list, d_list = track.to_frenet_lists(
-        (telemetry.x_m, *xs), (telemetry.y_m, *ys), (telemetry.s_m, *sim_s)
-    )
-    ego_s = s_list[0]
-    ego_d = d_list[0]
+    sensor = telemetry.sensor_fusion
+    flat = np.fromiter(chain.from_iterable(sensor), np.float64, SENSOR_COLUMNS * len(sensor))
     ego_speed = telemetry.speed_mph * MPH_TO_MPS
+    ego = np.array((telemetry.x_m, telemetry.y_m, telemetry.s_m, ego_speed))
+    rows = track.kernel_rows
+    h = track.knot_spacing_m
+    out = _scene_kernel(rows, h, track.max_s, ego, flat, float(range_m))
+    if not len(out):
+        # A point where Newton from the simulator's s did not converge: the general
+        # projection (planner/track.py `to_frenet_lists` redoes it from the nearest sample).
+        kept = _on_road_rows(flat)
+        s_list, d_list = track.to_frenet_lists(
+            (telemetry.x_m, *flat[kept + 1].tolist()),
+            (telemetry.y_m, *flat[kept + 2].tolist()),
+            (telemetry.s_m, *flat[kept + 5].tolist()),
+        )
+        out = _cars_kernel(
+            flat, kept, np.array(s_list), np.array(d_list), ego_speed, track.max_s, range_m
+        )
+    ego_row, *car_rows = out.tolist()
+    ego_s, ego_d = ego_row[0], ego_row[1]
     ego_lane = lane_of(ego_d)
-    cars: list[SceneCar] = []
-    if rows:
-        # track.wrap_gap of s - ego_s, element by element (the same operations).
-        length = track.max_s
-        half = 0.5 * length
-        speeds = np.hypot(np.array(vxs), np.array(vys)).tolist()
-        for k, row in enumerate(rows):
-            d = d_list[k + 1]
-            s = s_list[k + 1]
-            gap = (s - ego_s + half) % length - half
-            if not (_ROAD_D_MIN_M <= d <= _ROAD_D_MAX_M) or abs(gap) > range_m:
-                continue
-            speed = speeds[k]
-            lane = int(d // LANE_WIDTH_M)  # lane_of(d), inlined (a call per car per frame)
-            lane = 0 if lane < 0 else (lane if lane < LANE_COUNT else LANE_COUNT - 1)
-            # Positional: SceneCar(id, lane, s_m, d_m, gap_m, speed_mps, rel_speed_mps).
-            cars.append(SceneCar(int(row[0]), lane, s, d, gap, speed, speed - ego_speed))
     return Scene(
         ego_s_m=ego_s,
         ego_d_m=ego_d,
@@ -128,6 +129,111 @@ def build_scene(
         ego_lane=ego_lane,
         target_lane=ego_lane if target_lane is None else target_lane,
         lane_change_active=lane_change_active,
-        cars=tuple(cars),
+        cars=_scene_cars(car_rows),
         track_length_m=track.max_s,
     )
+
+
+def _scene_cars(car_rows: list[list[float]]) -> tuple[SceneCar, ...]:
+    """SceneCar(int(id), int(lane), s, d, gap, speed, rel_speed) of each row, built by setting
+    its slots: the frozen dataclass's __init__ (seven object.__setattr__ calls) cost about
+    twice as much, and a frame builds one per car. The same objects (equal, same types)."""
+    new = object.__new__
+    set_id, set_lane, set_s, set_d, set_gap, set_speed, set_rel = _SCENE_CAR_SETTERS
+    cars = []
+    for car_id, lane, s, d, gap, speed, rel in car_rows:
+        car = new(SceneCar)
+        set_id(car, int(car_id))
+        set_lane(car, int(lane))
+        set_s(car, s)
+        set_d(car, d)
+        set_gap(car, gap)
+        set_speed(car, speed)
+        set_rel(car, rel)
+        cars.append(car)
+    return tuple(cars)
+
+
+# The slot descriptors' setters of SceneCar's fields, in field order.
+_SCENE_CAR_SETTERS = tuple(SceneCar.__dict__[f.name].__set__ for f in fields(SceneCar))
+
+
+@numba.njit(cache=True)
+def _on_road_rows(flat: FloatArray) -> IntArray:
+    """Offsets in `flat` (rows of SENSOR_COLUMNS) of the rows whose simulator d is within
+    [0, 16] (parked cars sit far off the road)."""
+    n = flat.shape[0] // SENSOR_COLUMNS
+    kept = np.empty(n, dtype=np.int64)
+    m = 0
+    for i in range(n):
+        base = i * SENSOR_COLUMNS
+        if 0.0 <= flat[base + 6] <= 16.0:
+            kept[m] = base
+            m += 1
+    return kept[:m]
+
+
+@numba.njit(cache=True)
+def _scene_kernel(
+    rows: FloatArray, h: float, max_s: float, ego: FloatArray, flat: FloatArray, range_m: float
+) -> FloatArray:
+    """The scene's numbers (see `_cars_kernel`), the projections from the simulator's s; an
+    empty array when one of them did not converge (`build_scene` then projects in general)."""
+    kept = _on_road_rows(flat)
+    m = kept.shape[0]
+    s = np.empty(m + 1)
+    d = np.empty(m + 1)
+    # The simulator's s is within a few metres of ours: a good Newton start.
+    s[0], d[0], ok = project_point(rows, h, max_s, ego[0], ego[1], ego[2], 2)
+    if not ok:
+        return np.empty((0, 7))
+    for j in range(m):
+        base = kept[j]
+        s[j + 1], d[j + 1], ok = project_point(
+            rows, h, max_s, flat[base + 1], flat[base + 2], flat[base + 5], 2
+        )
+        if not ok:
+            return np.empty((0, 7))
+    return _cars_kernel(flat, kept, s, d, ego[3], max_s, range_m)
+
+
+@numba.njit(cache=True)
+def _cars_kernel(
+    flat: FloatArray,
+    kept: IntArray,
+    s: FloatArray,
+    d: FloatArray,
+    ego_speed: float,
+    length: float,
+    range_m: float,
+) -> FloatArray:
+    """(1 + cars, 7): row 0 the ego's (s, d, 0...), then one row per car on our carriageway
+    within range_m along the road: (id, lane, s, d, gap, speed, speed - ego_speed). s[0], d[0]
+    are the ego's, s[j + 1], d[j + 1] the car at offset kept[j]; the gap is track.wrap_gap of
+    s - ego s (the same operations), the speed np.hypot(vx, vy)."""
+    m = kept.shape[0]
+    out = np.zeros((m + 1, 7))
+    ego_s = s[0]
+    out[0, 0] = ego_s
+    out[0, 1] = d[0]
+    half = 0.5 * length
+    n = 1
+    for j in range(m):
+        dj = d[j + 1]
+        sj = s[j + 1]
+        gap = (sj - ego_s + half) % length - half
+        if not (_ROAD_D_MIN_M <= dj <= _ROAD_D_MAX_M) or abs(gap) > range_m:
+            continue
+        base = kept[j]
+        speed = np.hypot(flat[base + 3], flat[base + 4])
+        lane = int(dj // LANE_WIDTH_M)  # lane_of(d)
+        lane = 0 if lane < 0 else (lane if lane < LANE_COUNT else LANE_COUNT - 1)
+        out[n, 0] = flat[base]
+        out[n, 1] = lane
+        out[n, 2] = sj
+        out[n, 3] = dj
+        out[n, 4] = gap
+        out[n, 5] = speed
+        out[n, 6] = speed - ego_speed
+        n += 1
+    return out[:n]

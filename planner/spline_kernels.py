@@ -91,46 +91,51 @@ def project_kernel(
     """Track._project_checked: Newton on (c(s) - p) . c'(s) = 0 from s_guess; (s in
     [0, max_s), d, converged: along-track residual < 1e-5 m and |d| < 60 m)."""
     n = px.shape[0]
-    n_rows = rows.shape[0]
-    hh = h * h
     s_out = np.empty(n)
     d_out = np.empty(n)
     ok = np.empty(n, dtype=np.bool_)
     for i in range(n):
-        x = px[i]
-        y = py[i]
-        si = s_guess[i]
-        for _ in range(iterations):
-            k, t = _interval(n_rows, h, max_s, si)
-            r = rows[k]
-            rx = ((r[6] * t + r[4]) * t + r[2]) * t + r[0] - x
-            ry = ((r[7] * t + r[5]) * t + r[3]) * t + r[1] - y
-            c1x = ((r[10] * t + r[8]) * t + r[2]) / h
-            c1y = ((r[11] * t + r[9]) * t + r[3]) / h
-            c2x = (r[12] * t + r[8]) / hh
-            c2y = (r[13] * t + r[9]) / hh
-            f = rx * c1x + ry * c1y
-            fp = (c1x * c1x + c1y * c1y) + (rx * c2x + ry * c2y)
-            step = f / (fp if fp > 0.1 else 0.1)  # np.where(fp > 0.1, fp, 0.1)
-            # np.minimum(np.maximum(step, -h), h), NaN kept.
-            if step > h:
-                step = h
-            elif step < -h:
-                step = -h
-            si = si - step
-        k, t = _interval(n_rows, h, max_s, si)
-        r = rows[k]
-        rx = x - (((r[6] * t + r[4]) * t + r[2]) * t + r[0])
-        ry = y - (((r[7] * t + r[5]) * t + r[3]) * t + r[1])
-        tx = (r[10] * t + r[8]) * t + r[2]
-        ty = (r[11] * t + r[9]) * t + r[3]
-        norm = np.hypot(tx, ty)
-        d = (rx * ty - ry * tx) / norm
-        along = abs(rx * tx + ry * ty) / norm
-        s_out[i] = si % max_s
-        d_out[i] = d
-        ok[i] = along < 1e-5 and abs(d) < 60.0
+        s_out[i], d_out[i], ok[i] = project_point(
+            rows, h, max_s, px[i], py[i], s_guess[i], iterations
+        )
     return s_out, d_out, ok
+
+
+@numba.njit(cache=True)
+def project_point(
+    rows: FloatArray, h: float, max_s: float, x: float, y: float, s: float, iterations: int
+) -> tuple[float, float, bool]:
+    """`project_kernel` of one point: (s, d, converged)."""
+    n_rows = rows.shape[0]
+    hh = h * h
+    for _ in range(iterations):
+        k, t = _interval(n_rows, h, max_s, s)
+        r = rows[k]
+        rx = ((r[6] * t + r[4]) * t + r[2]) * t + r[0] - x
+        ry = ((r[7] * t + r[5]) * t + r[3]) * t + r[1] - y
+        c1x = ((r[10] * t + r[8]) * t + r[2]) / h
+        c1y = ((r[11] * t + r[9]) * t + r[3]) / h
+        c2x = (r[12] * t + r[8]) / hh
+        c2y = (r[13] * t + r[9]) / hh
+        f = rx * c1x + ry * c1y
+        fp = (c1x * c1x + c1y * c1y) + (rx * c2x + ry * c2y)
+        step = f / (fp if fp > 0.1 else 0.1)  # np.where(fp > 0.1, fp, 0.1)
+        # np.minimum(np.maximum(step, -h), h), NaN kept.
+        if step > h:
+            step = h
+        elif step < -h:
+            step = -h
+        s = s - step
+    k, t = _interval(n_rows, h, max_s, s)
+    r = rows[k]
+    rx = x - (((r[6] * t + r[4]) * t + r[2]) * t + r[0])
+    ry = y - (((r[7] * t + r[5]) * t + r[3]) * t + r[1])
+    tx = (r[10] * t + r[8]) * t + r[2]
+    ty = (r[11] * t + r[9]) * t + r[3]
+    norm = np.hypot(tx, ty)
+    d = (rx * ty - ry * tx) / norm
+    along = abs(rx * tx + ry * ty) / norm
+    return s % max_s, d, along < 1e-5 and abs(d) < 60.0
 
 
 @numba.njit(cache=True)
@@ -177,25 +182,38 @@ def plan_d_kernel(plan: FloatArray, s: FloatArray) -> FloatArray:
 
 
 @numba.njit(cache=True)
-def place_kernel(
+def path_kernel(
     rows: FloatArray,
     h: float,
     max_s: float,
     plan: FloatArray,
-    anchor: FloatArray,
+    anchor_s: float,
+    anchor_x: float,
+    anchor_y: float,
+    kept: FloatArray,
+    v: FloatArray,
+    a: FloatArray,
     dist_m: FloatArray,
     margin: float,
     step_m: float,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """planner/trajectory.py `place_points`: (s, d, x, y) of the points at cumulative
-    distances dist_m driven from anchor = (s, x, y) along `plan`. The grid is numpy's
-    linspace(0, span, num) + s (i * step, the last one exactly span), its polyline length a
-    sequential cumsum of hypot, and s at each distance numpy's interp (the same index rule,
-    the same formula and its NaN fall-backs)."""
+) -> FloatArray:
+    """The path block (6, keep + n), rows x, y, s, d, v, a (planner/sent_path.py): the kept
+    columns unchanged, then the n new points at cumulative distances dist_m driven from the
+    anchor along `plan` (planner/trajectory.py `place_points_numpy`), with speeds v and
+    accelerations a. The grid is numpy's linspace(0, span, num) + s (i * step, the last one
+    exactly span), its polyline length a sequential cumsum of hypot, and s at each distance
+    numpy's interp (the same index rule, the same formula and its NaN fall-backs)."""
+    keep = kept.shape[1]
     n = dist_m.shape[0]
+    out = np.empty((6, keep + n))
+    for r in range(6):
+        for i in range(keep):
+            out[r, i] = kept[r, i]
+    for i in range(n):
+        out[4, keep + i] = v[i]
+        out[5, keep + i] = a[i]
     if n == 0:
-        empty = np.empty(0)
-        return empty, empty.copy(), empty.copy(), empty.copy()
+        return out
     span = dist_m[n - 1] * margin + 1.0
     if not abs(span) < np.inf:  # int() of it raised in the numpy form
         raise ValueError("planned distance is not finite")
@@ -203,7 +221,6 @@ def place_kernel(
     if num < 8:
         num = 8
     step = span / (num - 1)
-    anchor_s = anchor[0]
     s_grid = np.empty(num)
     for i in range(num - 1):
         s_grid[i] = anchor_s + i * step
@@ -213,8 +230,8 @@ def place_kernel(
     xg = np.empty(num)
     yg = np.empty(num)
     _xy_into(rows, h, max_s, s_grid, d_grid, xg, yg, 0)
-    xg[0] = anchor[1]
-    yg[0] = anchor[2]
+    xg[0] = anchor_x
+    yg[0] = anchor_y
     cum = np.empty(num)
     cum[0] = 0.0
     total = 0.0
@@ -222,7 +239,7 @@ def place_kernel(
         # np.cumsum is sequential; 0.0 + the first length is that length (lengths are >= 0).
         total += np.hypot(xg[i] - xg[i - 1], yg[i] - yg[i - 1])
         cum[i] = total
-    s_new = np.empty(n)
+    s_new = out[2, keep:]
     last = num - 1
     j = 0
     for i in range(n):
@@ -251,9 +268,7 @@ def place_kernel(
             if value != value and s_grid[j] == s_grid[j + 1]:
                 value = s_grid[j]
         s_new[i] = value
-    d_new = np.empty(n)
+    d_new = out[3, keep:]
     _plan_d_into(plan, s_new, d_new)
-    x_new = np.empty(n)
-    y_new = np.empty(n)
-    _xy_into(rows, h, max_s, s_new, d_new, x_new, y_new, 0)
-    return s_new, d_new, x_new, y_new
+    _xy_into(rows, h, max_s, s_new, d_new, out[0], out[1], keep)
+    return out

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from planner.lateral import LateralPlan
 from planner.sent_path import PointState
-from planner.spline_kernels import place_kernel
+from planner.spline_kernels import path_kernel
 from planner.track import Track
 
 FloatArray = NDArray[np.float64]
@@ -40,15 +40,38 @@ def place_points(
     track: Track, plan: LateralPlan, anchor: PointState, dist_m: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """(s, d, x, y) of the points at cumulative distances `dist_m` (> 0, increasing) driven
-    from the anchor along `plan`: compiled (planner/spline_kernels.py `place_kernel`), the
-    bits of `place_points_numpy`."""
-    return place_kernel(
+    from the anchor along `plan` (the geometry of `extend_path`)."""
+    none = np.empty((6, 0))
+    zeros = np.zeros(len(dist_m))
+    block = extend_path(track, plan, anchor, none, zeros, zeros, dist_m)
+    return block[2], block[3], block[0], block[1]
+
+
+def extend_path(
+    track: Track,
+    plan: LateralPlan,
+    anchor: PointState,
+    kept: FloatArray,
+    v_mps: FloatArray,
+    a_mps2: FloatArray,
+    dist_m: FloatArray,
+) -> FloatArray:
+    """The path block (6, keep + n), rows x, y, s, d, v, a (planner/sent_path.py): the kept
+    points (6, keep) unchanged, then new points with speeds `v_mps`, accelerations `a_mps2`
+    at cumulative distances `dist_m` driven from the anchor along `plan`. Compiled
+    (planner/spline_kernels.py `path_kernel`): the bits of `place_points_numpy`."""
+    return path_kernel(
         track.kernel_rows,
         track.knot_spacing_m,
         track.max_s,
         plan.kernel_params,
-        np.array((anchor.s, anchor.x, anchor.y)),
-        np.ascontiguousarray(dist_m, dtype=np.float64),
+        anchor.s,
+        anchor.x,
+        anchor.y,
+        kept,
+        v_mps,
+        a_mps2,
+        dist_m,
         GRID_MARGIN,
         GRID_STEP_M,
     )
