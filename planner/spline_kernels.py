@@ -5,13 +5,13 @@ path points along the lateral plan (planner/trajectory.py); as numpy calls on a 
 values each, the calls' overhead was most of their cost. These kernels run the same maths
 point by point.
 
-Invariant: the same bits as the numpy forms they replace (planner/track.py `_xy`,
-`_project_checked`; numpy's linspace, cumsum and interp in planner/trajectory.py): plain IEEE
-float64 arithmetic in the same order, Python's float % (numpy's np.mod), truncation for the
-interval index, numpy's minimum / maximum, and `np.hypot` (the C library's hypot, in numpy
-and in compiled code alike; CPython's math.hypot is its own and rounds differently).
-Tests: tests/planner/test_compiled_keep.py (each kernel against its own source, and the
-wrappers against the numpy forms).
+Invariant: the same bits as the numpy forms they replace (planner/track.py `_project_checked`,
+and the numpy `_xy` and path placement kept in the tests): plain IEEE float64 arithmetic in
+the same order, Python's float % (numpy's np.mod), truncation for the interval index, numpy's
+minimum / maximum, and `np.hypot` (the C library's hypot, in numpy and in compiled code alike;
+CPython's math.hypot is its own and rounds differently). Tests:
+tests/planner/test_compiled_keep.py (each kernel against its own source, and the wrappers
+against the numpy forms).
 
 `rows` is the track's coefficient table, one row of 14 floats per knot interval
 (planner/track.py `_rows`, transposed): x0 y0 x1 y1 x2 y2 x3 y3 2x2 2y2 3x3 3y3 6x3 6y3.
@@ -174,14 +174,6 @@ def _plan_d_into(plan: FloatArray, s: FloatArray, out: FloatArray) -> None:
 
 
 @numba.njit(cache=True)
-def plan_d_kernel(plan: FloatArray, s: FloatArray) -> FloatArray:
-    """LateralPlan.d of a 1-D array (see `_plan_d_into`)."""
-    out = np.empty(s.shape[0])
-    _plan_d_into(plan, s, out)
-    return out
-
-
-@numba.njit(cache=True)
 def path_kernel(
     rows: FloatArray,
     h: float,
@@ -199,10 +191,11 @@ def path_kernel(
 ) -> FloatArray:
     """The path block (6, keep + n), rows x, y, s, d, v, a (planner/sent_path.py): the kept
     columns unchanged, then the n new points at cumulative distances dist_m driven from the
-    anchor along `plan` (planner/trajectory.py `place_points_numpy`), with speeds v and
-    accelerations a. The grid is numpy's linspace(0, span, num) + s (i * step, the last one
-    exactly span), its polyline length a sequential cumsum of hypot, and s at each distance
-    numpy's interp (the same index rule, the same formula and its NaN fall-backs)."""
+    anchor along `plan` (planner/trajectory.py `extend_path`), with speeds v and
+    accelerations a (`kept` may have no columns). The grid is numpy's linspace(0, span, num)
+    + s (i * step, the last one exactly span), its polyline length a sequential cumsum of
+    hypot, and s at each distance numpy's interp (the same index rule, the same formula and
+    its NaN fall-backs)."""
     keep = kept.shape[1]
     n = dist_m.shape[0]
     out = np.empty((6, keep + n))

@@ -221,21 +221,8 @@ class Track:
 
     def _xy(self, s: FloatArray, d: FloatArray) -> tuple[FloatArray, FloatArray]:
         """to_xy on 1-D float64 arrays of equal length (the same maths as `_eval`), compiled
-        (planner/spline_kernels.py `xy_kernel`; `_xy_numpy` is its numpy form)."""
+        (planner/spline_kernels.py `xy_kernel`)."""
         return xy_kernel(self.kernel_rows, self.knot_spacing_m, self.max_s, s, d)
-
-    def _xy_numpy(self, s: FloatArray, d: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """`_xy` in numpy (the reference of the compiled form)."""
-        (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _), t = self._gather(s)
-        px = ((x3 * t + x2) * t + x1) * t + x0
-        py = ((y3 * t + y2) * t + y1) * t + y0
-        tx = (x3c * t + x2b) * t + x1
-        ty = (y3c * t + y2b) * t + y1
-        norm = np.hypot(tx, ty)
-        # Right-hand normal of the tangent (tx, ty) is (ty, -tx).
-        x: FloatArray = px + d * ty / norm
-        y: FloatArray = py - d * tx / norm
-        return x, y
 
     def to_frenet(
         self, x: ArrayLike, y: ArrayLike, s_guess: ArrayLike | None = None

@@ -1,9 +1,10 @@
 """The planner's fast paths give the same bits as the straightforward forms they replaced.
 
 Each reference below is the earlier, plain implementation (kept here, not in the product):
-the (n, 2) spline maths of Track, the car-by-car safety margins, numpy's linspace, the
-polynomial of a finished lane change. Equality is exact (bytes), not approximate: the lap
-fingerprint (scripts/lap_fingerprint.py) relies on it.
+the (n, 2) spline maths of Track, the car-by-car safety margins, the polynomial of a
+finished lane change (numpy's linspace grid: tests/planner/test_compiled_keep.py). Equality
+is exact (bytes), not approximate: the lap fingerprint (scripts/lap_fingerprint.py) relies
+on it.
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ from planner.manoeuvre import (
 from planner.safety import EgoPrediction, lateral_destination_m
 from planner.scene import SceneCar, lane_of
 from planner.track import FLOAT_PROJECTION_MAX_POINTS, Track
-from planner.trajectory import _linspace
 from tests.conftest import REAL_MAP_PATH
 
 
@@ -216,11 +216,6 @@ def test_assess_matches_the_car_by_car_reference(seed: int, n_cars: int, braking
                 best = (margin[k], car.id, times[k], dist[k], required[k], name)
     assert (got.margin_m, got.car_id, got.at_time_s) == (best[0], best[1], best[2])
     assert (got.distance_m, got.required_m, got.scenario) == (best[3], best[4], best[5])
-
-
-@given(stop=st.floats(1.0, 200.0), num=st.integers(2, 600))
-def test_grid_is_numpys_linspace(stop: float, num: int) -> None:
-    assert _linspace(stop, num).tobytes() == np.linspace(0.0, stop, num).tobytes()
 
 
 @given(
