@@ -103,7 +103,7 @@ def build_scene(
     sensor = telemetry.sensor_fusion
     flat = np.fromiter(chain.from_iterable(sensor), np.float64, SENSOR_COLUMNS * len(sensor))
     ego_speed = telemetry.speed_mph * MPH_TO_MPS
-    ego = np.array((telemetry.x_m, telemetry.y_m, telemetry.s_m, ego_speed))
+    ego = np.array((telemetry.x_m, telemetry.y_m, telemetry.s_m, ego_speed), dtype=np.float64)
     rows = track.kernel_rows
     h = track.knot_spacing_m
     out = _scene_kernel(rows, h, track.max_s, ego, flat, float(range_m))

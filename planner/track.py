@@ -336,7 +336,8 @@ class Track:
 
     def mismatch_m(self, x: float, y: float, s: float, d: float) -> float:
         """Distance between a reported position and where its reported (s, d) lies on this map."""
-        mx, my = self.to_xy(s, d)
+        # to_xy(s, d) without its conversions of the scalars (the same arrays, the same bits).
+        mx, my = self._xy(np.array((s,), dtype=np.float64), np.array((d,), dtype=np.float64))
         return float(np.hypot(mx[0] - x, my[0] - y))
 
     def check_fits(self, x: float, y: float, s: float, d: float) -> None:

@@ -233,6 +233,16 @@ def test_xy_kernel_matches_its_source_and_numpy(
     assert _same(track.to_xy(s.tolist(), d.tolist()), got)  # the general form
 
 
+@settings(max_examples=100, deadline=None)
+@given(s=finite_s, d=st.floats(-20.0, 32.0), x=st.floats(-1e4, 1e4), y=st.floats(-1e4, 1e4))
+def test_map_mismatch_is_the_general_to_xy(
+    generated_track: Track, s: float, d: float, x: float, y: float
+) -> None:
+    track = generated_track
+    mx, my = track.to_xy(s, d)  # the general form (scalars broadcast)
+    assert _same(track.mismatch_m(x, y, s, d), float(np.hypot(mx[0] - x, my[0] - y)))
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     seed=st.integers(0, 2**31),
