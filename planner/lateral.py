@@ -28,7 +28,7 @@ class LateralPlan:
     # max |d''(s)| over the plan (sampled): every plan made is asked for it, often per frame.
     _peak_curvature: float = field(init=False, repr=False, compare=False)
     # (s0, s1, d_end, d past s1, c0, ..., c5): the plan as the compiled kernels take it
-    # (planner/spline_kernels.py), built once.
+    # (planner/frame_kernels.py), built once.
     kernel_params: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

@@ -12,11 +12,9 @@ from dataclasses import dataclass, fields
 from itertools import chain
 from typing import TYPE_CHECKING
 
-import numba
 import numpy as np
-from numpy.typing import NDArray
 
-from planner.spline_kernels import project_point
+from planner.frame_kernels import SENSOR_COLUMNS, on_road_rows, scene_kernel, scene_rows
 
 if TYPE_CHECKING:
     from planner.messages import Telemetry
@@ -25,9 +23,6 @@ if TYPE_CHECKING:
 LANE_WIDTH_M = 4.0
 LANE_COUNT = 3
 MPH_TO_MPS = 0.44704
-SENSOR_COLUMNS = 7  # a sensor_fusion row: id, x, y, vx, vy, s, d
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,21 +99,22 @@ def build_scene(
     flat = np.fromiter(chain.from_iterable(sensor), np.float64, SENSOR_COLUMNS * len(sensor))
     ego_speed = telemetry.speed_mph * MPH_TO_MPS
     ego = np.array((telemetry.x_m, telemetry.y_m, telemetry.s_m, ego_speed), dtype=np.float64)
-    rows = track.kernel_rows
-    h = track.knot_spacing_m
-    out = _scene_kernel(rows, h, track.max_s, ego, flat, float(range_m))
+    road = np.array((_ROAD_D_MIN_M, _ROAD_D_MAX_M, range_m, LANE_WIDTH_M, LANE_COUNT), np.float64)
+    # The numbers (planner/frame_kernels.py `scene_kernel`), every point projected from the
+    # simulator's s, within a few metres of ours.
+    out = scene_kernel(track.kernel_rows, track.knot_spacing_m, track.max_s, ego, flat, road)
     if not len(out):
         # A point where Newton from the simulator's s did not converge: the general
-        # projection (planner/track.py `to_frenet_lists` redoes it from the nearest sample).
-        kept = _on_road_rows(flat)
+        # projection (`to_frenet_lists` redoes it from the nearest sample), then the same
+        # numbers (the kernel's source run by the interpreter: a rare frame).
+        kept = on_road_rows(flat)
         s_list, d_list = track.to_frenet_lists(
             (telemetry.x_m, *flat[kept + 1].tolist()),
             (telemetry.y_m, *flat[kept + 2].tolist()),
             (telemetry.s_m, *flat[kept + 5].tolist()),
         )
-        out = _cars_kernel(
-            flat, kept, np.array(s_list), np.array(d_list), ego_speed, track.max_s, range_m
-        )
+        s_arr, d_arr = np.array(s_list), np.array(d_list)
+        out = scene_rows(flat, kept, s_arr, d_arr, ego_speed, track.max_s, road)
     ego_row, *car_rows = out.tolist()
     ego_s, ego_d = ego_row[0], ego_row[1]
     ego_lane = lane_of(ego_d)
@@ -156,84 +152,3 @@ def _scene_cars(car_rows: list[list[float]]) -> tuple[SceneCar, ...]:
 
 # The slot descriptors' setters of SceneCar's fields, in field order.
 _SCENE_CAR_SETTERS = tuple(SceneCar.__dict__[f.name].__set__ for f in fields(SceneCar))
-
-
-@numba.njit(cache=True)
-def _on_road_rows(flat: FloatArray) -> IntArray:
-    """Offsets in `flat` (rows of SENSOR_COLUMNS) of the rows whose simulator d is within
-    [0, 16] (parked cars sit far off the road)."""
-    n = flat.shape[0] // SENSOR_COLUMNS
-    kept = np.empty(n, dtype=np.int64)
-    m = 0
-    for i in range(n):
-        base = i * SENSOR_COLUMNS
-        if 0.0 <= flat[base + 6] <= 16.0:
-            kept[m] = base
-            m += 1
-    return kept[:m]
-
-
-@numba.njit(cache=True)
-def _scene_kernel(
-    rows: FloatArray, h: float, max_s: float, ego: FloatArray, flat: FloatArray, range_m: float
-) -> FloatArray:
-    """The scene's numbers (see `_cars_kernel`), the projections from the simulator's s; an
-    empty array when one of them did not converge (`build_scene` then projects in general)."""
-    kept = _on_road_rows(flat)
-    m = kept.shape[0]
-    s = np.empty(m + 1)
-    d = np.empty(m + 1)
-    # The simulator's s is within a few metres of ours: a good Newton start.
-    s[0], d[0], ok = project_point(rows, h, max_s, ego[0], ego[1], ego[2], 2)
-    if not ok:
-        return np.empty((0, 7))
-    for j in range(m):
-        base = kept[j]
-        s[j + 1], d[j + 1], ok = project_point(
-            rows, h, max_s, flat[base + 1], flat[base + 2], flat[base + 5], 2
-        )
-        if not ok:
-            return np.empty((0, 7))
-    return _cars_kernel(flat, kept, s, d, ego[3], max_s, range_m)
-
-
-@numba.njit(cache=True)
-def _cars_kernel(
-    flat: FloatArray,
-    kept: IntArray,
-    s: FloatArray,
-    d: FloatArray,
-    ego_speed: float,
-    length: float,
-    range_m: float,
-) -> FloatArray:
-    """(1 + cars, 7): row 0 the ego's (s, d, 0...), then one row per car on our carriageway
-    within range_m along the road: (id, lane, s, d, gap, speed, speed - ego_speed). s[0], d[0]
-    are the ego's, s[j + 1], d[j + 1] the car at offset kept[j]; the gap is track.wrap_gap of
-    s - ego s (the same operations), the speed np.hypot(vx, vy)."""
-    m = kept.shape[0]
-    out = np.zeros((m + 1, 7))
-    ego_s = s[0]
-    out[0, 0] = ego_s
-    out[0, 1] = d[0]
-    half = 0.5 * length
-    n = 1
-    for j in range(m):
-        dj = d[j + 1]
-        sj = s[j + 1]
-        gap = (sj - ego_s + half) % length - half
-        if not (_ROAD_D_MIN_M <= dj <= _ROAD_D_MAX_M) or abs(gap) > range_m:
-            continue
-        base = kept[j]
-        speed = np.hypot(flat[base + 3], flat[base + 4])
-        lane = int(dj // LANE_WIDTH_M)  # lane_of(d)
-        lane = 0 if lane < 0 else (lane if lane < LANE_COUNT else LANE_COUNT - 1)
-        out[n, 0] = flat[base]
-        out[n, 1] = lane
-        out[n, 2] = sj
-        out[n, 3] = dj
-        out[n, 4] = gap
-        out[n, 5] = speed
-        out[n, 6] = speed - ego_speed
-        n += 1
-    return out[:n]

@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
 from planner.errors import MapError, MapMismatchError
-from planner.spline_kernels import project_kernel, xy_kernel
+from planner.frame_kernels import project_kernel, xy_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -36,8 +36,6 @@ KNOT_SPACING_M = 30.0
 MIN_WAYPOINTS = 4
 # Telemetry whose (s, d) lands farther than this from its (x, y) on our map: wrong map.
 MAP_MISMATCH_M = 20.0
-# Up to this many points, to_frenet_lists projects over plain floats (faster than numpy there).
-FLOAT_PROJECTION_MAX_POINTS = 64
 
 # Uniform cubic B-spline on one knot interval, as a polynomial in t in [0, 1):
 # value = sum_k coef[k] * basis_k(t), basis_k(t) = BASIS[k] @ [1, t, t^2, t^3].
@@ -94,14 +92,14 @@ class Track:
     _poly: FloatArray = field(repr=False)  # (nk, 4, 2): per knot interval, coefficients of t^j
     _tree: cKDTree = field(repr=False)
     _table_s: FloatArray = field(repr=False)
-    # The same coefficients per interval as rows, for the hot paths (one gather, 1-D maths):
+    # The same coefficients per interval as rows, premultiplied for the hot paths:
     # x0 y0 x1 y1 x2 y2 x3 y3, then 2*x2 2*y2 3*x3 3*y3 6*x3 6*y3 (derivative factors).
     _rows: FloatArray = field(repr=False)  # (14, nk)
     # The map's (dx, dy) right-vectors when read from a file: the simulator's own Frenet uses
     # them (planner/monitor_frenet.py); None for a track built from bare points.
     waypoint_normals: FloatArray | None = field(default=None, repr=False)
     # `_rows` transposed, one contiguous row of 14 floats per interval: the compiled kernels'
-    # table (planner/spline_kernels.py).
+    # table (planner/frame_kernels.py).
     kernel_rows: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -213,16 +211,13 @@ class Track:
         )
         return self._xy(s_arr.ravel(), d_arr.ravel())
 
-    def _gather(self, s: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Per-point coefficient rows (14, n) (see `_rows`) and local parameter t (n,)."""
-        u = np.mod(s, self.max_s) / self.knot_spacing_m
-        i = np.minimum(u.astype(np.int64), self._rows.shape[1] - 1)
-        return self._rows[:, i], u - i
-
     def _xy(self, s: FloatArray, d: FloatArray) -> tuple[FloatArray, FloatArray]:
         """to_xy on 1-D float64 arrays of equal length (the same maths as `_eval`), compiled
-        (planner/spline_kernels.py `xy_kernel`)."""
-        return xy_kernel(self.kernel_rows, self.knot_spacing_m, self.max_s, s, d)
+        (planner/frame_kernels.py `xy_kernel`; the numpy form is the tests' reference)."""
+        # Contiguous arrays: one compiled signature whatever view the caller passes.
+        s, d = np.ascontiguousarray(s), np.ascontiguousarray(d)
+        xy = xy_kernel(self.kernel_rows, self.knot_spacing_m, self.max_s, s, d)
+        return xy[0], xy[1]
 
     def to_frenet(
         self, x: ArrayLike, y: ArrayLike, s_guess: ArrayLike | None = None
@@ -243,14 +238,12 @@ class Track:
     def to_frenet_lists(
         self, xs: Sequence[float], ys: Sequence[float], s_guess: Sequence[float]
     ) -> tuple[list[float], list[float]]:
-        """`to_frenet(xs, ys, s_guess)` as lists, from lists: a scene's few cars, where the
-        conversions to and from arrays cost as much as the projection itself."""
-        if len(xs) > FLOAT_PROJECTION_MAX_POINTS:
-            s_arr, d_arr = self.to_frenet(np.array(xs), np.array(ys), np.array(s_guess))
-            return s_arr.tolist(), d_arr.tolist()
-        s, d, ok = self._project_checked_floats(xs, ys, s_guess, iterations=2)
-        if not ok.all():
-            s, d = self._redo_unconverged(np.array(xs), np.array(ys), s, d, ok)
+        """`to_frenet(xs, ys, s_guess)` as lists, from lists (a scene's cars)."""
+        s, d = self.to_frenet(
+            np.array(xs, dtype=np.float64),
+            np.array(ys, dtype=np.float64),
+            np.array(s_guess, dtype=np.float64),
+        )
         return s.tolist(), d.tolist()
 
     def _redo_unconverged(
@@ -278,47 +271,16 @@ class Track:
         self, px: FloatArray, py: FloatArray, s: FloatArray, iterations: int = 3
     ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
         """Newton on (c(s) - p) . c'(s) = 0; ok where the along-track residual is < 1e-5 m.
-        Component by component on 1-D arrays (x, y apart): the same operations, in the same
-        order, as the (n, 2) form of `_eval`, so the same bits, at a fraction of the calls."""
-        h = self.knot_spacing_m
-        hh = h * h
-        for _ in range(iterations):
-            (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, x3e, y3e), t = self._gather(s)
-            rx = ((x3 * t + x2) * t + x1) * t + x0 - px
-            ry = ((y3 * t + y2) * t + y1) * t + y0 - py
-            c1x = ((x3c * t + x2b) * t + x1) / h
-            c1y = ((y3c * t + y2b) * t + y1) / h
-            c2x = (x3e * t + x2b) / hh
-            c2y = (y3e * t + y2b) / hh
-            f = rx * c1x + ry * c1y
-            fp = (c1x * c1x + c1y * c1y) + (rx * c2x + ry * c2y)
-            step = f / np.where(fp > 0.1, fp, 0.1)
-            s = s - np.minimum(np.maximum(step, -h), h)
-        (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _), t = self._gather(s)
-        rx = px - (((x3 * t + x2) * t + x1) * t + x0)
-        ry = py - (((y3 * t + y2) * t + y1) * t + y0)
-        tx = (x3c * t + x2b) * t + x1
-        ty = (y3c * t + y2b) * t + y1
-        norm = np.hypot(tx, ty)
-        d = (rx * ty - ry * tx) / norm
-        along = np.abs(rx * tx + ry * ty) / norm
-        ok = (along < 1e-5) & (np.abs(d) < 60.0)
-        return np.mod(s, self.max_s), d, ok
-
-    def _project_checked_floats(
-        self, px: Sequence[float], py: Sequence[float], s: Sequence[float], iterations: int = 3
-    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-        """`_project_checked` of a few points (a scene's cars), where numpy's cost per call
-        dominates: compiled, point by point, with the same operations in the same order
-        (planner/spline_kernels.py `project_kernel`; the same bits:
-        tests/planner/test_compiled_keep.py)."""
+        Compiled, point by point (planner/frame_kernels.py `project_kernel`): the operations,
+        in the order, of the numpy form on 1-D arrays it replaced (x, y apart, the same bits
+        as the (n, 2) form of `_eval`; both kept as references in the tests)."""
         return project_kernel(
             self.kernel_rows,
             self.knot_spacing_m,
             self.max_s,
-            np.array(px, dtype=np.float64),
-            np.array(py, dtype=np.float64),
-            np.array(s, dtype=np.float64),
+            np.ascontiguousarray(px, dtype=np.float64),
+            np.ascontiguousarray(py, dtype=np.float64),
+            np.ascontiguousarray(s, dtype=np.float64),
             int(iterations),
         )
 

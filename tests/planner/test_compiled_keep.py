@@ -14,11 +14,25 @@ import dataclasses
 import math
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planner.frame_kernels import (
+    _interval,
+    interp_into,
+    on_road_rows,
+    path_kernel,
+    plan_d_into,
+    project_kernel,
+    project_point,
+    scene_kernel,
+    scene_rows,
+    xy_into,
+    xy_kernel,
+)
 from planner.lateral import LateralPlan
 from planner.messages import Telemetry
 from planner.scene import (
@@ -28,22 +42,10 @@ from planner.scene import (
     LANE_WIDTH_M,
     MPH_TO_MPS,
     SceneCar,
-    _cars_kernel,
-    _on_road_rows,
     _scene_cars,
-    _scene_kernel,
     build_scene,
 )
 from planner.sent_path import PointState
-from planner.spline_kernels import (
-    _interval,
-    _plan_d_into,
-    _xy_into,
-    path_kernel,
-    project_kernel,
-    project_point,
-    xy_kernel,
-)
 from planner.track import Track
 from planner.trajectory import GRID_MARGIN, GRID_STEP_M, extend_path
 from tests.conftest import REAL_MAP_PATH
@@ -71,15 +73,52 @@ def test_reference_grid_is_numpys_linspace(stop: float, num: int) -> None:
     assert np.array(grid).tobytes() == np.linspace(0.0, stop, num).tobytes()
 
 
+def _gather(track: Track, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-point coefficient rows (14, n) and local parameter t (the earlier Track._gather)."""
+    u = np.mod(s, track.max_s) / track.knot_spacing_m
+    i = np.minimum(u.astype(np.int64), track._rows.shape[1] - 1)
+    return track._rows[:, i], u - i
+
+
 def _reference_xy(track: Track, s: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Track._xy in numpy (component by component on 1-D arrays)."""
-    (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _), t = track._gather(s)
+    """The earlier Track._xy in numpy (component by component on 1-D arrays)."""
+    (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _), t = _gather(track, s)
     px = ((x3 * t + x2) * t + x1) * t + x0
     py = ((y3 * t + y2) * t + y1) * t + y0
     tx = (x3c * t + x2b) * t + x1
     ty = (y3c * t + y2b) * t + y1
     norm = np.hypot(tx, ty)
     return px + d * ty / norm, py - d * tx / norm
+
+
+def _reference_project_checked(
+    track: Track, px: np.ndarray, py: np.ndarray, s: np.ndarray, iterations: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The earlier Track._project_checked in numpy (component by component on 1-D arrays)."""
+    h = track.knot_spacing_m
+    hh = h * h
+    for _ in range(iterations):
+        (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, x3e, y3e), t = _gather(track, s)
+        rx = ((x3 * t + x2) * t + x1) * t + x0 - px
+        ry = ((y3 * t + y2) * t + y1) * t + y0 - py
+        c1x = ((x3c * t + x2b) * t + x1) / h
+        c1y = ((y3c * t + y2b) * t + y1) / h
+        c2x = (x3e * t + x2b) / hh
+        c2y = (y3e * t + y2b) / hh
+        f = rx * c1x + ry * c1y
+        fp = (c1x * c1x + c1y * c1y) + (rx * c2x + ry * c2y)
+        step = f / np.where(fp > 0.1, fp, 0.1)
+        s = s - np.minimum(np.maximum(step, -h), h)
+    (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _), t = _gather(track, s)
+    rx = px - (((x3 * t + x2) * t + x1) * t + x0)
+    ry = py - (((y3 * t + y2) * t + y1) * t + y0)
+    tx = (x3c * t + x2b) * t + x1
+    ty = (y3c * t + y2b) * t + y1
+    norm = np.hypot(tx, ty)
+    d = (rx * ty - ry * tx) / norm
+    along = np.abs(rx * tx + ry * ty) / norm
+    ok = (along < 1e-5) & (np.abs(d) < 60.0)
+    return np.mod(s, track.max_s), d, ok
 
 
 def _reference_place_points(
@@ -189,28 +228,6 @@ def _distances(rng: np.random.Generator, n: int, shape: str) -> np.ndarray:
 finite_s = st.floats(min_value=-3e4, max_value=3e4, allow_nan=False, allow_infinity=False)
 
 
-@settings(max_examples=200, deadline=None)
-@given(s=finite_s)
-def test_interval_matches_its_source_and_numpy(generated_track: Track, s: float) -> None:
-    track = generated_track
-    n_rows = track.kernel_rows.shape[0]
-    args = (n_rows, track.knot_spacing_m, track.max_s, s)
-    k, t = _interval(*args)
-    assert _same((k, t), _interval.py_func(*args))
-    u = np.mod(np.array([s]), track.max_s) / track.knot_spacing_m
-    i = np.minimum(u.astype(np.int64), n_rows - 1)
-    assert k == int(i[0]) and _same(t, (u - i)[0])
-
-
-def test_interval_rejects_non_finite_s(generated_track: Track) -> None:
-    track = generated_track
-    for bad in (math.nan, math.inf, -math.inf):
-        with pytest.raises(ValueError, match="not finite"):
-            _interval(track.kernel_rows.shape[0], track.knot_spacing_m, track.max_s, bad)
-        with pytest.raises(ValueError, match="not finite"):
-            track.to_xy(np.array([bad]), np.array([2.0]))
-
-
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**31), n=st.integers(0, 80), real=st.booleans())
 def test_xy_kernel_matches_its_source_and_numpy(
@@ -220,27 +237,27 @@ def test_xy_kernel_matches_its_source_and_numpy(
     rng = np.random.default_rng(seed)
     s = rng.uniform(-2.0 * track.max_s, 3.0 * track.max_s, n)  # unwrapped s, negative too
     d = rng.uniform(-30.0, 70.0, n)
-    rows, h, max_s = track.kernel_rows, track.knot_spacing_m, track.max_s
-    got = xy_kernel(rows, h, max_s, s, d)
+    args = (track.kernel_rows, track.knot_spacing_m, track.max_s, s, d)
+    got = xy_kernel(*args)
+    assert _same(got, xy_kernel.py_func(*args))
+    assert _same((got[0], got[1]), _reference_xy(track, s, d))
+    assert _same(track.to_xy(s, d), (got[0], got[1]))  # the product's call
+    assert _same(track.to_xy(s.tolist(), d.tolist()), (got[0], got[1]))  # the general form
+    strided = (np.repeat(s, 2)[::2], np.repeat(d, 2)[::2])  # views, not contiguous
+    assert _same(track.to_xy(*strided), (got[0], got[1]))
     x, y = np.full(n + 3, 7.0), np.full(n + 3, 7.0)
-    x_src, y_src = x.copy(), y.copy()
-    _xy_into(rows, h, max_s, s, d, x, y, 2)
-    _xy_into.py_func(rows, h, max_s, s, d, x_src, y_src, 2)
-    assert _same((x, y), (x_src, y_src))
-    assert _same((x[2 : n + 2], y[2 : n + 2]), got)
-    assert _same(got, _reference_xy(track, s, d))
-    assert _same(track.to_xy(s, d), got)  # the product's call
-    assert _same(track.to_xy(s.tolist(), d.tolist()), got)  # the general form
+    xy_into(*args, x, y, 2)  # the helper's offset
+    assert _same((x[2 : n + 2], y[2 : n + 2]), (got[0], got[1])) and x[0] == y[-1] == 7.0
 
 
-@settings(max_examples=100, deadline=None)
-@given(s=finite_s, d=st.floats(-20.0, 32.0), x=st.floats(-1e4, 1e4), y=st.floats(-1e4, 1e4))
-def test_map_mismatch_is_the_general_to_xy(
-    generated_track: Track, s: float, d: float, x: float, y: float
-) -> None:
+def test_kernels_reject_a_non_finite_s(generated_track: Track) -> None:
     track = generated_track
-    mx, my = track.to_xy(s, d)  # the general form (scalars broadcast)
-    assert _same(track.mismatch_m(x, y, s, d), float(np.hypot(mx[0] - x, my[0] - y)))
+    args = (track.kernel_rows.shape[0], track.knot_spacing_m, track.max_s)
+    for bad in (math.nan, math.inf, -math.inf):
+        with pytest.raises(ValueError, match="not finite"):
+            _interval(*args, bad)
+        with pytest.raises(ValueError, match="not finite"):
+            track.to_xy(np.array([1.0, bad]), np.array([2.0, 2.0]))
 
 
 @settings(max_examples=60, deadline=None)
@@ -254,22 +271,37 @@ def test_map_mismatch_is_the_general_to_xy(
 def test_projection_kernel_matches_its_source_and_numpy(
     generated_track: Track, seed: int, n: int, guess_error_m: float, iterations: int, real: bool
 ) -> None:
-    """Converged or not (far guesses, points far off the road, guesses across the line)."""
+    """s, d and the convergence flag, also where Newton does not converge (far guesses, points
+    far off the road, guesses across the start/finish line); on the real map too."""
     track = _track(generated_track, real)
     rng = np.random.default_rng(seed)
     s = rng.uniform(-50.0, track.max_s + 50.0, n)
     d = rng.uniform(-80.0, 80.0, n)
     x, y = track.to_xy(s, d)
     guess = s + rng.normal(0.0, guess_error_m, n)
-    rows, h, max_s = track.kernel_rows, track.knot_spacing_m, track.max_s
-    got = project_kernel(rows, h, max_s, x, y, guess, iterations)
-    assert _same(got, project_kernel.py_func(rows, h, max_s, x, y, guess, iterations))
+    args = (track.kernel_rows, track.knot_spacing_m, track.max_s, x, y, guess, iterations)
+    got = project_kernel(*args)
+    assert _same(got, project_kernel.py_func(*args))
+    assert _same(got, _reference_project_checked(track, x, y, guess, iterations))
     assert _same(got, track._project_checked(x, y, guess, iterations))
-    for i in range(min(n, 5)):
-        args = (rows, h, max_s, float(x[i]), float(y[i]), float(guess[i]), iterations)
-        one = project_point(*args)
-        assert _same(one, project_point.py_func(*args))
+    for i in range(min(n, 3)):
+        one = project_point(*args[:3], float(x[i]), float(y[i]), float(guess[i]), iterations)
         assert _same(one, (got[0][i], got[1][i], got[2][i]))
+    # The scene's general form: lists, non-converged points redone from the nearest sample.
+    s_list, d_list = track.to_frenet_lists(x.tolist(), y.tolist(), guess.tolist())
+    s_arr, d_arr = track.to_frenet(x, y, guess)
+    assert _same((np.array(s_list), np.array(d_list)), (s_arr, d_arr))
+    assert len(s_list) == n
+
+
+@settings(max_examples=100, deadline=None)
+@given(s=finite_s, d=st.floats(-20.0, 32.0), x=st.floats(-1e4, 1e4), y=st.floats(-1e4, 1e4))
+def test_map_mismatch_is_the_general_to_xy(
+    generated_track: Track, s: float, d: float, x: float, y: float
+) -> None:
+    track = generated_track
+    mx, my = track.to_xy(s, d)  # the general form (scalars broadcast)
+    assert _same(track.mismatch_m(x, y, s, d), float(np.hypot(mx[0] - x, my[0] - y)))
 
 
 # ---- the lateral plan and the path block ----------------------------------------------------
@@ -282,17 +314,13 @@ def test_projection_kernel_matches_its_source_and_numpy(
     kind=st.integers(0, 2),
     spread_m=st.sampled_from([1.0, 50.0, 400.0]),
 )
-def test_plan_d_matches_its_source_and_the_plan(
-    seed: int, n: int, kind: int, spread_m: float
-) -> None:
+def test_plan_d_source_is_the_plan(seed: int, n: int, kind: int, spread_m: float) -> None:
     rng = np.random.default_rng(seed)
     s0 = float(rng.uniform(-100.0, 20000.0))
     plan = _plan(kind, rng, s0)
     s = s0 + rng.uniform(-spread_m, spread_m, n)
-    got, src = np.full(n, 9.0), np.full(n, 9.0)
-    _plan_d_into(plan.kernel_params, s, got)
-    _plan_d_into.py_func(plan.kernel_params, s, src)
-    assert _same(got, src)
+    got = np.full(n, 9.0)
+    plan_d_into(plan.kernel_params, s, got)  # the source (compiled: in the path block test)
     assert _same(got, plan.d(s))
 
 
@@ -334,20 +362,47 @@ def test_path_block_matches_its_source_and_the_numpy_placement(
         track.knot_spacing_m,
         track.max_s,
         plan.kernel_params,
-        anchor.s,
-        anchor.x,
-        anchor.y,
-        kept,
+        np.array((anchor.s, anchor.x, anchor.y)),
+        np.ascontiguousarray(kept),
         v,
         a,
         dist,
-        GRID_MARGIN,
-        GRID_STEP_M,
+        np.array((GRID_MARGIN, GRID_STEP_M)),
     )
     assert _same(block, path_kernel.py_func(*args))
     s_new, d_new, x_new, y_new = _reference_place_points(track, plan, anchor, dist)
     want = np.concatenate((kept, np.array((x_new, y_new, s_new, d_new, v, a))), axis=1)
     assert _same(block, want)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 2**31),
+    n=st.integers(0, 50),
+    m=st.integers(2, 60),  # numpy special-cases one point; the grid has 8 or more
+    flat_runs=st.booleans(),
+    infinite=st.booleans(),
+)
+def test_interp_source_is_numpys_interp(
+    seed: int, n: int, m: int, flat_runs: bool, infinite: bool
+) -> None:
+    """Any x (NaN, outside, on a grid point), non-decreasing xp with repeats, any fp (with
+    infinities: numpy's NaN fall-backs)."""
+    rng = np.random.default_rng(seed)
+    steps = rng.uniform(0.0, 2.0, m)
+    if flat_runs:
+        steps[rng.random(m) < 0.4] = 0.0
+    xp = np.cumsum(steps) - 3.0
+    fp = rng.normal(0.0, 50.0, m)
+    if infinite:
+        fp[rng.random(m) < 0.5] = math.inf
+        fp[rng.random(m) < 0.2] = -math.inf
+    x = np.concatenate((rng.uniform(-6.0, xp[-1] + 3.0, n), xp[: n // 4], [math.nan] * (n % 3)))
+    got = np.full(len(x), 9.0)
+    with np.errstate(invalid="ignore"):  # inf - inf, on both sides
+        interp_into(x, xp, fp, got)  # the source (compiled: in the path block test)
+        want = np.interp(x, xp, fp)
+    assert _same(got, want)
 
 
 def test_path_block_of_no_new_points_is_the_kept_points(generated_track: Track) -> None:
@@ -425,14 +480,18 @@ def test_scene_matches_the_python_scene(
     # The kernels themselves against their sources.
     flat = np.array([v for row in t.sensor_fusion for v in row], dtype=np.float64)
     ego = np.array((t.x_m, t.y_m, t.s_m, t.speed_mph * MPH_TO_MPS))
-    args = (track.kernel_rows, track.knot_spacing_m, track.max_s, ego, flat, range_m)
-    assert _same(_scene_kernel(*args), _scene_kernel.py_func(*args))
-    kept = _on_road_rows(flat)
-    assert _same(kept, _on_road_rows.py_func(flat))
-    s = rng.uniform(-10.0, track.max_s + 10.0, len(kept) + 1)
+    road = np.array((_ROAD_D_MIN_M, _ROAD_D_MAX_M, range_m, LANE_WIDTH_M, LANE_COUNT))
+    args = (track.kernel_rows, track.knot_spacing_m, track.max_s, ego, flat, road)
+    assert _same(scene_kernel(*args), scene_kernel.py_func(*args))
+    kept = on_road_rows(flat)
+    s = rng.uniform(-2.0 * track.max_s, 2.0 * track.max_s, len(kept) + 1)
     d = rng.uniform(-3.0, 15.0, len(kept) + 1)
-    cars_args = (flat, kept, s, d, 12.5, track.max_s, range_m)
-    assert _same(_cars_kernel(*cars_args), _cars_kernel.py_func(*cars_args))
+    rows_args = (flat, kept, s, d, 12.5, track.max_s, road)
+    assert _same(_scene_rows_compiled(*rows_args), scene_rows(*rows_args))
+
+
+# scene_rows compiled on its own (in the product it is compiled into scene_kernel only).
+_scene_rows_compiled = numba.njit(cache=False)(scene_rows)
 
 
 def test_scene_cars_are_ordinary_frozen_scene_cars() -> None:

@@ -10,7 +10,6 @@ on it.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 from hypothesis import given, settings
@@ -28,8 +27,7 @@ from planner.manoeuvre import (
 )
 from planner.safety import EgoPrediction, lateral_destination_m
 from planner.scene import SceneCar, lane_of
-from planner.track import FLOAT_PROJECTION_MAX_POINTS, Track
-from tests.conftest import REAL_MAP_PATH
+from planner.track import Track
 
 
 def _reference_xy(track: Track, s: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -83,51 +81,9 @@ def test_track_fast_paths_match_the_reference(generated_track: Track, seed: int,
         assert track.wrap_gap_m(ds) == float(track.wrap_gap(np.array([ds]))[0])
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    seed=st.integers(0, 2**31),
-    n=st.integers(1, 40),
-    guess_error_m=st.sampled_from([0.0, 0.5, 3.0, 30.0]),
-    real=st.booleans(),
-)
-def test_float_projection_matches_the_numpy_form(
-    generated_track: Track, seed: int, n: int, guess_error_m: float, real: bool
-) -> None:
-    """The scene's plain-float projection gives numpy's bits: s, d and the convergence flag,
-    also where Newton does not converge (far guesses, points off the road, guesses across the
-    start/finish line). On the real map too, when it is beside the repository."""
-    track = _real_track(REAL_MAP_PATH) if real and REAL_MAP_PATH.is_file() else generated_track
-    rng = np.random.default_rng(seed)
-    s = rng.uniform(-50.0, track.max_s + 50.0, n)
-    d = rng.uniform(-30.0, 70.0, n)
-    x, y = track.to_xy(s, d)
-    guess = s + rng.normal(0.0, guess_error_m, n) if guess_error_m else s.copy()
-    for iterations in (2, 3):
-        got = track._project_checked_floats(x.tolist(), y.tolist(), guess.tolist(), iterations)
-        want = track._project_checked(x, y, guess, iterations)
-        for a, b in zip(got, want, strict=True):
-            assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
-    # The scene's list form, non-converged points redone from the nearest sample included.
-    s_list, d_list = track.to_frenet_lists(x.tolist(), y.tolist(), guess.tolist())
-    s_arr, d_arr = track.to_frenet(x, y, guess)
-    assert np.array(s_list).tobytes() == s_arr.tobytes()
-    assert np.array(d_list).tobytes() == d_arr.tobytes()
-
-
-_REAL_TRACKS: dict[Path, Track] = {}
-
-
-def _real_track(path: Path) -> Track:
-    if path not in _REAL_TRACKS:
-        _REAL_TRACKS[path] = Track.from_csv(path)
-    return _REAL_TRACKS[path]
-
-
-def test_to_frenet_lists_equals_to_frenet_below_and_above_the_float_limit(
-    generated_track: Track,
-) -> None:
+def test_to_frenet_lists_equals_to_frenet(generated_track: Track) -> None:
     track = generated_track
-    for n in (1, FLOAT_PROJECTION_MAX_POINTS, FLOAT_PROJECTION_MAX_POINTS + 1):
+    for n in (1, 64, 65):
         s = np.linspace(10.0, 900.0, n)
         x, y = track.to_xy(s, np.full(n, 6.0))
         got_s, got_d = track.to_frenet(x, y, s + 1.0)
