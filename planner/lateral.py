@@ -44,6 +44,7 @@ class LateralPlan:
             peak = float(np.abs(duu).max()) / (self.length_m * self.length_m)
         object.__setattr__(self, "_peak_curvature", peak)
         params = np.array((self.s0_m, self.s1_m, self.d_end_m, self._d_past_end, *self.coef))
+        params.flags.writeable = False  # part of a frozen plan
         object.__setattr__(self, "kernel_params", params)
 
     @classmethod
