@@ -8,10 +8,13 @@ just past the start/finish line is still "ahead". Parked (off-road) and far cars
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from itertools import chain
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from planner.frame_kernels import SENSOR_COLUMNS, on_road_rows, scene_kernel, scene_rows
 
 if TYPE_CHECKING:
     from planner.messages import Telemetry
@@ -92,35 +95,29 @@ def build_scene(
     used to drop parked cars (d < 0, off-road at start). `end_path_s/d` are never read: the
     simulator computes them against the wrong segment (PROTOCOL.md §5.3).
     """
-    rows = [r for r in telemetry.sensor_fusion if 0.0 <= r[6] <= 16.0]
-    # Columns id, x, y, vx, vy, s, d as tuples of Python floats (a scene has a few dozen cars
-    # at most: plain floats are faster than arrays here, with numpy's bits: Track).
-    _, xs, ys, vxs, vys, sim_s, _ = zip(*rows, strict=True) if rows else ((),) * 7
-    # The simulator's s is within a few metres of ours: a good Newton start (glitches fall back).
-    s_list, d_list = track.to_frenet_lists(
-        (telemetry.x_m, *xs), (telemetry.y_m, *ys), (telemetry.s_m, *sim_s)
-    )
-    ego_s = s_list[0]
-    ego_d = d_list[0]
+    sensor = telemetry.sensor_fusion
+    flat = np.fromiter(chain.from_iterable(sensor), np.float64, SENSOR_COLUMNS * len(sensor))
     ego_speed = telemetry.speed_mph * MPH_TO_MPS
+    ego = np.array((telemetry.x_m, telemetry.y_m, telemetry.s_m, ego_speed), dtype=np.float64)
+    road = np.array((_ROAD_D_MIN_M, _ROAD_D_MAX_M, range_m, LANE_WIDTH_M, LANE_COUNT), np.float64)
+    # The numbers (planner/frame_kernels.py `scene_kernel`), every point projected from the
+    # simulator's s, within a few metres of ours.
+    out = scene_kernel(track.kernel_rows, track.knot_spacing_m, track.max_s, ego, flat, road)
+    if not len(out):
+        # A point where Newton from the simulator's s did not converge: the general
+        # projection (`to_frenet_lists` redoes it from the nearest sample), then the same
+        # numbers (the kernel's source run by the interpreter: a rare frame).
+        kept = on_road_rows(flat)
+        s_list, d_list = track.to_frenet_lists(
+            (telemetry.x_m, *flat[kept + 1].tolist()),
+            (telemetry.y_m, *flat[kept + 2].tolist()),
+            (telemetry.s_m, *flat[kept + 5].tolist()),
+        )
+        s_arr, d_arr = np.array(s_list), np.array(d_list)
+        out = scene_rows(flat, kept, s_arr, d_arr, ego_speed, track.max_s, road)
+    ego_row, *car_rows = out.tolist()
+    ego_s, ego_d = ego_row[0], ego_row[1]
     ego_lane = lane_of(ego_d)
-    cars: list[SceneCar] = []
-    if rows:
-        # track.wrap_gap of s - ego_s, element by element (the same operations).
-        length = track.max_s
-        half = 0.5 * length
-        speeds = np.hypot(np.array(vxs), np.array(vys)).tolist()
-        for k, row in enumerate(rows):
-            d = d_list[k + 1]
-            s = s_list[k + 1]
-            gap = (s - ego_s + half) % length - half
-            if not (_ROAD_D_MIN_M <= d <= _ROAD_D_MAX_M) or abs(gap) > range_m:
-                continue
-            speed = speeds[k]
-            lane = int(d // LANE_WIDTH_M)  # lane_of(d), inlined (a call per car per frame)
-            lane = 0 if lane < 0 else (lane if lane < LANE_COUNT else LANE_COUNT - 1)
-            # Positional: SceneCar(id, lane, s_m, d_m, gap_m, speed_mps, rel_speed_mps).
-            cars.append(SceneCar(int(row[0]), lane, s, d, gap, speed, speed - ego_speed))
     return Scene(
         ego_s_m=ego_s,
         ego_d_m=ego_d,
@@ -128,6 +125,30 @@ def build_scene(
         ego_lane=ego_lane,
         target_lane=ego_lane if target_lane is None else target_lane,
         lane_change_active=lane_change_active,
-        cars=tuple(cars),
+        cars=_scene_cars(car_rows),
         track_length_m=track.max_s,
     )
+
+
+def _scene_cars(car_rows: list[list[float]]) -> tuple[SceneCar, ...]:
+    """SceneCar(int(id), int(lane), s, d, gap, speed, rel_speed) of each row, built by setting
+    its slots: the frozen dataclass's __init__ (seven object.__setattr__ calls) cost about
+    twice as much, and a frame builds one per car. The same objects (equal, same types)."""
+    new = object.__new__
+    set_id, set_lane, set_s, set_d, set_gap, set_speed, set_rel = _SCENE_CAR_SETTERS
+    cars = []
+    for car_id, lane, s, d, gap, speed, rel in car_rows:
+        car = new(SceneCar)
+        set_id(car, int(car_id))
+        set_lane(car, int(lane))
+        set_s(car, s)
+        set_d(car, d)
+        set_gap(car, gap)
+        set_speed(car, speed)
+        set_rel(car, rel)
+        cars.append(car)
+    return tuple(cars)
+
+
+# The slot descriptors' setters of SceneCar's fields, in field order.
+_SCENE_CAR_SETTERS = tuple(SceneCar.__dict__[f.name].__set__ for f in fields(SceneCar))

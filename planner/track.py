@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
 from planner.errors import MapError, MapMismatchError
+from planner.frame_kernels import project_kernel, xy_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -35,8 +36,6 @@ KNOT_SPACING_M = 30.0
 MIN_WAYPOINTS = 4
 # Telemetry whose (s, d) lands farther than this from its (x, y) on our map: wrong map.
 MAP_MISMATCH_M = 20.0
-# Up to this many points, to_frenet_lists projects over plain floats (faster than numpy there).
-FLOAT_PROJECTION_MAX_POINTS = 64
 
 # Uniform cubic B-spline on one knot interval, as a polynomial in t in [0, 1):
 # value = sum_k coef[k] * basis_k(t), basis_k(t) = BASIS[k] @ [1, t, t^2, t^3].
@@ -93,19 +92,18 @@ class Track:
     _poly: FloatArray = field(repr=False)  # (nk, 4, 2): per knot interval, coefficients of t^j
     _tree: cKDTree = field(repr=False)
     _table_s: FloatArray = field(repr=False)
-    # The same coefficients per interval as rows, for the hot paths (one gather, 1-D maths):
+    # The same coefficients per interval as rows, premultiplied for the hot paths:
     # x0 y0 x1 y1 x2 y2 x3 y3, then 2*x2 2*y2 3*x3 3*y3 6*x3 6*y3 (derivative factors).
     _rows: FloatArray = field(repr=False)  # (14, nk)
     # The map's (dx, dy) right-vectors when read from a file: the simulator's own Frenet uses
     # them (planner/monitor_frenet.py); None for a track built from bare points.
     waypoint_normals: FloatArray | None = field(default=None, repr=False)
-    # `_rows` as one tuple of 14 floats per interval, for the plain-float projection of a few
-    # points (`_project_checked_floats`).
-    _rows_by_interval: list[tuple[float, ...]] = field(init=False, repr=False)
+    # `_rows` transposed, one contiguous row of 14 floats per interval: the compiled kernels'
+    # table (planner/frame_kernels.py).
+    kernel_rows: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        by_interval = [tuple(row) for row in self._rows.T.tolist()]
-        object.__setattr__(self, "_rows_by_interval", by_interval)
+        object.__setattr__(self, "kernel_rows", np.ascontiguousarray(self._rows.T))
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -213,24 +211,13 @@ class Track:
         )
         return self._xy(s_arr.ravel(), d_arr.ravel())
 
-    def _gather(self, s: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Per-point coefficient rows (14, n) (see `_rows`) and local parameter t (n,)."""
-        u = np.mod(s, self.max_s) / self.knot_spacing_m
-        i = np.minimum(u.astype(np.int64), self._rows.shape[1] - 1)
-        return self._rows[:, i], u - i
-
     def _xy(self, s: FloatArray, d: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """to_xy on 1-D float64 arrays of equal length (the same maths as `_eval`)."""
-        (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _), t = self._gather(s)
-        px = ((x3 * t + x2) * t + x1) * t + x0
-        py = ((y3 * t + y2) * t + y1) * t + y0
-        tx = (x3c * t + x2b) * t + x1
-        ty = (y3c * t + y2b) * t + y1
-        norm = np.hypot(tx, ty)
-        # Right-hand normal of the tangent (tx, ty) is (ty, -tx).
-        x: FloatArray = px + d * ty / norm
-        y: FloatArray = py - d * tx / norm
-        return x, y
+        """to_xy on 1-D float64 arrays of equal length (the same maths as `_eval`), compiled
+        (planner/frame_kernels.py `xy_kernel`; the numpy form is the tests' reference)."""
+        # Contiguous arrays: one compiled signature whatever view the caller passes.
+        s, d = np.ascontiguousarray(s), np.ascontiguousarray(d)
+        xy = xy_kernel(self.kernel_rows, self.knot_spacing_m, self.max_s, s, d)
+        return xy[0], xy[1]
 
     def to_frenet(
         self, x: ArrayLike, y: ArrayLike, s_guess: ArrayLike | None = None
@@ -251,14 +238,12 @@ class Track:
     def to_frenet_lists(
         self, xs: Sequence[float], ys: Sequence[float], s_guess: Sequence[float]
     ) -> tuple[list[float], list[float]]:
-        """`to_frenet(xs, ys, s_guess)` as lists, from lists: a scene's few cars, where the
-        conversions to and from arrays cost as much as the projection itself."""
-        if len(xs) > FLOAT_PROJECTION_MAX_POINTS:
-            s_arr, d_arr = self.to_frenet(np.array(xs), np.array(ys), np.array(s_guess))
-            return s_arr.tolist(), d_arr.tolist()
-        s, d, ok = self._project_checked_floats(xs, ys, s_guess, iterations=2)
-        if not ok.all():
-            s, d = self._redo_unconverged(np.array(xs), np.array(ys), s, d, ok)
+        """`to_frenet(xs, ys, s_guess)` as lists, from lists (a scene's cars)."""
+        s, d = self.to_frenet(
+            np.array(xs, dtype=np.float64),
+            np.array(ys, dtype=np.float64),
+            np.array(s_guess, dtype=np.float64),
+        )
         return s.tolist(), d.tolist()
 
     def _redo_unconverged(
@@ -286,87 +271,18 @@ class Track:
         self, px: FloatArray, py: FloatArray, s: FloatArray, iterations: int = 3
     ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
         """Newton on (c(s) - p) . c'(s) = 0; ok where the along-track residual is < 1e-5 m.
-        Component by component on 1-D arrays (x, y apart): the same operations, in the same
-        order, as the (n, 2) form of `_eval`, so the same bits, at a fraction of the calls."""
-        h = self.knot_spacing_m
-        hh = h * h
-        for _ in range(iterations):
-            (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, x3e, y3e), t = self._gather(s)
-            rx = ((x3 * t + x2) * t + x1) * t + x0 - px
-            ry = ((y3 * t + y2) * t + y1) * t + y0 - py
-            c1x = ((x3c * t + x2b) * t + x1) / h
-            c1y = ((y3c * t + y2b) * t + y1) / h
-            c2x = (x3e * t + x2b) / hh
-            c2y = (y3e * t + y2b) / hh
-            f = rx * c1x + ry * c1y
-            fp = (c1x * c1x + c1y * c1y) + (rx * c2x + ry * c2y)
-            step = f / np.where(fp > 0.1, fp, 0.1)
-            s = s - np.minimum(np.maximum(step, -h), h)
-        (x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _), t = self._gather(s)
-        rx = px - (((x3 * t + x2) * t + x1) * t + x0)
-        ry = py - (((y3 * t + y2) * t + y1) * t + y0)
-        tx = (x3c * t + x2b) * t + x1
-        ty = (y3c * t + y2b) * t + y1
-        norm = np.hypot(tx, ty)
-        d = (rx * ty - ry * tx) / norm
-        along = np.abs(rx * tx + ry * ty) / norm
-        ok = (along < 1e-5) & (np.abs(d) < 60.0)
-        return np.mod(s, self.max_s), d, ok
-
-    def _project_checked_floats(
-        self, px: Sequence[float], py: Sequence[float], s: Sequence[float], iterations: int = 3
-    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-        """`_project_checked` point by point over Python floats, for a few points (a scene's
-        cars), where numpy's cost per call dominates: the same operations in the same order
-        (Python's float % is np.mod, int() truncates like astype, the clamps are
-        np.minimum(np.maximum(.)) for finite values), and the one call that could round
-        differently, hypot, still numpy's. The same bits (tests/planner/test_fast_paths.py)."""
-        h = self.knot_spacing_m
-        hh = h * h
-        max_s = self.max_s
-        rows = self._rows_by_interval
-        last = len(rows) - 1
-        s_out, rx_out, ry_out, tx_out, ty_out = [], [], [], [], []
-        for x, y, si in zip(px, py, s, strict=True):
-            for _ in range(iterations):
-                u = (si % max_s) / h
-                k = int(u)
-                if k > last:
-                    k = last
-                t = u - k
-                x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, x3e, y3e = rows[k]
-                rx = ((x3 * t + x2) * t + x1) * t + x0 - x
-                ry = ((y3 * t + y2) * t + y1) * t + y0 - y
-                c1x = ((x3c * t + x2b) * t + x1) / h
-                c1y = ((y3c * t + y2b) * t + y1) / h
-                c2x = (x3e * t + x2b) / hh
-                c2y = (y3e * t + y2b) / hh
-                f = rx * c1x + ry * c1y
-                fp = (c1x * c1x + c1y * c1y) + (rx * c2x + ry * c2y)
-                step = f / (fp if fp > 0.1 else 0.1)
-                if step > h:
-                    step = h
-                elif step < -h:
-                    step = -h
-                si = si - step
-            u = (si % max_s) / h
-            k = int(u)
-            if k > last:
-                k = last
-            t = u - k
-            x0, y0, x1, y1, x2, y2, x3, y3, x2b, y2b, x3c, y3c, _, _ = rows[k]
-            rx_out.append(x - (((x3 * t + x2) * t + x1) * t + x0))
-            ry_out.append(y - (((y3 * t + y2) * t + y1) * t + y0))
-            tx_out.append((x3c * t + x2b) * t + x1)
-            ty_out.append((y3c * t + y2b) * t + y1)
-            s_out.append(si % max_s)
-        rx_a, ry_a = np.array(rx_out), np.array(ry_out)
-        tx_a, ty_a = np.array(tx_out), np.array(ty_out)
-        norm = np.hypot(tx_a, ty_a)
-        d = (rx_a * ty_a - ry_a * tx_a) / norm
-        along = np.abs(rx_a * tx_a + ry_a * ty_a) / norm
-        ok = (along < 1e-5) & (np.abs(d) < 60.0)
-        return np.array(s_out), d, ok
+        Compiled, point by point (planner/frame_kernels.py `project_kernel`): the operations,
+        in the order, of the numpy form on 1-D arrays it replaced (x, y apart, the same bits
+        as the (n, 2) form of `_eval`; both kept as references in the tests)."""
+        return project_kernel(
+            self.kernel_rows,
+            self.knot_spacing_m,
+            self.max_s,
+            np.ascontiguousarray(px, dtype=np.float64),
+            np.ascontiguousarray(py, dtype=np.float64),
+            np.ascontiguousarray(s, dtype=np.float64),
+            int(iterations),
+        )
 
     # ---- helpers ------------------------------------------------------------------------
     def wrap_gap(self, ds: ArrayLike) -> FloatArray:
@@ -382,7 +298,8 @@ class Track:
 
     def mismatch_m(self, x: float, y: float, s: float, d: float) -> float:
         """Distance between a reported position and where its reported (s, d) lies on this map."""
-        mx, my = self.to_xy(s, d)
+        # to_xy(s, d) without its conversions of the scalars (the same arrays, the same bits).
+        mx, my = self._xy(np.array((s,), dtype=np.float64), np.array((d,), dtype=np.float64))
         return float(np.hypot(mx[0] - x, my[0] - y))
 
     def check_fits(self, x: float, y: float, s: float, d: float) -> None:
