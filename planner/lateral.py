@@ -15,6 +15,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
+# Where the peak curvature is sampled, u in [0, 1]: built once (every plan made reads it).
+_PEAK_SAMPLES_U = np.linspace(0.0, 1.0, 21)
+_PEAK_SAMPLES_U.flags.writeable = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,7 +42,7 @@ class LateralPlan:
         )
         peak = 0.0
         if self.s1_m > self.s0_m:
-            us = np.linspace(0.0, 1.0, 21)
+            us = _PEAK_SAMPLES_U
             duu = 2 * c2 + us * (6 * c3 + us * (12 * c4 + us * 20 * c5))
             peak = float(np.abs(duu).max()) / (self.length_m * self.length_m)
         object.__setattr__(self, "_peak_curvature", peak)

@@ -105,8 +105,13 @@ class Assessment:
         return "; ".join(parts)
 
 
+# The two bands unpacked: in_straddle_band runs every frame, and a generator in any() cost
+# more than the comparisons.
+(_BAND0_LO, _BAND0_HI), (_BAND1_LO, _BAND1_HI) = STRADDLE_BANDS_M
+
+
 def in_straddle_band(d_m: float) -> bool:
-    return any(lo < d_m < hi for lo, hi in STRADDLE_BANDS_M)
+    return _BAND0_LO < d_m < _BAND0_HI or _BAND1_LO < d_m < _BAND1_HI
 
 
 def straddle_run(

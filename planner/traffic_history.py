@@ -38,9 +38,10 @@ class TrafficHistory:
     def update(self, scene: Scene, now_s: float, window_s: float, track: Track) -> None:
         """d' of every car, as its d change over at least `window_s` of sim time."""
         refs = self.lateral_ref
-        seen = set()
-        for c in scene.cars:
-            seen.add(c.id)
+        cars = scene.cars
+        seen = {c.id for c in cars}
+        due_s = window_s - 1e-9  # once, not per car: most frames skip every car on it
+        for c in cars:
             ref = refs.get(c.id)
             if ref is None:
                 refs[c.id] = (now_s, c.s_m, c.d_m)
@@ -49,7 +50,7 @@ class TrafficHistory:
                 self.uncertain.add(c.id)  # new: its speed has no history yet
                 continue
             dt = now_s - ref[0]
-            if dt < window_s - 1e-9:
+            if dt < due_s:
                 continue
             accel = (c.speed_mps - self.speed_ref.get(c.id, c.speed_mps)) / dt
             if accel < -HARD_BRAKING_MPS2:
@@ -68,6 +69,8 @@ class TrafficHistory:
                 vd = 0.0  # respawned elsewhere
             self.lateral_speed[c.id] = vd
             refs[c.id] = (now_s, c.s_m, c.d_m)
+        if len(refs) == len(seen):
+            return  # every car remembered is in the scene (seen is a subset of refs)
         for gone in [i for i in refs if i not in seen]:
             del refs[gone]
             self.lateral_speed.pop(gone, None)
