@@ -253,7 +253,8 @@ class LaneChangeController:
         # Counted in the d the simulator's lane monitor measures (planner/monitor_frenet.py).
         monitor_d = self._tables.monitor_d
         used = max(consumed, 0)
-        for s, d in zip(sent.block[2, :used].tolist(), sent.d[:used].tolist(), strict=True):
+        s_used, d_used = sent.block[2:4, :used].tolist()  # rows s and d, in one call
+        for s, d in zip(s_used, d_used, strict=True):
             inside = in_straddle_band(monitor_d(s, d))
             self._straddle_steps = self._straddle_steps + 1 if inside else 0
         if n_prev == 0:
@@ -553,7 +554,8 @@ class LaneChangeController:
         block = extend_path(self.track, self._plan, anchor, kept, v, a, dist)
         self._sent = SentPath(block)
         self._driven_since_plan = 0
-        return Control(tuple(block[0].tolist()), tuple(block[1].tolist()))
+        next_x, next_y = block[:2].tolist()
+        return Control(tuple(next_x), tuple(next_y))
 
 
 def _as_verdict(assessment: Assessment) -> SafetyVerdict:

@@ -73,9 +73,12 @@ def matches(sent: SentPath, consumed: int, t: Telemetry) -> bool:
         return False
     if n_prev == 0:
         return True
+    # Both coordinates as Python floats in one call (the same IEEE differences as the numpy
+    # scalars gave, without their per-operation cost).
+    x, y = sent.block[:2, consumed].tolist()
     return (
-        abs(sent.x[consumed] - t.previous_path_x[0]) < MATCH_TOLERANCE_M
-        and abs(sent.y[consumed] - t.previous_path_y[0]) < MATCH_TOLERANCE_M
+        abs(x - t.previous_path_x[0]) < MATCH_TOLERANCE_M
+        and abs(y - t.previous_path_y[0]) < MATCH_TOLERANCE_M
     )
 
 
