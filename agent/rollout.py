@@ -73,11 +73,12 @@ def run_lap(
     max_ticks = int(max_sim_s / 0.02)
     started = time.perf_counter()
     frames = 0
+    # The per-frame calls bound once (a lap is ~17 000 frames at 1 tick a frame).
+    on_telemetry, apply_control, advance = controller.on_telemetry, sim.apply_control, sim.advance
     while not sim.lap_completed and sim.ticks < max_ticks:
-        telemetry = sim_telemetry(sim)
-        control = controller.on_telemetry(telemetry)
-        sim.apply_control(control.next_x, control.next_y)
-        sim.advance(ticks_per_cycle)
+        control = on_telemetry(sim_telemetry(sim))
+        apply_control(control.next_x, control.next_y)
+        advance(ticks_per_cycle)
         frames += 1
     summary = sim.lap_summary()
     stats = controller.stats
