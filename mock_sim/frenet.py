@@ -90,3 +90,40 @@ def frenet_many(
     inner = np.hypot(cx - px, cy - py) <= np.hypot(cx - (ax + projx), cy - (ay + projy))
     d = np.where(inner, -d, d)
     return s.astype(np.float32), d.astype(np.float32)
+
+
+def closest_and_frenet(track: Track, x: float, y: float, hint: int) -> tuple[int, float, float]:
+    """(closest_waypoint_near, then frenet_from_waypoint of the car itself) in one call: the
+    ego's per-tick Frenet. The same operations in the same order as the two functions, so the
+    same bits (tests/mock_sim/test_tick_fast.py); one call and one set of table lookups."""
+    xs, ys = track.xl, track.yl
+    n = len(xs)
+    best = hint
+    best_d2 = (xs[hint] - x) ** 2 + (ys[hint] - y) ** 2
+    for step in (1, -1):
+        i = (hint + step) % n
+        while True:
+            d2 = (xs[i] - x) ** 2 + (ys[i] - y) ** 2
+            if d2 < best_d2 or (d2 == best_d2 and i < best):
+                best, best_d2 = i, d2
+                i = (i + step) % n
+            else:
+                break
+    # frenet_from_waypoint(track, x, y, best).
+    seg_l = track.seg_l
+    wx, wy, dirx, diry = track.wp_dir_l[best]
+    prv = best if (wx - x) * dirx + (wy - y) * diry < 0.0 else (best - 1) % len(seg_l)
+    ax, ay, vx, vy, vv, s0 = seg_l[prv]
+    qx, qy = x - ax, y - ay
+    t = (qx * vx + qy * vy) / vv if vv > 0.0 else math.nan
+    projx, projy = t * vx, t * vy
+    hypot = math.hypot
+    d = hypot(qx - projx, qy - projy)
+    s = s0 + hypot(projx, projy)
+    if hypot(_CX - x, _CY - y) <= hypot(_CX - ax - projx, _CY - ay - projy):
+        d = -d
+    fs, fd = _F32_PAIR.unpack(_F32_PAIR.pack(s, d))
+    return best, fs, fd
+
+
+_CX, _CY = MAP_CENTRE_XY

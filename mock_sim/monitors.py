@@ -74,7 +74,11 @@ def mean_curvature(points: Sequence[Point]) -> float:
             values.append(0.0)
         else:
             chord = hypot(x3 - x1, y3 - y1)
-            theta = acos(max(-1.0, min(1.0, (ax * bx + ay * by) / (la * lb))))
+            # max(-1.0, min(1.0, c)) spelled out (no builtin calls): min(a, b) is b only
+            # when b < a, max(a, b) only when b > a, so NaN and -0.0 give the same answer.
+            c = (ax * bx + ay * by) / (la * lb)
+            c = c if c < 1.0 else 1.0
+            theta = acos(c if c > -1.0 else -1.0)
             if chord == 0.0 or theta >= pi:
                 values.append(DEGENERATE_CURVATURE)
             else:

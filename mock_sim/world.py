@@ -144,8 +144,7 @@ class World:
             speed = 0.0
         self.speed_mps = speed
         # Ego Frenet (CarAIControl on the ego), for the lane monitor and lap progress.
-        self.wp = wp = frenet.closest_waypoint_near(t, x, y, self.wp)
-        s, d = frenet.frenet_from_waypoint(t, x, y, wp)
+        self.wp, s, d = frenet.closest_and_frenet(t, x, y, self.wp)
         if math.isfinite(s):
             ds = s - self.s
             half = t.max_s / 2.0
