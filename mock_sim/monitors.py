@@ -253,14 +253,15 @@ class EgoMonitor:
     def update(self, x: float, y: float, speed_mps: float, d: float, collided: bool) -> None:
         prev = self.flags
         accel_flag, jerk_flag = prev.max_accel, prev.max_jerk
-        self.speeds.append(speed_mps)
-        self.points.append((x, y))
-        if len(self.speeds) == ACCEL_WINDOW:
+        speeds, points = self.speeds, self.points
+        speeds.append(speed_mps)
+        points.append((x, y))
+        if len(speeds) == ACCEL_WINDOW:
             a_total, self.prev_mean_speed = total_acceleration(
-                self.speeds, self.points, self.prev_mean_speed
+                speeds, points, self.prev_mean_speed
             )
-            self.speeds.clear()
-            self.points.clear()
+            speeds.clear()
+            points.clear()
             self.last_accel = a_total
             self.max_accel_seen = max(self.max_accel_seen, a_total)
             accel_flag = a_total >= MAX_ACCEL_MPS2
@@ -279,9 +280,13 @@ class EgoMonitor:
             lane_flag = True
             if not straddling:
                 self.straddle_ticks = 0
-        else:
-            self.straddle_ticks = self.straddle_ticks + 1 if straddling else 0
+        elif straddling:
+            self.straddle_ticks += 1
             lane_flag = self.straddle_ticks > STRADDLE_LIMIT_TICKS
+        else:
+            if self.straddle_ticks:
+                self.straddle_ticks = 0
+            lane_flag = False  # 0 > STRADDLE_LIMIT_TICKS
         speed_flag = speed_mps * MPS_TO_MPH > SPEED_LIMIT_MPH
         if not (accel_flag or jerk_flag or speed_flag or lane_flag or collided):
             # Nothing raised (the usual tick): no rising edge; flags drop if any were up.

@@ -27,11 +27,13 @@ from mock_sim.monitors import (
 )
 from mock_sim.track import Track
 from mock_sim.traffic import SENSE_TICKS, Traffic, TrafficConfig
+from mock_sim.traffic_config import SLACK_M
 
 DT_S = 0.02
 MPS_TO_MPH = 2.23693629
 # Centres closer than this may touch (2 x half-diagonal of the box plus both 0.157 m offsets).
 _BROAD_PHASE_M = 2.0 * math.hypot(CAR_LENGTH_M / 2.0, 2.43 / 2.0) + 0.4
+_SLACK_SQ_M2 = SLACK_M * SLACK_M  # Traffic.cars_within's test for a stale candidate list
 
 # Departure from PROTOCOL.md §4 (yaw = bearing from the old position to the next point), for a
 # physical world: over a chord shorter than this the bearing is the wire's 7-digit rounding
@@ -163,7 +165,17 @@ class World:
         if ticks % SENSE_TICKS == 0:
             traffic.sense(ticks, x, y, speed, s, d)
         traffic.step(ticks)
-        collider = self._colliding_car()
+        # No candidate car for this plan, and the ego still within the slack of where they
+        # were found: cars_within would return [] and change nothing (most ticks).
+        ref = traffic.candidates_ref
+        if (
+            ref is None
+            or traffic.candidate_list
+            or (ref[0] - x) ** 2 + (ref[1] - y) ** 2 > _SLACK_SQ_M2
+        ):
+            collider = self._colliding_car()
+        else:
+            collider = None
         collided = collider is not None
         if collided:
             self.collided_latch = True
