@@ -257,9 +257,7 @@ class EgoMonitor:
         speeds.append(speed_mps)
         points.append((x, y))
         if len(speeds) == ACCEL_WINDOW:
-            a_total, self.prev_mean_speed = total_acceleration(
-                speeds, points, self.prev_mean_speed
-            )
+            a_total, self.prev_mean_speed = total_acceleration(speeds, points, self.prev_mean_speed)
             speeds.clear()
             points.clear()
             self.last_accel = a_total
