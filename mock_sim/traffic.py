@@ -219,7 +219,7 @@ class Traffic(TrafficLanes):
             self.desired_mph[act] = desired
             self._accel_gain[act] = gain
         self.safe_accel = safe
-        if cand.any():
+        if np.count_nonzero(cand):  # cand.any() without the ufunc reduction's ~1 us
             ego_sdv = (ego_s, ego_d, ego_v)
             self._lane_choices(tick, act, cand, ego_sdv, s_all, self.lat, self.s_scales())
         return True

@@ -110,10 +110,14 @@ class World:
     # -- stepping ---------------------------------------------------------------------------
 
     def advance(self, ticks: int, on_tick: Callable[[World], None] | None = None) -> None:
+        tick = self.tick
+        if on_tick is None:
+            for _ in range(ticks):
+                tick()
+            return
         for _ in range(ticks):
-            self.tick()
-            if on_tick is not None:
-                on_tick(self)
+            tick()
+            on_tick(self)
 
     def tick(self) -> None:
         # Hot path: attributes are read into locals once (plain floats and lists throughout).
