@@ -100,15 +100,23 @@ def closest_and_frenet(track: Track, x: float, y: float, hint: int) -> tuple[int
     n = len(xs)
     best = hint
     best_d2 = (xs[hint] - x) ** 2 + (ys[hint] - y) ** 2
-    for step in (1, -1):
-        i = (hint + step) % n
-        while True:
-            d2 = (xs[i] - x) ** 2 + (ys[i] - y) ** 2
-            if d2 < best_d2 or (d2 == best_d2 and i < best):
-                best, best_d2 = i, d2
-                i = (i + step) % n
-            else:
-                break
+    # The search's two directions unrolled: forward (step 1), then backward (step -1).
+    i = (hint + 1) % n
+    while True:
+        d2 = (xs[i] - x) ** 2 + (ys[i] - y) ** 2
+        if d2 < best_d2 or (d2 == best_d2 and i < best):
+            best, best_d2 = i, d2
+            i = (i + 1) % n
+        else:
+            break
+    i = (hint - 1) % n
+    while True:
+        d2 = (xs[i] - x) ** 2 + (ys[i] - y) ** 2
+        if d2 < best_d2 or (d2 == best_d2 and i < best):
+            best, best_d2 = i, d2
+            i = (i - 1) % n
+        else:
+            break
     # frenet_from_waypoint(track, x, y, best).
     seg_l = track.seg_l
     wx, wy, dirx, diry = track.wp_dir_l[best]
@@ -117,13 +125,15 @@ def closest_and_frenet(track: Track, x: float, y: float, hint: int) -> tuple[int
     qx, qy = x - ax, y - ay
     t = (qx * vx + qy * vy) / vv if vv > 0.0 else math.nan
     projx, projy = t * vx, t * vy
-    hypot = math.hypot
+    hypot = _hypot
     d = hypot(qx - projx, qy - projy)
     s = s0 + hypot(projx, projy)
     if hypot(_CX - x, _CY - y) <= hypot(_CX - ax - projx, _CY - ay - projy):
         d = -d
-    fs, fd = _F32_PAIR.unpack(_F32_PAIR.pack(s, d))
+    fs, fd = _unpack_f32(_pack_f32(s, d))
     return best, fs, fd
 
 
 _CX, _CY = MAP_CENTRE_XY
+_hypot = math.hypot
+_pack_f32, _unpack_f32 = _F32_PAIR.pack, _F32_PAIR.unpack

@@ -46,6 +46,10 @@ _MIN_HEADING_CHORD_SQ_M2 = MIN_HEADING_CHORD_M * MIN_HEADING_CHORD_M
 # The settled band of each lane (World._lane_of).
 _LANE_BANDS = ((0.8, 3.2), (4.8, 7.2), (8.8, 11.2))
 
+# Module-level names for the per-tick calls (one dict lookup each instead of two).
+_atan2, _hypot, _isfinite = math.atan2, math.hypot, math.isfinite
+_closest_and_frenet = frenet.closest_and_frenet
+
 
 class World:
     """Ego + traffic + monitors on one track."""
@@ -136,8 +140,8 @@ class World:
             nx, ny = path_x[i], path_y[i]
             hx, hy = path_x[i + 1] - x, path_y[i + 1] - y
             if hx * hx + hy * hy >= _MIN_HEADING_CHORD_SQ_M2:
-                self.yaw_rad = math.atan2(hy, hx)
-            step = math.hypot(nx - x, ny - y)
+                self.yaw_rad = _atan2(hy, hx)
+            step = _hypot(nx - x, ny - y)
             speed = step / DT_S
             self.distance_m += step
             self.x, self.y = x, y = nx, ny
@@ -150,8 +154,8 @@ class World:
             speed = 0.0
         self.speed_mps = speed
         # Ego Frenet (CarAIControl on the ego), for the lane monitor and lap progress.
-        self.wp, s, d = frenet.closest_and_frenet(t, x, y, self.wp)
-        if math.isfinite(s):
+        self.wp, s, d = _closest_and_frenet(t, x, y, self.wp)
+        if _isfinite(s):
             ds = s - self.s
             half = t.max_s / 2.0
             if ds > half:
