@@ -172,7 +172,13 @@ class World:
         # Traffic: CarAIControl.FixedUpdate of every car.
         if ticks % SENSE_TICKS == 0:
             traffic.sense(ticks, x, y, speed, s, d)
-        traffic.step(ticks)
+        # Traffic.step, its usual tick inlined (the next column of the current plan, no
+        # replan, no commit); any other tick goes through step itself.
+        j = traffic.plan_j + 1
+        if j >= traffic.plan_len - 1 or ticks != traffic.plan_start + j:
+            traffic.step(ticks)
+        else:
+            traffic.plan_j = traffic._col = j
         # No candidate car for this plan, and the ego still within the slack of where they
         # were found: cars_within would return [] and change nothing (most ticks).
         ref = traffic.candidates_ref
