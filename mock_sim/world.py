@@ -27,11 +27,13 @@ from mock_sim.monitors import (
 )
 from mock_sim.track import Track
 from mock_sim.traffic import SENSE_TICKS, Traffic, TrafficConfig
+from mock_sim.traffic_config import SLACK_M
 
 DT_S = 0.02
 MPS_TO_MPH = 2.23693629
 # Centres closer than this may touch (2 x half-diagonal of the box plus both 0.157 m offsets).
 _BROAD_PHASE_M = 2.0 * math.hypot(CAR_LENGTH_M / 2.0, 2.43 / 2.0) + 0.4
+_SLACK_SQ_M2 = SLACK_M * SLACK_M  # Traffic.cars_within's test for a stale candidate list
 
 # Departure from PROTOCOL.md §4 (yaw = bearing from the old position to the next point), for a
 # physical world: over a chord shorter than this the bearing is the wire's 7-digit rounding
@@ -43,6 +45,10 @@ _MIN_HEADING_CHORD_SQ_M2 = MIN_HEADING_CHORD_M * MIN_HEADING_CHORD_M
 
 # The settled band of each lane (World._lane_of).
 _LANE_BANDS = ((0.8, 3.2), (4.8, 7.2), (8.8, 11.2))
+
+# Module-level names for the per-tick calls (one dict lookup each instead of two).
+_atan2, _hypot, _isfinite = math.atan2, math.hypot, math.isfinite
+_closest_and_frenet = frenet.closest_and_frenet
 
 
 class World:
@@ -108,10 +114,14 @@ class World:
     # -- stepping ---------------------------------------------------------------------------
 
     def advance(self, ticks: int, on_tick: Callable[[World], None] | None = None) -> None:
+        tick = self.tick
+        if on_tick is None:
+            for _ in range(ticks):
+                tick()
+            return
         for _ in range(ticks):
-            self.tick()
-            if on_tick is not None:
-                on_tick(self)
+            tick()
+            on_tick(self)
 
     def tick(self) -> None:
         # Hot path: attributes are read into locals once (plain floats and lists throughout).
@@ -130,8 +140,8 @@ class World:
             nx, ny = path_x[i], path_y[i]
             hx, hy = path_x[i + 1] - x, path_y[i + 1] - y
             if hx * hx + hy * hy >= _MIN_HEADING_CHORD_SQ_M2:
-                self.yaw_rad = math.atan2(hy, hx)
-            step = math.hypot(nx - x, ny - y)
+                self.yaw_rad = _atan2(hy, hx)
+            step = _hypot(nx - x, ny - y)
             speed = step / DT_S
             self.distance_m += step
             self.x, self.y = x, y = nx, ny
@@ -144,9 +154,8 @@ class World:
             speed = 0.0
         self.speed_mps = speed
         # Ego Frenet (CarAIControl on the ego), for the lane monitor and lap progress.
-        self.wp = wp = frenet.closest_waypoint_near(t, x, y, self.wp)
-        s, d = frenet.frenet_from_waypoint(t, x, y, wp)
-        if math.isfinite(s):
+        self.wp, s, d = _closest_and_frenet(t, x, y, self.wp)
+        if _isfinite(s):
             ds = s - self.s
             half = t.max_s / 2.0
             if ds > half:
@@ -163,8 +172,24 @@ class World:
         # Traffic: CarAIControl.FixedUpdate of every car.
         if ticks % SENSE_TICKS == 0:
             traffic.sense(ticks, x, y, speed, s, d)
-        traffic.step(ticks)
-        collider = self._colliding_car()
+        # Traffic.step, its usual tick inlined (the next column of the current plan, no
+        # replan, no commit); any other tick goes through step itself.
+        j = traffic.plan_j + 1
+        if j >= traffic.plan_len - 1 or ticks != traffic.plan_start + j:
+            traffic.step(ticks)
+        else:
+            traffic.plan_j = traffic._col = j
+        # No candidate car for this plan, and the ego still within the slack of where they
+        # were found: cars_within would return [] and change nothing (most ticks).
+        ref = traffic.candidates_ref
+        if (
+            ref is None
+            or traffic.candidate_list
+            or (ref[0] - x) ** 2 + (ref[1] - y) ** 2 > _SLACK_SQ_M2
+        ):
+            collider = self._colliding_car()
+        else:
+            collider = None
         collided = collider is not None
         if collided:
             self.collided_latch = True
