@@ -19,12 +19,7 @@ from mock_sim.plan_kernel import near_kernel, plan_kernel
 from mock_sim.track import Track
 from mock_sim.traffic_config import (
     ACCEL_FULL_MPS2,
-    BRAKE_FULL_MPS2,
-    DRAG_PER_S,
-    DT_S,
     FEW_CROSSINGS,
-    LANE_CHANGE_RATE_MPS,
-    MPS_TO_MPH,
     PARKED_LENGTH_M,
     SENSE_TICKS,
     SLACK_M,
@@ -69,9 +64,6 @@ def append1(values: np.ndarray, last: float | bool) -> np.ndarray:
         out[-1] = last
         return out
     return np.concatenate((values, (last,)))
-
-
-_min_rows = np.minimum.reduce  # what ndarray.min(axis=...) calls, without its Python wrapper
 
 
 class TrafficState:
@@ -127,7 +119,6 @@ class TrafficState:
         self._accel_gain = np.full(n, ACCEL_FULL_MPS2)
         # The braking rule's cap on each car's block acceleration (traffic_safety); inf: free.
         self.safe_accel = np.full(n, np.inf)
-        self._cols = DT_S * np.arange(1, SENSE_TICKS + 1, dtype=np.float64)
         # The current plan: states after each tick from plan_start (see _plan). Before the
         # first plan, a one-column plan holding the start state (parked, at rest).
         self.plan_start = 0
@@ -315,49 +306,9 @@ class TrafficState:
             self.changing,
         )
 
-    def _plan_numpy(self, tick: int) -> tuple[np.ndarray, ...]:
-        """_plan_arrays in numpy: the reference form of mock_sim.plan_kernel
-        (tests/mock_sim/test_compiled_kernels.py runs the world with each)."""
-        m = SENSE_TICKS - tick % SENSE_TICKS
-        v0 = self.v
-        err = self.desired_mph - v0 * MPS_TO_MPH
-        # Throttle gain 0.04 per MPH speeding up, 1 per MPH braking; clamped to [-1, 1].
-        accel = np.where(err > 0.0, np.minimum(err * 0.04, 1.0) * self._accel_gain, 0.0)
-        accel += np.maximum(np.minimum(err, 0.0), -1.0) * BRAKE_FULL_MPS2
-        accel -= DRAG_PER_S * v0
-        np.minimum(accel, self.safe_accel, out=accel)  # the braking rule (traffic_safety)
-        cols = self._cols[:m]
-        pv = v0[:, None] + accel[:, None] * cols[None, :]
-        np.minimum(pv, self.vmax[:, None], out=pv)  # parked cars: vmax 0, so they stay
-        np.maximum(pv, 0.0, out=pv)
-        pd = (self.f * self.length)[:, None] + pv.cumsum(axis=1) * DT_S
-        over = pd - self.length[:, None]
-        on_next = over >= 0.0
-        # Positions as (2, n, m): x and y in one pass.
-        pxy = self._a[:, :, None] + self._u[:, :, None] * pd
-        if on_next.any():
-            pxy = np.where(on_next, self._a2[:, :, None] + self._u2[:, :, None] * over, pxy)
-        plat = np.zeros((1, 1))
-        if self.changing:
-            gap = self.lat_target - self.lat
-            reach = LANE_CHANGE_RATE_MPS * cols
-            plat = np.minimum(np.maximum(gap[:, None], -reach[None, :]), reach[None, :])  # clip
-            # Shift right of the chord direction (ux, uy) -> (uy, -ux).
-            pxy[0] += plat * self.uy[:, None]
-            pxy[1] -= plat * self.ux[:, None]
-        return pv, pd, on_next, pxy, plat
-
     def _near(self, x: float, y: float, r2: float) -> np.ndarray:
         """The active cars that come within sqrt(r2) of (x, y) during the plan (near_kernel)."""
         candidates: np.ndarray = near_kernel(self._pxy, self.active, x, y, r2)
-        return candidates
-
-    def _near_numpy(self, x: float, y: float, r2: float) -> np.ndarray:
-        """_near in numpy: the reference form (tests/mock_sim/test_compiled_kernels.py)."""
-        dx = self._px - x
-        dy = self._py - y
-        near = _min_rows(dx * dx + dy * dy, axis=1) <= r2
-        candidates: np.ndarray = (near & self.active).nonzero()[0]
         return candidates
 
     def near_candidates(self, x: float, y: float, radius_m: float) -> np.ndarray:

@@ -3,15 +3,18 @@
 Each kernel is checked twice: against its own source (`kernel.py_func`, run by the
 interpreter), bytes equal, over arbitrary inputs (NaN, infinities and signed zeros included
 where the callers can pass them); and the world that uses them against the same world run
-with the earlier numpy/float forms (kept in mock_sim: TrafficState._plan_numpy, Traffic.sense
-past its compiled branch), state equal after every tick. The traffic digest
+with the earlier numpy/float forms (the block plan's and the candidates' numpy forms kept
+here, `plan_numpy` and `near_numpy`; Traffic.sense past its compiled branch), state equal
+after every tick. The traffic digest
 (scripts/traffic_digest.py) and the lap fingerprint rely on it.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from types import SimpleNamespace
+from typing import Any
 
 import numba
 import numpy as np
@@ -33,8 +36,14 @@ from mock_sim.fusion_frenet import CarFrenet, car_frenet_kernel
 from mock_sim.plan_kernel import near_kernel, np_max, np_min, plan_kernel
 from mock_sim.sense_kernel import NEEDS_NUMPY, SENSED, sense_kernel
 from mock_sim.track import Track, load_track
-from mock_sim.traffic_config import SENSE_TICKS
-from mock_sim.traffic_state import TrafficState
+from mock_sim.traffic_config import (
+    BRAKE_FULL_MPS2,
+    DRAG_PER_S,
+    DT_S,
+    LANE_CHANGE_RATE_MPS,
+    MPS_TO_MPH,
+    SENSE_TICKS,
+)
 from mock_sim.wire_fast import _DECADES, _SCALE, _fallback, wire_f32_kernel, wire_numbers_f32
 from tests.conftest import REAL_MAP_PATH
 
@@ -68,6 +77,50 @@ def _same(a: object, b: object) -> bool:
     if isinstance(a, float | int | bool) and isinstance(b, float | int | bool):
         return type(a) is type(b) and _same(np.array([a]), np.array([b]))
     return False
+
+
+# -- the numpy forms the plan kernels replaced (references, not in the product) ---------------
+
+
+def plan_numpy(state: Any, tick: int) -> tuple[np.ndarray, ...]:
+    """TrafficState._plan_arrays in numpy, as it was before mock_sim.plan_kernel."""
+    m = SENSE_TICKS - tick % SENSE_TICKS
+    v0 = state.v
+    err = state.desired_mph - v0 * MPS_TO_MPH
+    # Throttle gain 0.04 per MPH speeding up, 1 per MPH braking; clamped to [-1, 1].
+    accel = np.where(err > 0.0, np.minimum(err * 0.04, 1.0) * state._accel_gain, 0.0)
+    accel += np.maximum(np.minimum(err, 0.0), -1.0) * BRAKE_FULL_MPS2
+    accel -= DRAG_PER_S * v0
+    np.minimum(accel, state.safe_accel, out=accel)  # the braking rule (traffic_safety)
+    cols = (DT_S * np.arange(1, SENSE_TICKS + 1, dtype=np.float64))[:m]
+    pv = v0[:, None] + accel[:, None] * cols[None, :]
+    np.minimum(pv, state.vmax[:, None], out=pv)  # parked cars: vmax 0, so they stay
+    np.maximum(pv, 0.0, out=pv)
+    pd = (state.f * state.length)[:, None] + pv.cumsum(axis=1) * DT_S
+    over = pd - state.length[:, None]
+    on_next = over >= 0.0
+    # Positions as (2, n, m): x and y in one pass.
+    pxy = state._a[:, :, None] + state._u[:, :, None] * pd
+    if on_next.any():
+        pxy = np.where(on_next, state._a2[:, :, None] + state._u2[:, :, None] * over, pxy)
+    plat = np.zeros((1, 1))
+    if state.changing:
+        gap = state.lat_target - state.lat
+        reach = LANE_CHANGE_RATE_MPS * cols
+        plat = np.minimum(np.maximum(gap[:, None], -reach[None, :]), reach[None, :])  # clip
+        # Shift right of the chord direction (ux, uy) -> (uy, -ux).
+        pxy[0] += plat * state.uy[:, None]
+        pxy[1] -= plat * state.ux[:, None]
+    return pv, pd, on_next, pxy, plat
+
+
+def near_numpy(state: Any, x: float, y: float, r2: float) -> np.ndarray:
+    """TrafficState._near in numpy, as it was before mock_sim.plan_kernel's near_kernel."""
+    dx = state._px - x
+    dy = state._py - y
+    near = np.minimum.reduce(dx * dx + dy * dy, axis=1) <= r2
+    candidates: np.ndarray = (near & state.active).nonzero()[0]
+    return candidates
 
 
 # -- np_min / np_max: numpy's answers on floats ---------------------------------------------
@@ -128,7 +181,7 @@ def plan_inputs(draw: st.DrawFn) -> dict[str, object]:
 
 
 def _plan_reference(args: dict[str, object]) -> tuple[np.ndarray, ...]:
-    """TrafficState._plan_numpy on the same inputs (the numpy form the kernel replaced)."""
+    """plan_numpy on the same inputs (the numpy form the kernel replaced)."""
     a, u, a2, u2 = (np.asarray(args[k]) for k in ("a", "u", "a2", "u2"))
     pv_old = np.asarray(args["pv_old"])
     m = int(str(args["m"]))
@@ -137,7 +190,6 @@ def _plan_reference(args: dict[str, object]) -> tuple[np.ndarray, ...]:
         desired_mph=args["desired"],
         _accel_gain=args["gain"],
         safe_accel=args["safe"],
-        _cols=0.02 * np.arange(1, SENSE_TICKS + 1, dtype=np.float64),
         vmax=args["vmax"],
         f=args["f"],
         length=args["length"],
@@ -153,7 +205,7 @@ def _plan_reference(args: dict[str, object]) -> tuple[np.ndarray, ...]:
     )
     tick = SENSE_TICKS - m  # a tick whose block has m ticks left
     with np.errstate(all="ignore"):
-        out: tuple[np.ndarray, ...] = TrafficState._plan_numpy(state, tick)  # type: ignore[arg-type]
+        out = plan_numpy(state, tick)
     return out
 
 
@@ -197,7 +249,7 @@ def test_near_kernel_matches_its_source_and_the_numpy_form(
     with np.errstate(all="ignore"):
         assert _same(got, near_kernel.py_func(pxy, active, x, y, r2))
         state = SimpleNamespace(_px=pxy[0], _py=pxy[1], active=active)
-        want = TrafficState._near_numpy(state, x, y, r2)  # type: ignore[arg-type]
+        want = near_numpy(state, x, y, r2)
     assert _same(got, want)
 
 
@@ -479,8 +531,8 @@ def _reference_world(sim: MockSim) -> None:
     """Make sim's traffic run the numpy/float forms the kernels replaced."""
     tr = sim.world.traffic
     tr._sense_compiled = lambda *args: False  # type: ignore[method-assign]
-    tr._plan_arrays = tr._plan_numpy  # type: ignore[method-assign]
-    tr._near = tr._near_numpy  # type: ignore[method-assign]
+    tr._plan_arrays = functools.partial(plan_numpy, tr)  # type: ignore[method-assign]
+    tr._near = functools.partial(near_numpy, tr)  # type: ignore[method-assign]
 
 
 def _state(sim: MockSim) -> bytes:
