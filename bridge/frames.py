@@ -7,6 +7,21 @@ Pure functions, no I/O, no state. Invariants:
 - `encode_control` returns a frame with JSON numbers only, all finite, equal lengths and at most
   `MAX_CONTROL_POINTS` points, or raises `ControlRejected`; it never emits NaN or strings.
 Frame shapes are PROTOCOL.md §1.3 and §3; the bad-input kinds are RELIABILITY.md §4.
+
+Both directions go through orjson, about four times faster than the standard library's json on
+these frames (round ten: 14 -> 3.5 us to parse a frame, 24 -> 2 us to print a control). Its
+answers are the standard library's, with these differences, all harmless here:
+- parsing: whatever orjson refuses (NaN and Infinity literals, numbers beyond a double, lone
+  surrogates, nesting beyond 1024, ...) is parsed again by `json.loads`, exactly as before, so
+  the reasons are unchanged. Where it accepts, it differs on integers beyond 64 bits, which it
+  gives as floats: every numeric field is bounded far below 2**63, so such a number is
+  `implausible` either way (tests/bridge/test_frames_orjson.py checks the decoded outcome
+  against the json-only reference over arbitrary frames). And it accepts nesting up to 1024
+  levels, where `json.loads` gave up near Python's recursion limit less the caller's stack
+  depth (`too_deep`): such a frame now gets the reason its shape earns, whatever the caller;
+- printing: the same shortest digits as `repr`, but a magnitude below 1e-4 prints as
+  `0.00001234` or `1.234e-5` where json prints `1.234e-05`: the same number for any JSON parser
+  (the simulator's `float.Parse` included, PROTOCOL.md §3.3).
 """
 
 from __future__ import annotations
@@ -18,6 +33,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
+import orjson
 from pydantic import ValidationError
 
 from planner.messages import MAX_ABS_XY_M, MAX_CONTROL_POINTS, Control, Telemetry, validation_reason
@@ -84,7 +100,16 @@ def _reject_constant(name: str) -> Any:
 
 
 def _parse_json(payload: str) -> tuple[Any, str | None]:
-    """(value, None) or (None, reason)."""
+    """(value, None) or (None, reason): orjson, and what it refuses by `json.loads` (the
+    module docstring says why the answers are the same)."""
+    try:
+        return orjson.loads(payload), None
+    except orjson.JSONDecodeError:
+        return _parse_json_stdlib(payload)
+
+
+def _parse_json_stdlib(payload: str) -> tuple[Any, str | None]:
+    """The standard library's answer, and the reason when it refuses."""
     try:
         return json.loads(payload, parse_constant=_reject_constant), None
     except _NonFiniteLiteral:
@@ -175,5 +200,6 @@ def encode_control(control: Control) -> str:
         raise ControlRejected("length_mismatch")
     if len(xs) > MAX_CONTROL_POINTS:
         raise ControlRejected("too_many_points")
-    body = json.dumps({"next_x": xs, "next_y": ys}, allow_nan=False, separators=(",", ":"))
+    # Compact, like json.dumps with separators=(",", ":"); every value is finite (checked above).
+    body = orjson.dumps({"next_x": xs, "next_y": ys}).decode()
     return f'42["control",{body}]'

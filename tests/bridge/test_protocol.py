@@ -68,7 +68,8 @@ def test_golden_exchange_byte_for_byte() -> None:
 
 def test_control_encoding_is_compact_json_numbers() -> None:
     frame = encode_control(Control(next_x=(909.9, 1, 1e-05), next_y=(1128.67, 2, -3.5)))
-    assert frame == '42["control",{"next_x":[909.9,1,1e-05],"next_y":[1128.67,2,-3.5]}]'
+    # orjson prints 1e-05 as 0.00001 (the same number for any JSON parser; bridge/frames.py).
+    assert frame == '42["control",{"next_x":[909.9,1,0.00001],"next_y":[1128.67,2,-3.5]}]'
     assert encode_control(Control((), ())) == EMPTY_CONTROL_FRAME
 
 
