@@ -39,8 +39,8 @@ def parse_control_pair(values: list[float]) -> np.ndarray | None:
 
 def parse_and_trim(
     values: list[float], n: int, x: float, y: float
-) -> tuple[list[float], int] | None:
-    """parse_control_pair(values) (n x values, then n y values) as a list, with the index of
+) -> tuple[np.ndarray, int] | None:
+    """parse_control_pair(values) (n x values, then n y values, float64), with the index of
     the first point World.apply_control keeps for a car at (x, y): after the closest point
     (the first of equal distances), or 0 when that is point 0 at a distance above 0 (a path
     starting ahead of the car). None if any value is not finite.
@@ -52,17 +52,14 @@ def parse_and_trim(
     a, usual = _abs_in_range(v)
     if usual:
         scale = 10.0 ** (6.0 - np.floor(np.log10(a)))
-        out, start = _round_and_trim(v, scale, n, x, y)
-        rounded: list[float] = out.tolist()
-        return rounded, start
+        return _round_and_trim(v, scale, n, x, y)
     both = parse_control_pair(values)
     if both is None:
         return None
     dist = np.hypot(both[:n] - x, both[n:] - y)
     best = int(dist.argmin())  # first index wins on ties
     start = best + 1 if best != 0 or dist[0] == 0.0 else 0
-    kept: list[float] = both.tolist()
-    return kept, start
+    return both, start
 
 
 @numba.njit(cache=True)

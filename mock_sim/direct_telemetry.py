@@ -21,7 +21,7 @@ import numpy as np
 from mock_sim import frenet
 from mock_sim.fusion_frenet import CarFrenet, NearestWaypoints
 from mock_sim.track import Track
-from mock_sim.wire_fast import wire_numbers_f32
+from mock_sim.wire_fast import frame_wire_kernel, wire_fallback
 
 if TYPE_CHECKING:
     from mock_sim.world import World
@@ -70,20 +70,39 @@ class DirectTelemetry:
         s, d = frenet.frenet_from_waypoint(t, x, y, c)
         car_x, car_y = tr.x, tr.y
         car_s, car_d = self.cars.frenet(car_x, car_y)
-        vel = tr.velocity_rows()
         yaw_deg = math.degrees(w.yaw_rad) % 360.0
         scalars = (x, y, yaw_deg, w.speed_mps * MPS_TO_MPH, s, d, end_s, end_d)
-        # Every number of the frame in one float32 buffer, the path last (its values are
-        # float32 already: World.apply_control stores them so).
-        columns = (scalars, car_x, car_y, vel[0], vel[1], car_s, car_d, left_x, left_y)
-        buf = np.concatenate(columns, dtype=np.float32)
-        n = self.n_cars
-        frenet_part = buf[8 + 4 * n : 8 + 6 * n]
-        if not np.isfinite(frenet_part).all():  # rare: as the reference, NaN 0, inf the max
-            frenet_part[:] = np.nan_to_num(frenet_part, nan=0.0)
-        v = wire_numbers_f32(buf)
-        path_at = 8 + 6 * n
         n_path = len(left_x)
+        kept = w.path_values_of()
+        if kept is not None:
+            path, x_at, y_at = kept[0], kept[1] + i, kept[2] + i
+        else:  # path lists set from outside World.apply_control
+            path, x_at, y_at = np.array(left_x + left_y, dtype=np.float64), 0, n_path
+        # Every number of the frame in one compiled pass (wire_fast.frame_wire_kernel): the
+        # velocities, the float32 casts, the Frenet's nan_to_num and the wire's rounding.
+        v32, out, ok, n_bad = frame_wire_kernel(
+            scalars,
+            car_x,
+            car_y,
+            tr.v,
+            tr.j_next,
+            tr.ux,
+            tr.uy,
+            tr.ux2,
+            tr.uy2,
+            car_s,
+            car_d,
+            path,
+            x_at,
+            y_at,
+            n_path,
+        )
+        v: list[float | str] = out.tolist()
+        if n_bad:
+            for k in np.flatnonzero(~ok).tolist():
+                v[k] = wire_fallback(float(v32[k]))
+        n = self.n_cars
+        path_at = 8 + 6 * n
         rows = map(
             list,
             zip(

@@ -19,6 +19,7 @@ import struct
 
 import numba
 import numpy as np
+from numba.extending import register_jitable
 
 from mock_sim import wire
 
@@ -34,47 +35,121 @@ _SCALE = np.concatenate(([1e300], _POW10[13 - np.arange(1, 14)]))
 
 def wire_numbers_f32(v32: np.ndarray) -> list[float | str]:
     """wire.wire_numbers(v32) for a float32 array (the numbers by `wire_f32_kernel`, the
-    values outside its exact range by the printer's rule, `_fallback`)."""
+    values outside its exact range by the printer's rule, `wire_fallback`)."""
     out, ok, n_bad = wire_f32_kernel(v32)
     result: list[float | str] = out.tolist()
     if n_bad:
         for i in np.flatnonzero(~ok).tolist():
-            result[i] = _fallback(float(v32[i]))
+            result[i] = wire_fallback(float(v32[i]))
     return result
 
 
 @numba.njit(cache=True)
 def wire_f32_kernel(v32: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """The reference's steps per value, regrouped (numpy's form of them was this function
-    until it was compiled; tests/mock_sim/test_compiled_kernels.py keeps it as the reference):
-    its 13 - searchsorted and _POW10[k] are one lookup in `_SCALE` (whose first entry, for
-    |v| < 1e-6 where the reference's k < 13 test fails, sends every nonzero magnitude past
-    1e7 instead, so the range test alone rejects it and zero still gives 0.0);
-    copysign(rint(|v| s) / s, v) is rint(v s) / s (rint and the product are odd functions,
-    and no nonzero v in range rounds to 0). Returns the values (-0.0 as 0.0, as the printer
-    prints it), which of them are exact (ok) and how many are not."""
+    """The reference's steps per value (`_wire_value`), over a float32 array. Returns the
+    values (-0.0 as 0.0, as the printer prints it), which of them are exact (ok) and how many
+    are not."""
     n = v32.size
     out = np.empty(n)
     ok = np.empty(n, dtype=np.bool_)
     n_bad = 0
-    n_dec = _DECADES.size
     for i in range(n):
-        v = np.float64(v32[i])
-        a = abs(v)
-        j = 0  # searchsorted(_DECADES, a, side="right"); a NaN goes past the end
-        while j < n_dec and not a < _DECADES[j]:
-            j += 1
-        scale = _SCALE[j]
-        m = a * scale
-        good = (m >= 1e6 and m < 1e7) or m == 0.0
+        value, good = _wire_value(np.float64(v32[i]))
+        out[i] = value
         ok[i] = good
         if not good:
             n_bad += 1
-        out[i] = np.rint(v * scale) / scale + 0.0
     return out, ok, n_bad
 
 
-def _fallback(f: float) -> float | str:
+@numba.njit(cache=True)
+def frame_wire_kernel(
+    scalars: tuple[float, float, float, float, float, float, float, float],
+    car_x: np.ndarray,
+    car_y: np.ndarray,
+    car_v: np.ndarray,
+    on_next: np.ndarray,
+    ux: np.ndarray,
+    uy: np.ndarray,
+    ux2: np.ndarray,
+    uy2: np.ndarray,
+    car_s: np.ndarray,
+    car_d: np.ndarray,
+    path: np.ndarray,
+    x_at: int,
+    y_at: int,
+    n_path: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """One telemetry frame's numbers through the wire, in mock_sim.direct_telemetry's order:
+    the 8 scalars, then per car x, y, vx, vy, s, d as columns, then the path's x and y
+    (path[x_at : x_at + n_path], path[y_at : y_at + n_path]). The steps its numpy form took,
+    in the same order: each velocity is the unit heading of the car's chord (the next one
+    where `on_next`) times its speed, as TrafficState.velocity_rows; every number is cast to
+    float32 (np.concatenate's cast); a non-finite Frenet value becomes float32's
+    np.nan_to_num (NaN 0, an infinity the largest float32 of its sign); then `_wire_value`.
+    Returns the float32 numbers, the wire's values, which are exact and how many are not."""
+    n = car_x.size
+    size = 8 + 6 * n + 2 * n_path
+    v32 = np.empty(size, dtype=np.float32)
+    for k in range(8):
+        v32[k] = scalars[k]
+    big = np.float32(3.4028234663852886e38)  # np.finfo(np.float32).max
+    for k in range(n):
+        v32[8 + k] = car_x[k]
+        v32[8 + n + k] = car_y[k]
+        if on_next[k]:
+            v32[8 + 2 * n + k] = ux2[k] * car_v[k]
+            v32[8 + 3 * n + k] = uy2[k] * car_v[k]
+        else:
+            v32[8 + 2 * n + k] = ux[k] * car_v[k]
+            v32[8 + 3 * n + k] = uy[k] * car_v[k]
+        for at, value in ((8 + 4 * n + k, car_s[k]), (8 + 5 * n + k, car_d[k])):
+            f = np.float32(value)
+            if f != f:
+                f = np.float32(0.0)
+            elif f == np.inf:
+                f = big
+            elif f == -np.inf:
+                f = -big
+            v32[at] = f
+    at = 8 + 6 * n
+    for k in range(n_path):
+        v32[at + k] = path[x_at + k]
+        v32[at + n_path + k] = path[y_at + k]
+    out = np.empty(size)
+    ok = np.empty(size, dtype=np.bool_)
+    n_bad = 0
+    for i in range(size):
+        value, good = _wire_value(np.float64(v32[i]))
+        out[i] = value
+        ok[i] = good
+        if not good:
+            n_bad += 1
+    return v32, out, ok, n_bad
+
+
+@register_jitable  # compiled into the kernels that call it
+def _wire_value(v: float) -> tuple[float, bool]:
+    """The reference's steps for one float32 value (as a float64), regrouped (numpy's form
+    of them was wire_f32_kernel until it was compiled; tests/mock_sim/test_compiled_kernels.py
+    keeps it as the reference): its 13 - searchsorted and _POW10[k] are one lookup in
+    `_SCALE` (whose first entry, for |v| < 1e-6 where the reference's k < 13 test fails,
+    sends every nonzero magnitude past 1e7 instead, so the range test alone rejects it and
+    zero still gives 0.0); copysign(rint(|v| s) / s, v) is rint(v s) / s (rint and the
+    product are odd functions, and no nonzero v in range rounds to 0). Returns the value
+    (-0.0 as 0.0) and whether it is exact."""
+    a = abs(v)
+    n_dec = _DECADES.size
+    j = 0  # searchsorted(_DECADES, a, side="right"); a NaN goes past the end
+    while j < n_dec and not a < _DECADES[j]:
+        j += 1
+    scale = _SCALE[j]
+    m = a * scale
+    good = (m >= 1e6 and m < 1e7) or m == 0.0
+    return np.rint(v * scale) / scale + 0.0, good
+
+
+def wire_fallback(f: float) -> float | str:
     """The reference's answer for a float32 value outside its exact range: the printer's."""
     decoded = wire.round_like_wire(f)
     if math.isnan(decoded):
@@ -96,4 +171,4 @@ def wire_number(value: float) -> float | str:
     m = a * scale
     if (1e6 <= m < 1e7 and k < 13) or a == 0.0:
         return math.copysign(round(m) / scale, f) + 0.0
-    return _fallback(f)
+    return wire_fallback(f)

@@ -72,6 +72,10 @@ class World:
         self.path_x: list[float] = []
         self.path_y: list[float] = []
         self.path_i = 0  # index of the next point to drive in path_x/path_y
+        # The parsed control beside its lists (x values then y values, float64, with where
+        # path_x starts in it), for telemetry_direct; valid while path_x and path_y are the
+        # lists made with it (`path_values_of`).
+        self._path_values: tuple[np.ndarray, int, int, list[float], list[float]] | None = None
         self.wp = frenet.closest_waypoint(t, self.x, self.y)
         self.s, self.d = frenet.frenet_from_waypoint(t, self.x, self.y, self.wp)
         self.traffic = Traffic(t, self.traffic_config, self.rng)
@@ -105,11 +109,21 @@ class World:
         parsed = parse_and_trim([*next_x, *next_y[:n]], n, self.x, self.y)
         if parsed is None:
             raise ValueError("control values must be finite numbers")
-        values, start = parsed
+        array, start = parsed
+        values = array.tolist()
         self.path_x = values[start:n]
         self.path_y = values[n + start :]
         self.path_i = 0
+        self._path_values = (array, start, n + start, self.path_x, self.path_y)
         self.controls_applied += 1
+
+    def path_values_of(self) -> tuple[np.ndarray, int, int] | None:
+        """(values, where path_x starts, where path_y starts) in the parsed control the path
+        lists were made from, or None when they were set otherwise (tests set them)."""
+        kept = self._path_values
+        if kept is None or kept[3] is not self.path_x or kept[4] is not self.path_y:
+            return None
+        return kept[0], kept[1], kept[2]
 
     # -- stepping ---------------------------------------------------------------------------
 

@@ -44,7 +44,14 @@ from mock_sim.traffic_config import (
     MPS_TO_MPH,
     SENSE_TICKS,
 )
-from mock_sim.wire_fast import _DECADES, _SCALE, _fallback, wire_f32_kernel, wire_numbers_f32
+from mock_sim.wire_fast import (
+    _DECADES,
+    _SCALE,
+    frame_wire_kernel,
+    wire_f32_kernel,
+    wire_fallback,
+    wire_numbers_f32,
+)
 from tests.conftest import REAL_MAP_PATH
 
 MAP_PATH = REAL_MAP_PATH if REAL_MAP_PATH.is_file() else None
@@ -444,7 +451,7 @@ def _wire_numbers_f32_numpy(v32: np.ndarray) -> list[float | str]:
         ok |= m == 0.0
         if np.count_nonzero(ok) != size:
             for i in np.flatnonzero(~ok).tolist():
-                result[i] = _fallback(float(v[i]))
+                result[i] = wire_fallback(float(v[i]))
     return result
 
 
@@ -468,6 +475,88 @@ def test_wire_kernel_matches_its_source_and_the_numpy_form(values: list[float]) 
     fast = wire_numbers_f32(v32)
     assert [type(x) for x in fast] == [type(x) for x in reference]
     assert _same(tuple(fast), tuple(reference))
+
+
+# -- frame_wire_kernel ----------------------------------------------------------------------
+
+
+def _frame_numbers_numpy(
+    scalars: tuple[float, ...],
+    car: dict[str, np.ndarray],
+    path_x: list[float],
+    path_y: list[float],
+) -> tuple[np.ndarray, list[float | str]]:
+    """DirectTelemetry.build's numbers as they were before frame_wire_kernel: velocity_rows'
+    products, one concatenate to float32, the Frenet part's nan_to_num, wire_numbers_f32."""
+    vel = np.where(
+        car["on_next"], np.array([car["ux2"], car["uy2"]]), np.array([car["ux"], car["uy"]])
+    )
+    vel = vel * car["v"]
+    columns = (scalars, car["x"], car["y"], vel[0], vel[1], car["s"], car["d"], path_x, path_y)
+    buf = np.concatenate(columns, dtype=np.float32)
+    n = car["x"].size
+    frenet_part = buf[8 + 4 * n : 8 + 6 * n]
+    if not np.isfinite(frenet_part).all():
+        frenet_part[:] = np.nan_to_num(frenet_part, nan=0.0)
+    return buf, wire_numbers_f32(buf)
+
+
+frame_value = st.one_of(
+    st.floats(min_value=-3000.0, max_value=3000.0),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, -0.0, 1e-7, 1e39, -1e39, math.nan, math.inf, -math.inf]),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    scalars=st.tuples(*[frame_value] * 8),
+    cars=st.lists(st.tuples(*[frame_value] * 9, st.booleans()), max_size=14),
+    path=st.lists(st.tuples(frame_value, frame_value), max_size=12),
+    skip=st.integers(0, 3),
+)
+def test_frame_kernel_matches_its_source_and_the_numpy_form(
+    scalars: tuple[float, ...],
+    cars: list[tuple[Any, ...]],
+    path: list[tuple[float, float]],
+    skip: int,
+) -> None:
+    names = ("x", "y", "v", "ux", "uy", "ux2", "uy2", "s", "d")
+    car = {k: np.array([c[j] for c in cars], dtype=np.float64) for j, k in enumerate(names)}
+    car["on_next"] = np.array([c[9] for c in cars], dtype=np.bool_)
+    # The path as World keeps it: x values then y values, read from `skip` points on.
+    m = len(path)
+    values = np.array([p[0] for p in path] + [p[1] for p in path], dtype=np.float64)
+    left_x, left_y = values[skip:m].tolist(), values[m + skip :].tolist()
+    n_path = max(m - skip, 0)
+    args = (
+        scalars,
+        car["x"],
+        car["y"],
+        car["v"],
+        car["on_next"],
+        car["ux"],
+        car["uy"],
+        car["ux2"],
+        car["uy2"],
+        car["s"],
+        car["d"],
+        values,
+        min(skip, m),
+        m + min(skip, m),
+        n_path,
+    )
+    with np.errstate(all="ignore"):
+        got = frame_wire_kernel(*args)
+        want = frame_wire_kernel.py_func(*args)
+        buf, reference = _frame_numbers_numpy(scalars, car, left_x, left_y)
+    assert _same(got[:3], want[:3]) and got[3] == want[3]
+    assert _same(got[0], buf)
+    numbers: list[float | str] = got[1].tolist()
+    for k in np.flatnonzero(~got[2]).tolist():
+        numbers[k] = wire_fallback(float(got[0][k]))
+    assert [type(x) for x in numbers] == [type(x) for x in reference]
+    assert _same(tuple(numbers), tuple(reference))
 
 
 # -- control parsing: _abs_in_range, _round_and_trim ----------------------------------------
@@ -521,7 +610,7 @@ def test_control_kernels_match_their_source_and_the_numpy_form(
         assert got is None
     else:
         assert got is not None
-        assert got[1] == want[1] and _same(tuple(got[0]), tuple(want[0]))
+        assert got[1] == want[1] and _same(tuple(got[0].tolist()), tuple(want[0]))
 
 
 # -- the world with the kernels against the world with the earlier forms --------------------
