@@ -21,7 +21,7 @@ import numpy as np
 from mock_sim import frenet
 from mock_sim.fusion_frenet import CarFrenet, NearestWaypoints
 from mock_sim.track import Track
-from mock_sim.wire_fast import frame_wire_kernel, wire_fallback
+from mock_sim.wire_fast import frame_f32_kernel, frame_wire_kernel, wire_numbers_f32
 
 if TYPE_CHECKING:
     from mock_sim.world import World
@@ -80,7 +80,7 @@ class DirectTelemetry:
             path, x_at, y_at = np.array(left_x + left_y, dtype=np.float64), 0, n_path
         # Every number of the frame in one compiled pass (wire_fast.frame_wire_kernel): the
         # velocities, the float32 casts, the Frenet's nan_to_num and the wire's rounding.
-        v32, out, ok, n_bad = frame_wire_kernel(
+        args = (
             scalars,
             car_x,
             car_y,
@@ -97,10 +97,9 @@ class DirectTelemetry:
             y_at,
             n_path,
         )
-        v: list[float | str] = out.tolist()
-        if n_bad:
-            for k in np.flatnonzero(~ok).tolist():
-                v[k] = wire_fallback(float(v32[k]))
+        out, n_bad = frame_wire_kernel(*args)
+        # A value beyond the wire's exact range (never seen in a lap): the printer's rule.
+        v = wire_numbers_f32(frame_f32_kernel(*args)) if n_bad else out.tolist()
         n = self.n_cars
         path_at = 8 + 6 * n
         rows = map(

@@ -79,18 +79,104 @@ def frame_wire_kernel(
     x_at: int,
     y_at: int,
     n_path: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """One telemetry frame's numbers through the wire, in mock_sim.direct_telemetry's order:
-    the 8 scalars, then per car x, y, vx, vy, s, d as columns, then the path's x and y
+) -> tuple[np.ndarray, int]:
+    """One telemetry frame's numbers through the wire (`_frame_f32`, then `_wire_value`):
+    the wire's values and how many of them are not exact. Where one is not (never seen in a
+    lap), the caller redoes the frame by `frame_f32_kernel` and `wire_numbers_f32`, which
+    apply the printer's rule to it (only the exact values are returned, so one array is
+    boxed, not three: about 0.35 us each)."""
+    v32 = _frame_f32(
+        scalars,
+        car_x,
+        car_y,
+        car_v,
+        on_next,
+        ux,
+        uy,
+        ux2,
+        uy2,
+        car_s,
+        car_d,
+        path,
+        x_at,
+        y_at,
+        n_path,
+    )
+    out = np.empty(v32.size)
+    n_bad = 0
+    for i in range(v32.size):
+        value, good = _wire_value(np.float64(v32[i]))
+        out[i] = value
+        if not good:
+            n_bad += 1
+    return out, n_bad
+
+
+@numba.njit(cache=True)
+def frame_f32_kernel(
+    scalars: tuple[float, float, float, float, float, float, float, float],
+    car_x: np.ndarray,
+    car_y: np.ndarray,
+    car_v: np.ndarray,
+    on_next: np.ndarray,
+    ux: np.ndarray,
+    uy: np.ndarray,
+    ux2: np.ndarray,
+    uy2: np.ndarray,
+    car_s: np.ndarray,
+    car_d: np.ndarray,
+    path: np.ndarray,
+    x_at: int,
+    y_at: int,
+    n_path: int,
+) -> np.ndarray:
+    """`_frame_f32` alone: a frame's float32 numbers, for `wire_numbers_f32`."""
+    return _frame_f32(
+        scalars,
+        car_x,
+        car_y,
+        car_v,
+        on_next,
+        ux,
+        uy,
+        ux2,
+        uy2,
+        car_s,
+        car_d,
+        path,
+        x_at,
+        y_at,
+        n_path,
+    )
+
+
+@register_jitable  # compiled into the kernels that call it
+def _frame_f32(
+    scalars: tuple[float, float, float, float, float, float, float, float],
+    car_x: np.ndarray,
+    car_y: np.ndarray,
+    car_v: np.ndarray,
+    on_next: np.ndarray,
+    ux: np.ndarray,
+    uy: np.ndarray,
+    ux2: np.ndarray,
+    uy2: np.ndarray,
+    car_s: np.ndarray,
+    car_d: np.ndarray,
+    path: np.ndarray,
+    x_at: int,
+    y_at: int,
+    n_path: int,
+) -> np.ndarray:
+    """One telemetry frame's numbers as float32, in mock_sim.direct_telemetry's order: the 8
+    scalars, then per car x, y, vx, vy, s, d as columns, then the path's x and y
     (path[x_at : x_at + n_path], path[y_at : y_at + n_path]). The steps its numpy form took,
     in the same order: each velocity is the unit heading of the car's chord (the next one
     where `on_next`) times its speed, as TrafficState.velocity_rows; every number is cast to
     float32 (np.concatenate's cast); a non-finite Frenet value becomes float32's
-    np.nan_to_num (NaN 0, an infinity the largest float32 of its sign); then `_wire_value`.
-    Returns the float32 numbers, the wire's values, which are exact and how many are not."""
+    np.nan_to_num (NaN 0, an infinity the largest float32 of its sign)."""
     n = car_x.size
-    size = 8 + 6 * n + 2 * n_path
-    v32 = np.empty(size, dtype=np.float32)
+    v32 = np.empty(8 + 6 * n + 2 * n_path, dtype=np.float32)
     for k in range(8):
         v32[k] = scalars[k]
     big = np.float32(3.4028234663852886e38)  # np.finfo(np.float32).max
@@ -116,16 +202,7 @@ def frame_wire_kernel(
     for k in range(n_path):
         v32[at + k] = path[x_at + k]
         v32[at + n_path + k] = path[y_at + k]
-    out = np.empty(size)
-    ok = np.empty(size, dtype=np.bool_)
-    n_bad = 0
-    for i in range(size):
-        value, good = _wire_value(np.float64(v32[i]))
-        out[i] = value
-        ok[i] = good
-        if not good:
-            n_bad += 1
-    return v32, out, ok, n_bad
+    return v32
 
 
 @register_jitable  # compiled into the kernels that call it

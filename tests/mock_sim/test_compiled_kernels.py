@@ -47,6 +47,7 @@ from mock_sim.traffic_config import (
 from mock_sim.wire_fast import (
     _DECADES,
     _SCALE,
+    frame_f32_kernel,
     frame_wire_kernel,
     wire_f32_kernel,
     wire_fallback,
@@ -549,12 +550,14 @@ def test_frame_kernel_matches_its_source_and_the_numpy_form(
     with np.errstate(all="ignore"):
         got = frame_wire_kernel(*args)
         want = frame_wire_kernel.py_func(*args)
+        v32 = frame_f32_kernel(*args)
+        v32_src = frame_f32_kernel.py_func(*args)
         buf, reference = _frame_numbers_numpy(scalars, car, left_x, left_y)
-    assert _same(got[:3], want[:3]) and got[3] == want[3]
-    assert _same(got[0], buf)
-    numbers: list[float | str] = got[1].tolist()
-    for k in np.flatnonzero(~got[2]).tolist():
-        numbers[k] = wire_fallback(float(got[0][k]))
+    assert _same(got[0], want[0]) and got[1] == want[1]
+    assert _same(v32, v32_src) and _same(v32, buf)
+    # DirectTelemetry.build's two branches: the exact values, or the printer's rule.
+    numbers = wire_numbers_f32(v32) if got[1] else got[0].tolist()
+    assert got[1] == wire_f32_kernel(v32)[2]  # as many inexact values as the wire kernel finds
     assert [type(x) for x in numbers] == [type(x) for x in reference]
     assert _same(tuple(numbers), tuple(reference))
 
