@@ -8,6 +8,7 @@ just past the start/finish line is still "ahead". Parked (off-road) and far cars
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, fields
 from itertools import chain
 from typing import TYPE_CHECKING
@@ -99,7 +100,7 @@ def build_scene(
     flat = np.fromiter(chain.from_iterable(sensor), np.float64, SENSOR_COLUMNS * len(sensor))
     ego_speed = telemetry.speed_mph * MPH_TO_MPS
     ego = np.array((telemetry.x_m, telemetry.y_m, telemetry.s_m, ego_speed), dtype=np.float64)
-    road = np.array((_ROAD_D_MIN_M, _ROAD_D_MAX_M, range_m, LANE_WIDTH_M, LANE_COUNT), np.float64)
+    road = _road(range_m)
     # The numbers (planner/frame_kernels.py `scene_kernel`), every point projected from the
     # simulator's s, within a few metres of ours.
     out = scene_kernel(track.kernel_rows, track.knot_spacing_m, track.max_s, ego, flat, road)
@@ -118,16 +119,29 @@ def build_scene(
     ego_row, *car_rows = out.tolist()
     ego_s, ego_d = ego_row[0], ego_row[1]
     ego_lane = lane_of(ego_d)
-    return Scene(
-        ego_s_m=ego_s,
-        ego_d_m=ego_d,
-        ego_speed_mps=ego_speed,
-        ego_lane=ego_lane,
-        target_lane=ego_lane if target_lane is None else target_lane,
-        lane_change_active=lane_change_active,
-        cars=_scene_cars(car_rows),
-        track_length_m=track.max_s,
+    # Scene(...) by its slots' setters, in field order (as _scene_cars, and for the same
+    # reason: the frozen __init__'s object.__setattr__ calls cost 2.0 us against 0.5).
+    scene = _new(Scene)
+    set_s, set_d, set_speed, set_lane, set_target, set_active, set_cars, set_length, set_count = (
+        _SCENE_SETTERS
     )
+    set_s(scene, ego_s)
+    set_d(scene, ego_d)
+    set_speed(scene, ego_speed)
+    set_lane(scene, ego_lane)
+    set_target(scene, ego_lane if target_lane is None else target_lane)
+    set_active(scene, lane_change_active)
+    set_cars(scene, _scene_cars(car_rows))
+    set_length(scene, track.max_s)
+    set_count(scene, LANE_COUNT)
+    return scene
+
+
+@functools.lru_cache(maxsize=8)
+def _road(range_m: float) -> np.ndarray:
+    """scene_kernel's road constants for a scene range, shared by every frame: the kernels
+    only read it (left writeable: numba compiles read-only arrays as another type)."""
+    return np.array((_ROAD_D_MIN_M, _ROAD_D_MAX_M, range_m, LANE_WIDTH_M, LANE_COUNT), np.float64)
 
 
 def _scene_cars(car_rows: list[list[float]]) -> tuple[SceneCar, ...]:
@@ -150,5 +164,7 @@ def _scene_cars(car_rows: list[list[float]]) -> tuple[SceneCar, ...]:
     return tuple(cars)
 
 
-# The slot descriptors' setters of SceneCar's fields, in field order.
+# The slot descriptors' setters of SceneCar's and Scene's fields, in field order.
 _SCENE_CAR_SETTERS = tuple(SceneCar.__dict__[f.name].__set__ for f in fields(SceneCar))
+_SCENE_SETTERS = tuple(Scene.__dict__[f.name].__set__ for f in fields(Scene))
+_new = object.__new__
