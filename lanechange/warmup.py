@@ -31,9 +31,24 @@ def warm_kernels() -> float:
     logging.disable(logging.INFO)  # the warm-up lap's decisions are not the session's
     try:
         run_lap(WARMUP_POLICY, None, "udacity", 0, ticks_per_cycle=1, max_sim_s=WARMUP_SIM_S)
+        _reach_rare_kernels()
     finally:
         logging.disable(previous)
     return time.perf_counter() - started
+
+
+def _reach_rare_kernels() -> None:
+    """The kernels of paths a short lap may not take: a frame with a number beyond the wire's
+    exact range (the simulator's printer rule for it), and the exact box test of a car that
+    touches the ego."""
+    from mock_sim.api import MockSim
+    from mock_sim.monitors import car_corners, corners_overlap
+
+    sim = MockSim(None, "udacity", 0)
+    sim.world.speed_mps = 1e-9  # prints as 2.236936E-09 mph: outside the exact range
+    sim.telemetry_direct()
+    box = car_corners(0.0, 0.0, 0.0)
+    corners_overlap(box, box)
 
 
 def kernels() -> dict[str, Any]:

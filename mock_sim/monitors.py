@@ -21,7 +21,9 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
+from numba.extending import register_jitable
 
 DT_S = 0.02
 MPS_TO_MPH = 2.23693629
@@ -164,12 +166,16 @@ def apart_across(
     return lateral > hw * (1.0 + cos_d) + (hl + BOX_BACK_OFFSET_M) * sin_d + 1e-6
 
 
+@numba.njit(cache=True)
 def corners_overlap(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
-    """boxes_overlap on car_corners tuples, in plain float arithmetic.
+    """boxes_overlap on car_corners tuples, in plain float arithmetic, compiled (it runs every
+    tick a car is near the ego, 2-7 us in Python).
 
-    Unrolled (it runs every tick a car is near the ego): per edge i -> i+1 of each box the
-    axis (-ey, ex), the same products and sums as a loop over the corners would form, so the
-    same bits (tests/mock_sim/test_monitors.py compares it with boxes_overlap)."""
+    Unrolled: per edge i -> i+1 of each box the axis (-ey, ex), the same products and sums as
+    a loop over the corners would form, so the same bits (tests/mock_sim/test_monitors.py
+    compares it with boxes_overlap and the loop); Python's max and min are spelled out
+    (`_max4`, `_min4`: each keeps the first item unless a later one compares greater, or less),
+    so NaN gives their answers too."""
     ax0, ay0, ax1, ay1, ax2, ay2, ax3, ay3 = a
     bx0, by0, bx1, by1, bx2, by2, bx3, by3 = b
     axes = (
@@ -187,11 +193,37 @@ def corners_overlap(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
         pa2, pa3 = ax2 * px + ay2 * py, ax3 * px + ay3 * py
         pb0, pb1 = bx0 * px + by0 * py, bx1 * px + by1 * py
         pb2, pb3 = bx2 * px + by2 * py, bx3 * px + by3 * py
-        if max(pa0, pa1, pa2, pa3) < min(pb0, pb1, pb2, pb3) or max(pb0, pb1, pb2, pb3) < min(
-            pa0, pa1, pa2, pa3
-        ):
+        if _max4(pa0, pa1, pa2, pa3) < _min4(pb0, pb1, pb2, pb3) or _max4(
+            pb0, pb1, pb2, pb3
+        ) < _min4(pa0, pa1, pa2, pa3):
             return False
     return True
+
+
+@register_jitable  # compiled into corners_overlap
+def _max4(v0: float, v1: float, v2: float, v3: float) -> float:
+    """max(v0, v1, v2, v3) as Python computes it."""
+    m = v0
+    if v1 > m:
+        m = v1
+    if v2 > m:
+        m = v2
+    if v3 > m:
+        m = v3
+    return m
+
+
+@register_jitable  # compiled into corners_overlap
+def _min4(v0: float, v1: float, v2: float, v3: float) -> float:
+    """min(v0, v1, v2, v3) as Python computes it."""
+    m = v0
+    if v1 < m:
+        m = v1
+    if v2 < m:
+        m = v2
+    if v3 < m:
+        m = v3
+    return m
 
 
 def cars_collide(a: tuple[float, float, float], b: tuple[float, float, float]) -> bool:

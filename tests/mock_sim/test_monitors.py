@@ -159,6 +159,23 @@ def test_unrolled_corners_overlap_equals_the_loop_and_boxes_overlap(
     assert fast == boxes_overlap(car_box(1000.0, 2000.0, h1), car_box(1000.0 + x, 2000.0 + y, h2))
 
 
+_corner = st.one_of(
+    st.floats(-10.0, 10.0),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, -0.0, 1.0, -1.0]),
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(a=st.tuples(*[_corner] * 8), b=st.tuples(*[_corner] * 8))
+def test_compiled_corners_overlap_matches_its_source_on_any_corners(
+    a: tuple[float, ...], b: tuple[float, ...]
+) -> None:
+    # NaN and infinities included: the spelled-out max and min keep Python's answers.
+    assert corners_overlap(a, b) == corners_overlap.py_func(a, b)
+    assert corners_overlap(a, b) == _corners_overlap_loop(a, b)
+
+
 @settings(max_examples=600, deadline=None)
 @given(
     x=st.floats(-6.0, 6.0),
