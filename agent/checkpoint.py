@@ -190,7 +190,7 @@ def load(folder: Path, device: str = "cpu") -> tuple[DQN, SplitReplayBuffer, dic
         if key.startswith("optim."):
             _, index, name = key.split(".", 2)
             optim_state.setdefault(int(index), {})[name] = value
-    dqn.optimizer.load_state_dict(
+    dqn.load_optimizer_state(
         {"state": optim_state, "param_groups": state["optimizer_param_groups"]}
     )
     torch.set_rng_state(tensors["rng.torch"])

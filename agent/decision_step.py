@@ -8,10 +8,11 @@ whether a car was ahead, then what the controller did with it). Frames of the pe
 closes:
 1. observe and reward: `close_decision` turns the open decision, the period and the next
    observation into a `Transition` with the paper's reward (Eq. 7);
-2. store and maybe learn: `store_and_learn` puts it in the split replay, counts the step
-   (epsilon, target sync) and takes a gradient step when one is due.
-The env does 1 inside `step()` (Gymnasium hands the transition to the caller) and the training
-loop does 2 with what `step()` returned; online learning does both, in the same order.
+2. store and maybe learn: `store_and_learn` puts it in the split replay (`store`), counts the
+   step (epsilon, target sync) and takes a gradient step when one is due (`update_due`).
+The env does 1 inside `step()` (Gymnasium hands the transition to the caller); online learning
+does 1 and 2 in that order; the training loop does 2's parts with what `step()` returned, its
+gradient step overlapping the next env step (agent/train.py, agent/learner.py).
 """
 
 from __future__ import annotations
@@ -87,6 +88,29 @@ def close_decision(
     return Transition(decision.obs, decision.action, reward, next_obs, terminated, outcome)
 
 
+def store(
+    replay: SplitReplayBuffer, transition: Transition, nstep: NStepAccumulator | None = None
+) -> None:
+    """Put the transition into the replay, through `nstep` (which turns 1-step transitions
+    into the n-step ones the DQN's config asks for) when given."""
+    t = transition
+    if nstep is None:
+        ready = [(t.obs, t.action, t.reward, t.next_obs, t.terminated)]
+    else:
+        ready = nstep.add(t.obs, t.action, t.reward, t.next_obs, t.terminated, t.truncated)
+    for item in ready:
+        replay.add(*item)
+
+
+def update_due(dqn: DQN, replay: SplitReplayBuffer, learning: bool = True) -> bool:
+    """Whether a gradient step is due after the step just counted: enough transitions stored
+    and every `train_every` steps."""
+    config = dqn.config
+    return (
+        learning and len(replay) >= config.learning_starts and dqn.steps % config.train_every == 0
+    )
+
+
 def store_and_learn(
     dqn: DQN,
     replay: SplitReplayBuffer,
@@ -95,18 +119,12 @@ def store_and_learn(
     learning: bool = True,
     nstep: NStepAccumulator | None = None,
 ) -> float | None:
-    """Store the transition (through `nstep`, which turns 1-step transitions into the n-step
-    ones the DQN's config asks for), count the step, and take one gradient step when due;
-    returns the loss (None: no step, or a skipped non-finite one). May raise TrainingDiverged."""
-    t = transition
-    if nstep is None:
-        ready = [(t.obs, t.action, t.reward, t.next_obs, t.terminated)]
-    else:
-        ready = nstep.add(t.obs, t.action, t.reward, t.next_obs, t.terminated, t.truncated)
-    for item in ready:
-        replay.add(*item)
+    """Store the transition, count the step (epsilon, target sync) and take one gradient step
+    when due, all at once (online learning); returns the loss (None: no step, or a skipped
+    non-finite one). May raise TrainingDiverged. The training loop runs the same parts with
+    the gradient step pipelined (agent/train.py)."""
+    store(replay, transition, nstep)
     dqn.on_step()
-    config = dqn.config
-    if learning and len(replay) >= config.learning_starts and dqn.steps % config.train_every == 0:
-        return dqn.update(replay.sample(config.batch_size, rng))
+    if update_due(dqn, replay, learning):
+        return dqn.update(replay.sample(dqn.config.batch_size, rng))
     return None

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -108,7 +109,11 @@ class DQN:
         self.online = QNetwork(vector_size(config.state), config.dueling).to(self.device)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.learning_rate)
+        # foreach: the same bits as the per-parameter loop on CPU (tests/agent/test_dqn.py),
+        # about 0.4 ms less per step; fused=True would change the bits.
+        self.optimizer = torch.optim.Adam(
+            self.online.parameters(), lr=config.learning_rate, foreach=True
+        )
         self.steps = 0  # env steps taken (drives epsilon and target sync)
         self.updates = 0  # gradient updates applied
         self.target_syncs = 0
@@ -134,9 +139,21 @@ class DQN:
 
     def on_step(self) -> None:
         """Count one env step; copy the online net to the target every C steps."""
-        self.steps += 1
-        if self.steps % self.config.target_sync_steps == 0:
+        if self.count_step():
             self.sync_target()
+
+    def count_step(self) -> bool:
+        """Count one env step; True when the target is due for a copy of the online net (every
+        C steps). A learner in another process does the copy itself (agent/learner.py)."""
+        self.steps += 1
+        return self.steps % self.config.target_sync_steps == 0
+
+    def load_optimizer_state(self, state: dict[str, Any]) -> None:
+        """Restore Adam's state (a checkpoint's, or the learner process's), keeping foreach:
+        a checkpoint from before it had foreach=None, the slower loop with the same bits."""
+        self.optimizer.load_state_dict(state)
+        for group in self.optimizer.param_groups:
+            group["foreach"] = True
 
     def sync_target(self) -> None:
         self.target.load_state_dict(self.online.state_dict())

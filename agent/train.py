@@ -1,11 +1,16 @@
 """The training loop, CleanRL style: one visible loop over episodes and decisions, driven by
 one documented arguments object.
 
-Per decision: epsilon-greedy action, one env step (one decision period), the transition into
-the split replay, one Adam step on a half-keep/half-change batch, the target synced every C
-steps. Per episode (one lap): a metrics row, an atomic checkpoint, the exported model. Resume
+Per decision t: the epsilon-greedy action on obs_t (with the weights after every finished
+update), then the update that decision t-1 made due runs beside the env step (one decision
+period) in the learner (agent/learner.py), then the transition into the split replay, the step
+counted (epsilon; the target synced every C steps) and, when an update is due, its
+half-keep/half-change batch sampled for the next decision's env step. So acting lags the
+newest update by one; replay, rng order, target syncs and losses follow the same rules as a
+strictly sequential loop (`learner="sequential"`, round nine's schedule). Per episode (one
+lap): the pending update, a metrics row, an atomic checkpoint, the exported model. Resume
 restores everything a straight run would have in memory at that episode boundary, so on CPU a
-resumed run gives bit-identical weights.
+resumed run gives bit-identical weights, with either learner.
 """
 
 from __future__ import annotations
@@ -24,9 +29,10 @@ import numpy as np
 import torch
 
 from agent import checkpoint, model_io, plots
-from agent.decision_step import Transition, store_and_learn
+from agent.decision_step import Transition, store, update_due
 from agent.dqn import DQN, DQNConfig
 from agent.env import EnvConfig, LaneChangeEnv
+from agent.learner import open_learner, resolve
 from agent.replay import NStepAccumulator, SplitReplayBuffer
 from agent.seeds import MAX_EPISODES, train_seed
 from agent.state import vector_size
@@ -74,6 +80,10 @@ class TrainArgs:
     out: run folder: checkpoints/, metrics.csv, model.safetensors (+ .json), training.png.
     resume: continue from out/checkpoints/latest.json.
     device: "cpu" or "cuda".
+    learner: who takes the gradient steps (agent/learner.py): "process" (a child process,
+        beside the env step: both cores busy), "inline" (the same schedule and bits in this
+        process), "sequential" (round nine's schedule: acting on the newest update, slower),
+        "auto" (process on CPU, inline on CUDA).
     env: the training env (map, traffic, ticks per cycle, safety check, caps).
     dqn: the DQN hyper-parameters.
     """
@@ -83,6 +93,7 @@ class TrainArgs:
     out: Path = Path("runs/train")
     resume: bool = False
     device: str = "cpu"
+    learner: str = "auto"
     env: EnvConfig = field(default_factory=EnvConfig)
     dqn: DQNConfig = field(default_factory=DQNConfig)
 
@@ -174,6 +185,10 @@ def train(
     train_seed(args.seed, 0)  # validates the run seed
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         raise TrainError("--device cuda asked but torch sees no CUDA device; use --device cpu")
+    try:
+        learner_name = resolve(args.learner, "cpu" if args.device == "cpu" else "cuda")
+    except ValueError as error:
+        raise TrainError(str(error)) from None
     root = args.out / CHECKPOINTS
     checkpoint.clean_stale(root)
     found = checkpoint.latest(root)
@@ -218,6 +233,7 @@ def train(
         from tqdm import tqdm
 
         bar = tqdm(total=args.episodes, initial=start, unit="lap", dynamic_ncols=True)
+    learner = open_learner(learner_name, dqn)
     try:
         for episode in range(start, args.episodes):
             episode_started = time.perf_counter()
@@ -227,19 +243,26 @@ def train(
             steps, reward_sum, losses = 0, 0.0, []
             done = False
             while not done:
-                action = dqn.act(obs, rng)
+                action = dqn.act(obs, rng)  # the learner is idle here (agent/learner.py)
+                learner.start()  # the update sampled at the last decision, beside env.step
                 next_obs, reward, terminated, truncated, info = env.step(action)
-                # The shared decision step (agent/decision_step.py), as online learning does.
+                _collect(losses, learner.finish())
+                # The shared decision step's parts (agent/decision_step.py).
                 transition = Transition(
                     obs, action, float(reward), next_obs, terminated, truncated=truncated
                 )
-                loss = store_and_learn(dqn, replay, rng, transition, nstep=nstep)
+                store(replay, transition, nstep)
+                if dqn.count_step():
+                    learner.sync_target()
+                if update_due(dqn, replay):
+                    learner.load(replay.sample(config.batch_size, rng))
                 steps += 1
                 reward_sum += float(reward)
-                if loss is not None:
-                    losses.append(loss)
                 obs = next_obs
                 done = terminated or truncated
+            learner.start()  # the lap's last update, before its checkpoint
+            _collect(losses, learner.finish())
+            learner.pull()  # the target net, Adam's state and counters, for the checkpoint
             summary = info["episode"]
             row = metric_row(
                 episode,
@@ -278,6 +301,7 @@ def train(
             if on_episode is not None:
                 on_episode(row)
     finally:
+        learner.close()
         if bar is not None:
             bar.close()
         for env in envs:
@@ -293,6 +317,11 @@ def train(
         wall_s=wall_before + time.perf_counter() - started,
         dqn=dqn,
     )
+
+
+def _collect(losses: list[float], loss: float | None) -> None:
+    if loss is not None:
+        losses.append(loss)
 
 
 def with_overrides(args: TrainArgs, **env_overrides: Any) -> TrainArgs:
