@@ -43,6 +43,7 @@ def train_args_for(cell: Cell, out: Path, map_path: Path | None) -> Any:
         episodes=cell.setting("episodes"),
         seed=cell.seed,
         out=out,
+        learner="inline",  # one Ray task, one CPU: no second process beside it
         env=env,
         dqn=replace(DQNConfig(), **sections["dqn"]),
     )

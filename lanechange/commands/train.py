@@ -27,7 +27,8 @@ Simulator seeds for training are 1000*SEED + episode, kept apart from evaluation
 actors drive laps with a recent copy of the network, each at its own exploration rate, and this
 process learns, keeping the replay, checkpoints, metrics and figure as above. Without --ray a
 local Ray on this machine's CPUs; `auto` or ray://HOST:PORT joins a cluster. Without --actors
-training is the single-process loop (bit-reproducible on CPU).
+training is one loop (bit-reproducible on CPU) whose gradient steps run, by default, in one
+child learner process beside the env steps (--learner).
 """
 
 
@@ -80,6 +81,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--device", choices=("cpu", "cuda"), default="cpu", help="torch device (default: cpu)"
     )
     parser.add_argument(
+        "--learner",
+        choices=("auto", "process", "inline", "sequential"),
+        default="auto",
+        help="who takes the gradient steps: process (a child process, beside each env step: "
+        "the env is pure Python and holds the GIL, so only a process uses the second core), "
+        "inline (the same schedule and bits in this process), sequential (round nine's "
+        "schedule: each decision acts on the newest update; slower); auto: process on CPU, "
+        "inline on CUDA (default: auto)",
+    )
+    parser.add_argument(
         "--ticks-per-cycle",
         type=int,
         default=None,
@@ -119,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
 
     from agent.checkpoint import CheckpointError
     from agent.dqn import TrainingDiverged, configure_threads
+    from agent.learner import LearnerError
     from agent.presets import preset, with_levers
     from agent.train import TrainError, traffic_names, train
     from lanechange.errors import CliError
@@ -137,6 +149,8 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("a traffic curriculum (--traffic A,B) trains in one process; drop --actors")
     from lanechange.outputs import check_writable
 
+    if args.actors is not None and args.learner != "auto":
+        raise CliError("--learner applies to the single-process loop; drop it with --actors")
     if args.ray is not None and args.actors is None:
         raise CliError("--ray needs --actors N (the number of rollout actors)")
     check_writable(args.out, "--out")
@@ -172,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
         out=args.out,
         resume=args.resume,
         device=args.device,
+        learner=args.learner,
         env=env,
     )
     try:
@@ -183,6 +198,8 @@ def run(args: argparse.Namespace) -> int:
             result = ray_train(train_args, args)
     except (TrainError, CheckpointError, MapError) as error:
         raise CliError(str(error)) from error
+    except LearnerError as error:
+        raise CliError(f"{error}; the last good checkpoint in {args.out} is intact") from error
     except TrainingDiverged as error:
         raise CliError(f"{error}; the last good checkpoint in {args.out} is intact") from error
     rows = result.rows

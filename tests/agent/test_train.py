@@ -20,6 +20,7 @@ from tests.agent.helpers import car, scene
 TINY = TrainArgs(
     episodes=2,
     seed=4,
+    learner="inline",  # the process learner's own tests: tests/agent/test_learner.py
     env=EnvConfig(max_steps=25),
     dqn=DQNConfig(learning_starts=16, batch_size=16, target_sync_steps=10),
 )
