@@ -67,6 +67,15 @@ def obs_tensors(obs: dict[str, np.ndarray], device: torch.device) -> tuple[torch
     return grid, vector
 
 
+def target_values(target: nn.Module, batch: Batch, device: torch.device) -> torch.Tensor:
+    """Q_target(s', .) of a batch, (B, 3): the part of the TD target that needs only the target
+    net, so the training loop can compute it while the learner's last update runs."""
+    next_grid = torch.as_tensor(batch.next_grid, device=device)
+    next_vector = torch.as_tensor(batch.next_vector, device=device)
+    with torch.no_grad():
+        return target(next_grid, next_vector)
+
+
 def td_loss(
     online: nn.Module,
     target: nn.Module,
@@ -74,20 +83,23 @@ def td_loss(
     gamma: float,
     device: torch.device,
     double: bool = False,
+    next_target: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Huber loss between Q(s, a) and r + gamma * (1 - done) * Q_target(s', a'), where a' is
     argmax Q_target(s') (DQN) or argmax Q_online(s') (Double DQN). For n-step transitions the
-    caller passes gamma^n and r is the discounted n-step sum."""
+    caller passes gamma^n and r is the discounted n-step sum. `next_target`: Q_target(s', .)
+    when already computed (`target_values`; the same bits)."""
+    if next_target is None:
+        next_target = target_values(target, batch, device)
     grid = torch.as_tensor(batch.grid, device=device)
     vector = torch.as_tensor(batch.vector, device=device)
     action = torch.as_tensor(batch.action, device=device)
     reward = torch.as_tensor(batch.reward, device=device)
-    next_grid = torch.as_tensor(batch.next_grid, device=device)
-    next_vector = torch.as_tensor(batch.next_vector, device=device)
     done = torch.as_tensor(batch.done, device=device)
     with torch.no_grad():
-        next_target = target(next_grid, next_vector)
         if double:
+            next_grid = torch.as_tensor(batch.next_grid, device=device)
+            next_vector = torch.as_tensor(batch.next_vector, device=device)
             best = online(next_grid, next_vector).argmax(dim=1, keepdim=True)
             next_q = next_target.gather(1, best).squeeze(1)
         else:
@@ -144,7 +156,7 @@ class DQN:
 
     def count_step(self) -> bool:
         """Count one env step; True when the target is due for a copy of the online net (every
-        C steps). A learner in another process does the copy itself (agent/learner.py)."""
+        C steps): the training loop copies it once its running update is done."""
         self.steps += 1
         return self.steps % self.config.target_sync_steps == 0
 
@@ -159,11 +171,18 @@ class DQN:
         self.target.load_state_dict(self.online.state_dict())
         self.target_syncs += 1
 
-    def update(self, batch: Batch) -> float | None:
-        """One gradient step. Returns the loss, or None when it was skipped as non-finite."""
+    def target_values(self, batch: Batch) -> torch.Tensor:
+        """Q_target(s', .) of a batch (see `target_values`)."""
+        return target_values(self.target, batch, self.device)
+
+    def update(self, batch: Batch, next_target: torch.Tensor | None = None) -> float | None:
+        """One gradient step (with `next_target` = `target_values(batch)` when the caller
+        computed it already). Returns the loss, or None when it was skipped as non-finite."""
         config = self.config
         gamma = config.gamma**config.n_step
-        loss = td_loss(self.online, self.target, batch, gamma, self.device, config.double)
+        loss = td_loss(
+            self.online, self.target, batch, gamma, self.device, config.double, next_target
+        )
         if not bool(torch.isfinite(loss)):
             return self._skip()
         self.optimizer.zero_grad(set_to_none=True)

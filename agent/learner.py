@@ -1,21 +1,24 @@
 """Who takes a training run's gradient steps, and when (the schedule of agent/train.py).
 
-The training loop hands its learner one sampled batch at a time: `load(batch)` right after the
-decision that made the update due, `start()` just before the next env step and `finish()` just
-after it (the loss, or None). Between `finish()` and the next `start()` the learner is idle, so
-the loop may read the online net (to act) and copy it to the target without a lock.
+The training loop hands its learner one sampled batch at a time. `load(batch)` right after the
+decision that made the update due (it computes the batch's target-net values there, beside the
+update still running), `start()` just before the next env step, `finish()` after it (the loss,
+or None). Between `finish()` and the next `start()` the learner is idle, so the loop may read
+the online net (to act, or to copy it to the target, which the loop owns) without a lock.
 
-- `InlineLearner`: the gradient step in this process, in `finish()`. The same schedule and
-  the same bits as the process learner, with no second process (tests, `--device cuda`).
+- `InlineLearner`: the gradient step in this process, in `start()`. The same schedule and the
+  same bits as the process learner, with no second process (tests, `--device cuda`).
 - `ProcessLearner` (agent/learner_process.py): the gradient step in a child process, beside the
   env step; the CPU default, since the env and the update then use both cores.
-- `SequentialLearner`: the gradient step in `load()`, so the next decision already acts on it:
-  the schedule of round nine and before (its bits), one update fresher and about 30 % slower.
+- `SequentialLearner`: the whole update in `load()`, so the next decision already acts on it:
+  the schedule of round nine and before (its bits), one update fresher and slower.
 """
 
 from __future__ import annotations
 
 from typing import Protocol
+
+import torch
 
 from agent.dqn import DQN
 from agent.replay import Batch
@@ -29,21 +32,20 @@ class LearnerError(RuntimeError):
 
 class Learner(Protocol):
     def load(self, batch: Batch) -> None:
-        """The batch of the next update (sampled by the loop, in its rng order)."""
+        """The batch of the next update (sampled by the loop, in its rng order), with its
+        target-net values computed now (after any target sync of this step)."""
 
     def start(self) -> None:
         """Begin the loaded update, if any."""
 
     def finish(self) -> float | None:
-        """Wait for the started update; its loss (None: nothing loaded, or skipped as
-        non-finite). May raise TrainingDiverged or LearnerError."""
-
-    def sync_target(self) -> None:
-        """Copy the online net to the target (the loop counts the copies)."""
+        """Wait for the started update; its loss (None: nothing started, or skipped as
+        non-finite). Idempotent until the next start. May raise TrainingDiverged or
+        LearnerError."""
 
     def pull(self) -> None:
-        """Bring the target net, Adam's state and the update counters into the loop's DQN,
-        so that a checkpoint of it holds everything (at an episode's end, idle)."""
+        """Bring Adam's state and the update counters into the loop's DQN, so that a
+        checkpoint of it holds everything (at an episode's end, idle)."""
 
     def close(self) -> None:
         """Stop; idempotent."""
@@ -73,42 +75,37 @@ def open_learner(name: str, dqn: DQN) -> Learner:
 
 
 class InlineLearner:
-    """The pipelined schedule without a second process: the update runs in `finish()`."""
+    """The pipelined schedule without a second process."""
 
     def __init__(self, dqn: DQN) -> None:
         self.dqn = dqn
-        self._batch: Batch | None = None
+        self._loaded: tuple[Batch, torch.Tensor] | None = None
+        self._loss: float | None = None
 
     def load(self, batch: Batch) -> None:
-        self._batch = batch
+        self._loaded = (batch, self.dqn.target_values(batch))
 
     def start(self) -> None:
-        """Nothing to begin: the step is taken in `finish()`, after the env step."""
+        if self._loaded is not None:
+            (batch, next_target), self._loaded = self._loaded, None
+            self._loss = self.dqn.update(batch, next_target)
 
     def finish(self) -> float | None:
-        batch, self._batch = self._batch, None
-        return None if batch is None else self.dqn.update(batch)
-
-    def sync_target(self) -> None:
-        self.dqn.sync_target()
+        loss, self._loss = self._loss, None
+        return loss
 
     def pull(self) -> None:
         """Nothing to bring: this process holds everything."""
 
     def close(self) -> None:
-        self._batch = None
+        self._loaded = None
 
 
 class SequentialLearner(InlineLearner):
     """Round nine's schedule: the update runs as soon as its batch is sampled."""
 
-    def __init__(self, dqn: DQN) -> None:
-        super().__init__(dqn)
-        self._loss: float | None = None
-
     def load(self, batch: Batch) -> None:
         self._loss = self.dqn.update(batch)
 
-    def finish(self) -> float | None:
-        loss, self._loss = self._loss, None
-        return loss
+    def start(self) -> None:
+        """Nothing to begin: `load` took the step."""

@@ -9,11 +9,13 @@ What is shared and how:
   writes them in place, the parent's `act` reads them. No lock: the parent reads only between
   `finish()` and the next `start()`, while the child waits for its next command (the pipe's
   send/receive orders the writes before the reads).
-- The sampled batch goes through one preallocated shared buffer (`BatchBuffer`), written by the
-  parent while the child is idle; only small messages go through the pipe: ("update", rows),
-  ("sync",), ("pull",), ("stop",) down, the loss and the update counters back.
-- The child owns the target net and Adam's state; `pull()` copies them back (as bytes, so the
-  parent never aliases the child's tensors) for the parent's checkpoint.
+- A sampled batch, with its target-net values (computed by the parent, which owns the target
+  net, beside the child's running update), goes through one of two preallocated shared
+  buffers (`BatchBuffer`): the parent fills the one the child is not reading. Only small
+  messages go through the pipe: ("update", slot, rows), ("pull",), ("stop",) down, the loss
+  and the update counters back.
+- The child owns Adam's state; `pull()` copies it back (as bytes, so the parent never aliases
+  the child's tensors) for the parent's checkpoint.
 
 Failures: the child reports any exception as one message and exits; the parent raises it as
 `TrainingDiverged` (that is what it was) or `LearnerError`, in one line. The child exits when
@@ -37,6 +39,7 @@ import torch.multiprocessing as mp
 
 from agent.dqn import DQN, DQNConfig, TrainingDiverged
 from agent.learner import LearnerError
+from agent.network import ACTIONS
 from agent.replay import FIELDS, Batch
 from agent.state import GRID_SHAPE, vector_size
 
@@ -47,8 +50,8 @@ LEARNER_COUNTERS = ("updates", "nonfinite_skipped", "consecutive_nonfinite")
 
 
 class BatchBuffer:
-    """One batch of up to `rows` transitions in preallocated tensors (shared memory when
-    `shared`), written in place instead of pickled per step."""
+    """One batch of up to `rows` transitions and their target-net values (rows, 3) in
+    preallocated tensors (shared memory when `shared`), written in place, not pickled."""
 
     def __init__(self, rows: int, vector_size: int, shared: bool = False) -> None:
         shapes = {
@@ -61,15 +64,17 @@ class BatchBuffer:
             "done": ((rows,), torch.float32),
         }
         self.tensors = [torch.zeros(shapes[name][0], dtype=shapes[name][1]) for name in FIELDS]
+        self.next_target = torch.zeros((rows, ACTIONS), dtype=torch.float32)
         if shared:
-            for tensor in self.tensors:
+            for tensor in (*self.tensors, self.next_target):
                 tensor.share_memory_()
 
-    def write(self, batch: Batch) -> int:
-        """Copy `batch` in; returns its row count."""
+    def write(self, batch: Batch, next_target: torch.Tensor) -> int:
+        """Copy `batch` and its target values in; returns its row count."""
         rows = len(batch.action)
         for tensor, name in zip(self.tensors, FIELDS, strict=True):
             tensor.numpy()[:rows] = getattr(batch, name)
+        self.next_target[:rows] = next_target
         return rows
 
     def batch(self, rows: int) -> Batch:
@@ -80,12 +85,12 @@ class BatchBuffer:
 @dataclass(frozen=True)
 class Setup:
     """What the child needs at spawn: small (tensor handles, no tensor data), so that the
-    spawn never blocks on a child that fails before reading it. The target and Adam's state
-    follow as the first message, once the child has said it is ready."""
+    spawn never blocks on a child that fails before reading it. Adam's state
+    follows as the first message, once the child has said it is ready."""
 
     config: DQNConfig
     parameters: list[torch.Tensor]  # the online net's, in shared memory
-    buffer: BatchBuffer
+    buffers: tuple[BatchBuffer, BatchBuffer]
     threads: int
     deterministic: bool
 
@@ -108,11 +113,12 @@ class ProcessLearner:
             raise ValueError("the process learner runs on CPU")
         self.dqn = dqn
         dqn.online.share_memory()
-        self.buffer = BatchBuffer(dqn.config.batch_size, vector_size(dqn.config.state), True)
+        rows, width = dqn.config.batch_size, vector_size(dqn.config.state)
+        self.buffers = (BatchBuffer(rows, width, True), BatchBuffer(rows, width, True))
         setup = Setup(
             config=dqn.config,
             parameters=[p.detach() for p in dqn.online.parameters()],
-            buffer=self.buffer,
+            buffers=self.buffers,
             threads=torch.get_num_threads(),
             deterministic=torch.are_deterministic_algorithms_enabled(),
         )
@@ -124,36 +130,38 @@ class ProcessLearner:
         self.process.start()
         child.close()  # so the parent sees EOF when the child dies
         self._ready = False
-        self._rows: int | None = None
-        self._started = False
+        self._running: int | None = None  # the slot of the update the child is on
+        self._loaded: tuple[int, int] | None = None  # (slot, rows) of the next update
 
     def load(self, batch: Batch) -> None:
-        self._rows = self.buffer.write(batch)  # the child is idle: its last update finished
+        slot = 1 if self._running == 0 else 0  # never the buffer the child is reading
+        rows = self.buffers[slot].write(batch, self.dqn.target_values(batch))
+        self._loaded = (slot, rows)
 
     def start(self) -> None:
-        if self._rows is None:
+        if self._loaded is None:
             return
-        self._send(("update", self._rows))
-        self._rows, self._started = None, True
+        if self._running is not None:
+            raise RuntimeError("start() before the running update finished")
+        slot, rows = self._loaded
+        self._send(("update", slot, rows))
+        self._running, self._loaded = slot, None
 
     def finish(self) -> float | None:
-        if not self._started:
+        if self._running is None:
             return None
-        self._started = False
+        self._running = None
         _, loss, counters = self._receive("loss")
-        for name, value in zip(LEARNER_COUNTERS, counters, strict=True):
-            setattr(self.dqn, name, value)
+        self._count(counters)
         return loss
-
-    def sync_target(self) -> None:
-        self._send(("sync",))
-        self.dqn.target_syncs += 1
 
     def pull(self) -> None:
         self._send(("pull",))
-        _, target, optimizer, counters = self._receive("state")
-        self.dqn.target.load_state_dict(_from_bytes(target))
+        _, optimizer, counters = self._receive("state")
         self.dqn.load_optimizer_state(_from_bytes(optimizer))
+        self._count(counters)
+
+    def _count(self, counters: list[int]) -> None:
         for name, value in zip(LEARNER_COUNTERS, counters, strict=True):
             setattr(self.dqn, name, value)
 
@@ -176,8 +184,7 @@ class ProcessLearner:
             self._receive("ready", READY_TIMEOUT_S)
             self._ready = True
             dqn = self.dqn
-            state = (_to_bytes(dqn.target.state_dict()), _to_bytes(dqn.optimizer.state_dict()))
-            self._send(("state", *state, dqn.counters()))
+            self._send(("state", _to_bytes(dqn.optimizer.state_dict()), dqn.counters()))
         try:
             self.conn.send(message)
         except OSError as error:
@@ -210,18 +217,17 @@ class ProcessLearner:
 
 
 def _learner(setup: Setup, conn: Connection) -> DQN:
-    """The child's DQN: the shared online parameters, then the parent's target, Adam and
-    counters from the first message."""
+    """The child's DQN: the shared online parameters, then the parent's Adam state and
+    counters from the first message (its own target net is never used)."""
     torch.set_num_threads(setup.threads)
     torch.use_deterministic_algorithms(setup.deterministic)
     dqn = DQN(setup.config, device="cpu")
     for parameter, shared in zip(dqn.online.parameters(), setup.parameters, strict=True):
         parameter.data = shared  # Adam (built on these Parameters) now writes shared memory
     conn.send(("ready",))
-    command, target, optimizer, counters = conn.recv()
+    command, optimizer, counters = conn.recv()
     if command != "state":
         raise ValueError(f"the learner expected its state first, got {command!r}")
-    dqn.target.load_state_dict(_from_bytes(target))
     dqn.load_optimizer_state(_from_bytes(optimizer))
     dqn.set_counters(counters)
     return dqn
@@ -240,15 +246,13 @@ def serve(conn: Connection, setup: Setup) -> None:
                 return
             command = message[0]
             if command == "update":
-                loss = dqn.update(setup.buffer.batch(message[1]))
+                buffer, rows = setup.buffers[message[1]], message[2]
+                loss = dqn.update(buffer.batch(rows), buffer.next_target[:rows])
                 conn.send(("loss", loss, [getattr(dqn, name) for name in LEARNER_COUNTERS]))
-            elif command == "sync":
-                dqn.sync_target()
             elif command == "pull":
-                target = _to_bytes(dqn.target.state_dict())
                 optimizer = _to_bytes(dqn.optimizer.state_dict())
                 counters = [getattr(dqn, name) for name in LEARNER_COUNTERS]
-                conn.send(("state", target, optimizer, counters))
+                conn.send(("state", optimizer, counters))
             elif command == "stop":
                 return
             else:

@@ -2,12 +2,13 @@
 one documented arguments object.
 
 Per decision t: the epsilon-greedy action on obs_t (with the weights after every finished
-update), then the update that decision t-1 made due runs beside the env step (one decision
-period) in the learner (agent/learner.py), then the transition into the split replay, the step
-counted (epsilon; the target synced every C steps) and, when an update is due, its
-half-keep/half-change batch sampled for the next decision's env step. So acting lags the
-newest update by one; replay, rng order, target syncs and losses follow the same rules as a
-strictly sequential loop (`learner="sequential"`, round nine's schedule). Per episode (one
+update), then the update that decision t-1 made due runs in the learner (agent/learner.py)
+beside the env step (one decision period) and the bookkeeping after it: the transition into the
+split replay, the step counted (epsilon; the target synced every C steps, after the running
+update) and, when an update is due, its half-keep/half-change batch sampled and its target-net
+values computed. So acting lags the newest update by one; replay, rng order, target syncs and
+losses follow the same rules as a strictly sequential loop (`learner="sequential"`, round
+nine's schedule). Per episode (one
 lap): the pending update, a metrics row, an atomic checkpoint, the exported model. Resume
 restores everything a straight run would have in memory at that episode boundary, so on CPU a
 resumed run gives bit-identical weights, with either learner.
@@ -185,8 +186,8 @@ def train(
     train_seed(args.seed, 0)  # validates the run seed
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         raise TrainError("--device cuda asked but torch sees no CUDA device; use --device cpu")
-    try:
-        learner_name = resolve(args.learner, "cpu" if args.device == "cpu" else "cuda")
+    try:  # the run records the learner it used
+        args = replace(args, learner=resolve(args.learner, args.device.split(":")[0]))
     except ValueError as error:
         raise TrainError(str(error)) from None
     root = args.out / CHECKPOINTS
@@ -233,7 +234,7 @@ def train(
         from tqdm import tqdm
 
         bar = tqdm(total=args.episodes, initial=start, unit="lap", dynamic_ncols=True)
-    learner = open_learner(learner_name, dqn)
+    learner = open_learner(args.learner, dqn)
     try:
         for episode in range(start, args.episodes):
             episode_started = time.perf_counter()
@@ -246,23 +247,24 @@ def train(
                 action = dqn.act(obs, rng)  # the learner is idle here (agent/learner.py)
                 learner.start()  # the update sampled at the last decision, beside env.step
                 next_obs, reward, terminated, truncated, info = env.step(action)
-                _collect(losses, learner.finish())
                 # The shared decision step's parts (agent/decision_step.py).
                 transition = Transition(
                     obs, action, float(reward), next_obs, terminated, truncated=truncated
                 )
                 store(replay, transition, nstep)
-                if dqn.count_step():
-                    learner.sync_target()
-                if update_due(dqn, replay):
+                if dqn.count_step():  # the copy takes the online net after every update so far
+                    _collect(losses, learner.finish())
+                    dqn.sync_target()
+                if update_due(dqn, replay):  # sampled (and its target values) beside the update
                     learner.load(replay.sample(config.batch_size, rng))
+                _collect(losses, learner.finish())
                 steps += 1
                 reward_sum += float(reward)
                 obs = next_obs
                 done = terminated or truncated
             learner.start()  # the lap's last update, before its checkpoint
             _collect(losses, learner.finish())
-            learner.pull()  # the target net, Adam's state and counters, for the checkpoint
+            learner.pull()  # Adam's state and the update counters, for the checkpoint
             summary = info["episode"]
             row = metric_row(
                 episode,

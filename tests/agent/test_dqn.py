@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -91,3 +93,34 @@ def test_act_is_random_at_epsilon_one_and_greedy_at_the_floor() -> None:
     greedy = dqn.greedy(obs)
     picks = [dqn.act(obs, rng) for _ in range(400)]
     assert picks.count(greedy) > 370  # 0.97 + 0.03/3 expected
+
+
+@pytest.mark.parametrize("double", [False, True])
+def test_foreach_adam_and_precomputed_target_values_keep_the_bits(double: bool) -> None:
+    # The reference: the per-parameter Adam loop and the TD target computed inside the loss.
+    config = DQNConfig(double=double, target_sync_steps=4)
+    fast, plain = DQN(config, seed=5), DQN(config, seed=5)
+    assert fast.optimizer.param_groups[0]["foreach"] is True
+    plain.optimizer = torch.optim.Adam(
+        plain.online.parameters(), lr=config.learning_rate, foreach=False
+    )
+    for step in range(12):
+        b = batch(n=64, reward=float(step % 3) - 1.0, seed=step)
+        b = replace(b, done=np.zeros(64, dtype=np.float32)) if step % 2 else b
+        assert fast.update(b, fast.target_values(b)) == plain.update(b)
+        fast.on_step()
+        plain.on_step()
+    assert fast.target_syncs == 3
+    assert params_equal(fast.online, plain.online) and params_equal(fast.target, plain.target)
+    for mine, theirs in zip(
+        fast.optimizer.state.values(), plain.optimizer.state.values(), strict=True
+    ):
+        assert all(torch.equal(mine[key], theirs[key]) for key in ("exp_avg", "exp_avg_sq"))
+
+
+def test_a_restored_adam_keeps_foreach() -> None:
+    dqn = DQN(DQNConfig())
+    state = dqn.optimizer.state_dict()
+    state["param_groups"][0]["foreach"] = None  # as saved before foreach
+    dqn.load_optimizer_state(state)
+    assert dqn.optimizer.param_groups[0]["foreach"] is True

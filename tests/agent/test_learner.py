@@ -47,9 +47,10 @@ def weights_hash(dqn: DQN) -> str:
     for net in (dqn.online, dqn.target):
         for value in net.state_dict().values():
             digest.update(value.numpy().tobytes())
-    for state in dqn.optimizer.state_dict()["state"].values():
-        for value in state.values():
-            digest.update(torch.as_tensor(value).numpy().tobytes())
+    for index, state in sorted(dqn.optimizer.state_dict()["state"].items()):
+        for key in sorted(state):  # a loaded Adam lists its entries in another order
+            digest.update(f"{index}.{key}".encode())
+            digest.update(torch.as_tensor(state[key]).numpy().tobytes())
     return digest.hexdigest()
 
 
@@ -192,8 +193,7 @@ def test_the_learner_exits_when_its_parent_dies(tmp_path: Path) -> None:
 
         if __name__ == "__main__":
             learner = ProcessLearner(DQN(DQNConfig(batch_size=8)))
-            learner.sync_target()  # waits until the child is up
-            learner.pull()
+            learner.pull()  # waits until the child is up
             print(learner.process.pid, flush=True)
             os.kill(os.getpid(), signal.SIGKILL)  # no cleanup of any kind
         """

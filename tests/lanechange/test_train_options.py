@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -48,3 +49,24 @@ def test_a_curriculum_is_single_process(tmp_path: Path, capsys: pytest.CaptureFi
     code = main(["train", "--traffic", "udacity,dense", "--actors", "2", "--out", str(out)])
     err = capsys.readouterr().err.strip()
     assert code == 2 and "drop --actors" in err
+
+
+def test_the_learner_flag_trains_and_is_recorded(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert parse_args(["train"]).learner == "auto"
+    out = tmp_path / "run"
+    argv = ["train", "--preset", "paper", "--episodes", "1", "--max-steps", "6", "--no-progress"]
+    code = main([*argv, "--learner", "inline", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    assert "train: 1 episodes" in capsys.readouterr().out
+    manifest = json.loads((out / "model.json").read_text())
+    assert manifest["info"]["args"]["learner"] == "inline"
+
+
+def test_the_learner_flag_is_refused_with_actors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(["train", "--learner", "inline", "--actors", "2", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "drop it with --actors" in err
