@@ -241,7 +241,8 @@ def train(
             sim_seed = train_seed(args.seed, episode)
             env = envs[episode % len(envs)]  # a curriculum cycles its profiles lap by lap
             obs, info = env.reset(seed=sim_seed)
-            steps, reward_sum, losses = 0, 0.0, []
+            steps, reward_sum = 0, 0.0
+            losses: list[float] = []
             done = False
             while not done:
                 action = dqn.act(obs, rng)  # the learner is idle here (agent/learner.py)

@@ -1,6 +1,7 @@
 """`train_episode_s`: wall seconds per training lap (env + DQN updates + checkpoint), in-process.
 
-Runs `agent.train.train` for a few full laps (quick: one lap) in a temporary folder and reports
+Runs `agent.train.train` (with its default learner: a child process beside the env step on
+CPU, agent/learner.py) for a few full laps (quick: one lap) in a temporary folder and reports
 the median per-episode wall time, plus the projected time of the paper's 100 episodes. The
 first episode includes the replay warm-up (no updates before `learning_starts`), so with more
 than one lap the figure is the median of the rest.
