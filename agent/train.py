@@ -7,11 +7,10 @@ beside the env step (one decision period) and the bookkeeping after it: the tran
 split replay, the step counted (epsilon; the target synced every C steps, after the running
 update) and, when an update is due, its half-keep/half-change batch sampled and its target-net
 values computed. So acting lags the newest update by one; replay, rng order, target syncs and
-losses follow the same rules as a strictly sequential loop (`learner="sequential"`, round
-nine's schedule). Per episode (one
-lap): the pending update, a metrics row, an atomic checkpoint, the exported model. Resume
-restores everything a straight run would have in memory at that episode boundary, so on CPU a
-resumed run gives bit-identical weights, with either learner.
+losses follow the same rules as a strictly sequential loop (`learner="sequential"`, round nine's
+schedule). Per episode (one lap): the pending update, a metrics row, an atomic checkpoint, the
+exported model. Resume restores everything a straight run would have in memory at that episode
+boundary, so on CPU a resumed run gives bit-identical weights, with any learner.
 """
 
 from __future__ import annotations
@@ -33,7 +32,7 @@ from agent import checkpoint, model_io, plots
 from agent.decision_step import Transition, store, update_due
 from agent.dqn import DQN, DQNConfig
 from agent.env import EnvConfig, LaneChangeEnv
-from agent.learner import open_learner, resolve
+from agent.learner import Learner, open_learner, resolve
 from agent.replay import NStepAccumulator, SplitReplayBuffer
 from agent.seeds import MAX_EPISODES, train_seed
 from agent.state import vector_size
@@ -234,8 +233,9 @@ def train(
         from tqdm import tqdm
 
         bar = tqdm(total=args.episodes, initial=start, unit="lap", dynamic_ncols=True)
-    learner = open_learner(args.learner, dqn)
+    learner: Learner | None = None
     try:
+        learner = open_learner(args.learner, dqn)
         for episode in range(start, args.episodes):
             episode_started = time.perf_counter()
             sim_seed = train_seed(args.seed, episode)
@@ -304,7 +304,8 @@ def train(
             if on_episode is not None:
                 on_episode(row)
     finally:
-        learner.close()
+        if learner is not None:
+            learner.close()
         if bar is not None:
             bar.close()
         for env in envs:
