@@ -80,23 +80,8 @@ class DirectTelemetry:
             path, x_at, y_at = np.array(left_x + left_y, dtype=np.float64), 0, n_path
         # Every number of the frame in one compiled pass (wire_fast.frame_wire_kernel): the
         # velocities, the float32 casts, the Frenet's nan_to_num and the wire's rounding.
-        args = (
-            scalars,
-            car_x,
-            car_y,
-            tr.v,
-            tr.j_next,
-            tr.ux,
-            tr.uy,
-            tr.ux2,
-            tr.uy2,
-            car_s,
-            car_d,
-            path,
-            x_at,
-            y_at,
-            n_path,
-        )
+        cars = (car_x, car_y, tr.v, tr.j_next, tr.ux, tr.uy, tr.ux2, tr.uy2, car_s, car_d)
+        args = (scalars, cars, path, x_at, y_at, n_path)
         out, n_bad = frame_wire_kernel(*args)
         # A value beyond the wire's exact range (never seen in a lap): the printer's rule.
         v = wire_numbers_f32(frame_f32_kernel(*args)) if n_bad else out.tolist()

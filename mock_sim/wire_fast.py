@@ -44,125 +44,63 @@ def wire_numbers_f32(v32: np.ndarray) -> list[float | str]:
     return result
 
 
+# Per car: x, y, speed, on its next chord, the unit headings (ux, uy) of its chord and
+# (ux2, uy2) of the next one, and its Frenet s and d (float64 arrays; on_next bool).
+FrameCars = tuple[
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+]
+
+
 @numba.njit(cache=True)
 def wire_f32_kernel(v32: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """The reference's steps per value (`_wire_value`), over a float32 array. Returns the
-    values (-0.0 as 0.0, as the printer prints it), which of them are exact (ok) and how many
-    are not."""
-    n = v32.size
-    out = np.empty(n)
-    ok = np.empty(n, dtype=np.bool_)
-    n_bad = 0
-    for i in range(n):
-        value, good = _wire_value(np.float64(v32[i]))
-        out[i] = value
-        ok[i] = good
-        if not good:
-            n_bad += 1
-    return out, ok, n_bad
+    """`_wire_pass` over a float32 array."""
+    return _wire_pass(v32)
 
 
 @numba.njit(cache=True)
 def frame_wire_kernel(
     scalars: tuple[float, float, float, float, float, float, float, float],
-    car_x: np.ndarray,
-    car_y: np.ndarray,
-    car_v: np.ndarray,
-    on_next: np.ndarray,
-    ux: np.ndarray,
-    uy: np.ndarray,
-    ux2: np.ndarray,
-    uy2: np.ndarray,
-    car_s: np.ndarray,
-    car_d: np.ndarray,
+    cars: FrameCars,
     path: np.ndarray,
     x_at: int,
     y_at: int,
     n_path: int,
 ) -> tuple[np.ndarray, int]:
-    """One telemetry frame's numbers through the wire (`_frame_f32`, then `_wire_value`):
-    the wire's values and how many of them are not exact. Where one is not (never seen in a
-    lap), the caller redoes the frame by `frame_f32_kernel` and `wire_numbers_f32`, which
-    apply the printer's rule to it (only the exact values are returned, so one array is
-    boxed, not three: about 0.35 us each)."""
-    v32 = _frame_f32(
-        scalars,
-        car_x,
-        car_y,
-        car_v,
-        on_next,
-        ux,
-        uy,
-        ux2,
-        uy2,
-        car_s,
-        car_d,
-        path,
-        x_at,
-        y_at,
-        n_path,
-    )
-    out = np.empty(v32.size)
-    n_bad = 0
-    for i in range(v32.size):
-        value, good = _wire_value(np.float64(v32[i]))
-        out[i] = value
-        if not good:
-            n_bad += 1
+    """One telemetry frame's numbers through the wire (`_frame_f32`, then `_wire_pass`): the
+    wire's values and how many of them are not exact. Where one is not (never seen in a lap),
+    the caller redoes the frame by `frame_f32_kernel` and `wire_numbers_f32`, which apply the
+    printer's rule to it (only the values are returned, so one array is boxed, not three:
+    about 0.35 us each)."""
+    out, _, n_bad = _wire_pass(_frame_f32(scalars, cars, path, x_at, y_at, n_path))
     return out, n_bad
 
 
 @numba.njit(cache=True)
 def frame_f32_kernel(
     scalars: tuple[float, float, float, float, float, float, float, float],
-    car_x: np.ndarray,
-    car_y: np.ndarray,
-    car_v: np.ndarray,
-    on_next: np.ndarray,
-    ux: np.ndarray,
-    uy: np.ndarray,
-    ux2: np.ndarray,
-    uy2: np.ndarray,
-    car_s: np.ndarray,
-    car_d: np.ndarray,
+    cars: FrameCars,
     path: np.ndarray,
     x_at: int,
     y_at: int,
     n_path: int,
 ) -> np.ndarray:
     """`_frame_f32` alone: a frame's float32 numbers, for `wire_numbers_f32`."""
-    return _frame_f32(
-        scalars,
-        car_x,
-        car_y,
-        car_v,
-        on_next,
-        ux,
-        uy,
-        ux2,
-        uy2,
-        car_s,
-        car_d,
-        path,
-        x_at,
-        y_at,
-        n_path,
-    )
+    return _frame_f32(scalars, cars, path, x_at, y_at, n_path)
 
 
 @register_jitable  # compiled into the kernels that call it
 def _frame_f32(
     scalars: tuple[float, float, float, float, float, float, float, float],
-    car_x: np.ndarray,
-    car_y: np.ndarray,
-    car_v: np.ndarray,
-    on_next: np.ndarray,
-    ux: np.ndarray,
-    uy: np.ndarray,
-    ux2: np.ndarray,
-    uy2: np.ndarray,
-    car_s: np.ndarray,
-    car_d: np.ndarray,
+    cars: FrameCars,
     path: np.ndarray,
     x_at: int,
     y_at: int,
@@ -175,6 +113,7 @@ def _frame_f32(
     where `on_next`) times its speed, as TrafficState.velocity_rows; every number is cast to
     float32 (np.concatenate's cast); a non-finite Frenet value becomes float32's
     np.nan_to_num (NaN 0, an infinity the largest float32 of its sign)."""
+    car_x, car_y, car_v, on_next, ux, uy, ux2, uy2, car_s, car_d = cars
     n = car_x.size
     v32 = np.empty(8 + 6 * n + 2 * n_path, dtype=np.float32)
     for k in range(8):
@@ -203,6 +142,23 @@ def _frame_f32(
         v32[at + k] = path[x_at + k]
         v32[at + n_path + k] = path[y_at + k]
     return v32
+
+
+@register_jitable  # compiled into the kernels that call it
+def _wire_pass(v32: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """The reference's steps per value (`_wire_value`) over a float32 array: the values (-0.0
+    as 0.0, as the printer prints it), which of them are exact (ok) and how many are not."""
+    n = v32.size
+    out = np.empty(n)
+    ok = np.empty(n, dtype=np.bool_)
+    n_bad = 0
+    for i in range(n):
+        value, good = _wire_value(np.float64(v32[i]))
+        out[i] = value
+        ok[i] = good
+        if not good:
+            n_bad += 1
+    return out, ok, n_bad
 
 
 @register_jitable  # compiled into the kernels that call it

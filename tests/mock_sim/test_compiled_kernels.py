@@ -530,23 +530,8 @@ def test_frame_kernel_matches_its_source_and_the_numpy_form(
     values = np.array([p[0] for p in path] + [p[1] for p in path], dtype=np.float64)
     left_x, left_y = values[skip:m].tolist(), values[m + skip :].tolist()
     n_path = max(m - skip, 0)
-    args = (
-        scalars,
-        car["x"],
-        car["y"],
-        car["v"],
-        car["on_next"],
-        car["ux"],
-        car["uy"],
-        car["ux2"],
-        car["uy2"],
-        car["s"],
-        car["d"],
-        values,
-        min(skip, m),
-        m + min(skip, m),
-        n_path,
-    )
+    cars = tuple(car[k] for k in ("x", "y", "v", "on_next", "ux", "uy", "ux2", "uy2", "s", "d"))
+    args = (scalars, cars, values, min(skip, m), m + min(skip, m), n_path)
     with np.errstate(all="ignore"):
         got = frame_wire_kernel(*args)
         want = frame_wire_kernel.py_func(*args)
