@@ -28,6 +28,7 @@ from typing import Any
 
 from bridge.protocol import BridgeSession, SessionCounters
 from bridge.reasonlog import ReasonLog, excerpt
+from bridge.send_watchdog import SendWatchdog
 from bridge.settings import BridgeSettings
 from bridge.view import ViewHub
 from bridge.view_web import (
@@ -219,30 +220,36 @@ class BridgeApp:
     async def _pump(self, session: BridgeSession, receive: Receive, send: Send) -> None:
         in_thread = self.settings.controller_in_thread
         timeout_s = self.settings.send_timeout_s
-        while True:
-            message = await receive()
-            if message["type"] == "websocket.disconnect":
-                return
-            if message["type"] != "websocket.receive":
-                continue
-            text = message.get("text")
-            if text is None:
-                replies = session.receive_bytes(message.get("bytes") or b"")
-            elif in_thread:
-                replies = await asyncio.to_thread(session.receive_text, text)
-            else:
-                replies = session.receive_text(text)
-            for reply in replies:
-                try:
-                    # asyncio.timeout, not wait_for: no extra task (and loop turn) per frame.
-                    async with asyncio.timeout(timeout_s):
-                        await send({"type": "websocket.send", "text": reply})
-                except TimeoutError:
-                    self.reason_log.warn(
-                        "send_timeout",
-                        f"a client stopped reading for {timeout_s:g} s; dropped it",
-                    )
+        watchdog = SendWatchdog(timeout_s)  # one timer per connection (bridge.send_watchdog)
+        try:
+            while True:
+                message = await receive()
+                if message["type"] == "websocket.disconnect":
                     return
+                if message["type"] != "websocket.receive":
+                    continue
+                text = message.get("text")
+                if text is None:
+                    replies = session.receive_bytes(message.get("bytes") or b"")
+                elif in_thread:
+                    replies = await asyncio.to_thread(session.receive_text, text)
+                else:
+                    replies = session.receive_text(text)
+                for reply in replies:
+                    watchdog.start()
+                    try:
+                        await send({"type": "websocket.send", "text": reply})
+                    except asyncio.CancelledError as cancelled:
+                        if not watchdog.owns(cancelled):
+                            raise
+                        self.reason_log.warn(
+                            "send_timeout",
+                            f"a client stopped reading for {timeout_s:g} s; dropped it",
+                        )
+                        return
+                    watchdog.done()
+        finally:
+            watchdog.close()
 
 
 async def _http_response(

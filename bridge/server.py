@@ -5,8 +5,11 @@ The websocket implementation is chosen deliberately (RELIABILITY.md §1.2, §6):
 no size cap, nor the deprecated legacy `websockets` one). With it: `ws_max_size` =
 `max_message_bytes` (close 1009 above it, checked on the frame header before the payload is
 read), permessage-deflate off (the simulator never asks for it; no decompression bombs),
-keepalive pings, and the HTTP parser `h11`. We bind the listening socket ourselves so that a
-port in use is a clear `PortInUseError` at once, and so that port 0 yields a known free port.
+keepalive pings, and the HTTP parser `h11`. The protocol class is `bridge.ws_protocol`'s
+subclass of it, which leaves reading on while the app keeps up (uvicorn pauses and resumes
+reading around every message: two system calls a lock-step frame). We bind the listening
+socket ourselves so that a port in use is a clear `PortInUseError` at once, and so that port 0
+yields a known free port.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import uvicorn
 from bridge.app import BridgeApp, HealthExtra, create_app
 from bridge.settings import BridgeSettings
 from bridge.view import ViewHub
+from bridge.ws_protocol import LockstepWebSocketProtocol
 from planner.controller import ControllerFactory
 
 logger = logging.getLogger("bridge")
@@ -76,7 +80,7 @@ def uvicorn_config(app: BridgeApp, settings: BridgeSettings) -> uvicorn.Config:
         app,
         host=settings.host,
         port=settings.port,
-        ws="websockets-sansio",
+        ws=LockstepWebSocketProtocol,
         http="h11",
         ws_max_size=settings.max_message_bytes,
         ws_per_message_deflate=False,
