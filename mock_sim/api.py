@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from mock_sim.direct_telemetry import FrameValues
 from mock_sim.monitors import INCIDENT_NAMES, MPS_TO_MPH
 from mock_sim.track import Track, load_track
 from mock_sim.traffic import TrafficConfig, traffic_config
@@ -68,6 +69,13 @@ class MockSim:
         and infinities as the wire's strings). What in-process drivers use; the wire path stays
         the reference (tests/mock_sim/test_telemetry_direct.py holds them equal)."""
         return self.world.telemetry_direct()
+
+    def frame_values(self) -> FrameValues | None:
+        """The numbers of `telemetry_direct` as one flat list of floats (mock_sim's
+        `FrameValues`: the layout is in its docstring), for in-process readers that build
+        their own telemetry objects; None where only `telemetry_direct` can say the frame
+        (a NaN or infinite value, or an unusual track)."""
+        return self.world.frame_values()
 
     def telemetry_frame(self) -> str:
         """The data-telemetry frame text, `42["telemetry",{...}]`."""

@@ -14,7 +14,7 @@ holds the two equal, bit for bit, over arbitrary states and over random control 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -40,6 +40,19 @@ def nearest_waypoints(track: Track) -> NearestWaypoints:
     return found[1]
 
 
+class FrameValues(NamedTuple):
+    """One frame's wire values, for in-process readers that build their own objects: every
+    value a float, in this order: x, y, yaw (degrees), speed (mph), s, d, end_path_s,
+    end_path_d; then the n_cars cars' x, y, vx, vy, s, d, each as a column of n_cars values (the
+    car with sensor id i at place i); then the path's n_path x values and its n_path y values.
+    `array` holds the same numbers as float64 (what `values` was listed from)."""
+
+    array: np.ndarray
+    values: list[float]
+    n_cars: int
+    n_path: int
+
+
 class DirectTelemetry:
     """Builds the telemetry object of one World (see the module docstring)."""
 
@@ -53,7 +66,11 @@ class DirectTelemetry:
     def usable(self) -> bool:
         return self.cars.usable
 
-    def build(self, w: World) -> dict[str, Any]:
+    def numbers(self, w: World) -> tuple[np.ndarray, list[float | str], int, bool]:
+        """(the frame's numbers as computed, as the wire's values, the path's length, whether
+        every value is a plain float), in the order of `FrameValues`. Where one is not (a
+        number beyond the wire's exact range: never seen in a lap), the values hold the
+        printer's strings and the array is not to be read."""
         t = self.track
         tr = w.traffic
         x, y = w.x, w.y
@@ -85,6 +102,10 @@ class DirectTelemetry:
         out, n_bad = frame_wire_kernel(*args)
         # A value beyond the wire's exact range (never seen in a lap): the printer's rule.
         v = wire_numbers_f32(frame_f32_kernel(*args)) if n_bad else out.tolist()
+        return out, v, n_path, not n_bad
+
+    def build(self, w: World) -> dict[str, Any]:
+        _, v, n_path, _ = self.numbers(w)
         n = self.n_cars
         path_at = 8 + 6 * n
         rows = map(

@@ -10,13 +10,13 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from mock_sim import frenet, wire
 from mock_sim.control_parse import parse_and_trim
-from mock_sim.direct_telemetry import DirectTelemetry
+from mock_sim.direct_telemetry import DirectTelemetry, FrameValues
 from mock_sim.monitors import (
     CAR_LENGTH_M,
     INCIDENT_NAMES,
@@ -288,6 +288,25 @@ class World:
         decoded: dict[str, Any] = json.loads(frame[2:])[1]
         return decoded
 
+    def frame_values(self) -> FrameValues | None:
+        """This frame's wire values as floats in one flat list (`FrameValues`), the same
+        numbers `telemetry_direct` gives; None where the frame holds a value that is not a
+        plain float (the wire's "NaN" and infinity strings), or on a track with a zero-length
+        segment: then `telemetry_direct` is the way."""
+        direct = self._direct_telemetry()
+        if not direct.usable:
+            return None
+        array, values, n_path, exact = direct.numbers(self)
+        if not exact:
+            return None
+        return FrameValues(array, cast("list[float]", values), direct.n_cars, n_path)
+
+    def _direct_telemetry(self) -> DirectTelemetry:
+        direct = self._direct
+        if direct is None:
+            direct = self._direct = DirectTelemetry(self.track, self.traffic_config.n_cars)
+        return direct
+
     def telemetry_direct(self) -> dict[str, Any]:
         """`telemetry()` without printing and parsing: the same values, built directly.
 
@@ -297,9 +316,7 @@ class World:
         mock_sim.direct_telemetry (work per frame proportional to what changed), or, on a
         track with a zero-length segment, by `_telemetry_direct_numpy`.
         """
-        direct = self._direct
-        if direct is None:
-            direct = self._direct = DirectTelemetry(self.track, self.traffic_config.n_cars)
+        direct = self._direct_telemetry()
         if direct.usable:
             return direct.build(self)
         return self._telemetry_direct_numpy()

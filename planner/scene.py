@@ -119,8 +119,8 @@ def build_scene(
     ego_row, *car_rows = out.tolist()
     ego_s, ego_d = ego_row[0], ego_row[1]
     ego_lane = lane_of(ego_d)
-    # Scene(...) by its slots' setters, in field order (as _scene_cars, and for the same
-    # reason: the frozen __init__'s object.__setattr__ calls cost 2.0 us against 0.5).
+    # Scene(...) by its slots' setters, in field order: the frozen __init__'s
+    # object.__setattr__ calls cost 2.0 us against 0.5.
     scene = _new(Scene)
     set_s, set_d, set_speed, set_lane, set_target, set_active, set_cars, set_length, set_count = (
         _SCENE_SETTERS
@@ -145,26 +145,39 @@ def _road(range_m: float) -> np.ndarray:
 
 
 def _scene_cars(car_rows: list[list[float]]) -> tuple[SceneCar, ...]:
-    """SceneCar(int(id), int(lane), s, d, gap, speed, rel_speed) of each row, built by setting
-    its slots: the frozen dataclass's __init__ (seven object.__setattr__ calls) cost about
-    twice as much, and a frame builds one per car. The same objects (equal, same types)."""
-    new = object.__new__
-    set_id, set_lane, set_s, set_d, set_gap, set_speed, set_rel = _SCENE_CAR_SETTERS
+    """SceneCar(int(id), int(lane), s, d, gap, speed, rel_speed) of each row: filled as a
+    `_SceneCarFill` (plain slot stores), then made a SceneCar. The frozen dataclass's __init__
+    (seven object.__setattr__ calls) cost 1.0 us a car, setting its slots through their
+    descriptors 0.55, this 0.36; a frame builds one per car. The same objects (equal, same
+    types, frozen)."""
+    fill, car_type = _SceneCarFill, SceneCar
     cars = []
     for car_id, lane, s, d, gap, speed, rel in car_rows:
-        car = new(SceneCar)
-        set_id(car, int(car_id))
-        set_lane(car, int(lane))
-        set_s(car, s)
-        set_d(car, d)
-        set_gap(car, gap)
-        set_speed(car, speed)
-        set_rel(car, rel)
+        car = fill(int(car_id), int(lane), s, d, gap, speed, rel)
+        car.__class__ = car_type  # type: ignore[assignment]
         cars.append(car)
-    return tuple(cars)
+    return tuple(cars)  # type: ignore[arg-type]
 
 
-# The slot descriptors' setters of SceneCar's and Scene's fields, in field order.
-_SCENE_CAR_SETTERS = tuple(SceneCar.__dict__[f.name].__set__ for f in fields(SceneCar))
+@dataclass(slots=True)
+class _SceneCarFill:
+    """SceneCar's fields in SceneCar's slot layout, not frozen, for `_scene_cars` only: an
+    instance becomes a SceneCar by a __class__ assignment, which Python allows between
+    classes of the same layout (checked below)."""
+
+    id: int
+    lane: int
+    s_m: float
+    d_m: float
+    gap_m: float
+    speed_mps: float
+    rel_speed_mps: float
+
+
+if _SceneCarFill.__slots__ != SceneCar.__slots__:  # pragma: no cover - a field was changed
+    raise TypeError("_SceneCarFill must declare SceneCar's fields, in SceneCar's order")
+
+
+# The slot descriptors' setters of Scene's fields, in field order.
 _SCENE_SETTERS = tuple(Scene.__dict__[f.name].__set__ for f in fields(Scene))
 _new = object.__new__

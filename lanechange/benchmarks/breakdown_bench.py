@@ -8,8 +8,10 @@ stage, the median and p99 over the frames in which it ran, the mean per frame ov
 and its share of the frame.
 
 Stages of the in-process frame (they partition it; `loop_other` is the rest of run_lap's loop):
-- telemetry_build: `MockSim.telemetry_direct` (the wire's numbers, no text);
-- validation: `Telemetry.model_validate` of that frame (agent/sim_telemetry.py);
+- telemetry_build: `MockSim.frame_values` (the wire's numbers, no text; `telemetry_direct`
+  where a frame needs pydantic);
+- validation: the schema's check and the object (agent/sim_telemetry.py: the compiled check
+  and direct build of planner/trusted_telemetry.py, or pydantic for a frame that fails it);
 - observe: `LaneChangeController.observe` (sync, scene, lateral speeds, lane-change watch);
 - policy: the policy's `act` (decision frames only);
 - plan: `LaneChangeController.plan` (decision, safety check, path extension);
@@ -106,10 +108,11 @@ def _instrumented_lap(max_sim_s: float) -> tuple[_Recorder, dict[str, Any]]:
     rec = _Recorder()
     clock = time.perf_counter_ns
     frame_no = [0]
+    values_of = MockSim.frame_values
     direct = MockSim.telemetry_direct
     wire = MockSim.telemetry
 
-    def telemetry_direct(sim: MockSim) -> dict[str, Any]:
+    def frame_values(sim: MockSim) -> Any:
         rec.new_frame()
         frame_no[0] += 1
         if frame_no[0] % WIRE_EVERY == 0:  # the reference path, beside the lap
@@ -120,7 +123,7 @@ def _instrumented_lap(max_sim_s: float) -> tuple[_Recorder, dict[str, Any]]:
             Telemetry.model_validate(obj)
             rec.add("wire_validation", clock() - start)
         start = clock()
-        out = direct(sim)
+        out = values_of(sim)
         rec.add("telemetry_build", clock() - start)
         return out
 
@@ -140,9 +143,11 @@ def _instrumented_lap(max_sim_s: float) -> tuple[_Recorder, dict[str, Any]]:
 
     controller.on_telemetry = on_frame  # type: ignore[method-assign]
     patches: list[tuple[Any, str, Any]] = [
-        (MockSim, "telemetry_direct", telemetry_direct),
+        (MockSim, "frame_values", frame_values),
+        (MockSim, "telemetry_direct", rec.timed("telemetry_build", direct)),
         (MockSim, "apply_control", rec.timed("sim_control", MockSim.apply_control)),
         (MockSim, "advance", rec.timed("sim_tick", MockSim.advance)),
+        (adapter, "from_columns", rec.timed("validation", adapter.from_columns)),
         (adapter, "validate", rec.timed("validation", adapter.validate)),
     ]
     # The planner's inner call sites, where they exist (names may move as the planner changes).
