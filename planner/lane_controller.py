@@ -41,6 +41,7 @@ from planner.ego_prediction import (
     stop_risk,
     with_stop_risk,
 )
+from planner.extend_kernel import extend_block, extend_constants
 from planner.following import close_follower, leaders_ahead, path_limits
 from planner.lane_change_plan import lane_change_plan as _plan_change
 from planner.lane_change_plan import shortened_change, take_other_way
@@ -53,10 +54,8 @@ from planner.records import ControllerStats, Decision
 from planner.safety import SafetyVerdict, cars_to_check
 from planner.scene import LANE_COUNT, Scene, build_scene, lane_centre_m, lane_of
 from planner.sent_path import PointState, SentPath, matches, search_match
-from planner.speed import speed_profile
 from planner.track import MAP_MISMATCH_M, Track
 from planner.traffic_history import TrafficHistory
-from planner.trajectory import extend_path
 from planner.view_snapshot import decision_snapshot, safety_snapshot
 
 __all__ = ["ControllerStats", "Decision", "LaneChangeController"]
@@ -94,6 +93,9 @@ class LaneChangeController:
 
     def __post_init__(self) -> None:
         self._tables = map_tables(self.track, self.config)
+        self._extend_numbers = extend_constants(
+            self.config
+        )  # the config's, as extend_block takes them
         self._sent: SentPath | None = None
         self._remaining = SentPath.empty()
         self._car = PointState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -548,10 +550,21 @@ class LaneChangeController:
         leaders = self._leaders(anchor.s, keep * DT_S)
         kappa, v_cap = self._path_limits(self._plan, anchor)
         close = self._close_follower()
-        v, a, dist = speed_profile(anchor.v, anchor.a, n_new, leaders, v_cap, cfg, kappa, close)
-        # Kept points unchanged, then the new ones: one (6, n) block (planner/sent_path.py).
+        # Kept points unchanged, then the new ones: one (6, n) block (planner/sent_path.py),
+        # speed profile and placement in one compiled call (planner/extend_kernel.py).
         kept = self._remaining.block[:, :keep]
-        block = extend_path(self.track, self._plan, anchor, kept, v, a, dist)
+        block = extend_block(
+            self.track,
+            self._plan,
+            anchor,
+            kept,
+            n_new,
+            leaders,
+            v_cap,
+            kappa,
+            close,
+            self._extend_numbers,
+        )
         self._sent = SentPath(block)
         self._driven_since_plan = 0
         next_x, next_y = block[:2].tolist()

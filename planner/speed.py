@@ -96,7 +96,6 @@ def speed_profile(
     leaders = list(leaders)
     gaps_m = np.array([gap for gap, _ in leaders], dtype=np.float64)
     leader_speeds_mps = np.array([v_l for _, v_l in leaders], dtype=np.float64)
-    a_max = config.max_accel_mps2
     budget_sq = config.accel_budget_mps2**2
     noise = config.accel_noise_mps2
     a_min = _braking_floor(
@@ -116,10 +115,21 @@ def speed_profile(
         bool(close_follower),
         float(step_s),
         a_min,
+        *profile_constants(config, step_s),
+    )
+
+
+def profile_constants(config: PlannerConfig, step_s: float = DT_S) -> tuple[float, ...]:
+    """The config's numbers `_profile_kernel` takes after a_min, in its order (k, a_max,
+    budget_sq, noise, max_decel, comfort, s0, t_gap, inv_2sqrt_ab, length, jerk_normal,
+    jerk_emergency): the per-step jerks for steps of `step_s`. The path's are built once per
+    controller (planner/extend_kernel.py)."""
+    a_max = config.max_accel_mps2
+    return (
         config.speed_gain_per_s,
         a_max,
-        budget_sq,
-        noise,
+        config.accel_budget_mps2**2,
+        config.accel_noise_mps2,
         config.max_decel_mps2,
         config.comfort_decel_mps2,
         config.min_gap_m,
