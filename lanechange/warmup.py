@@ -49,6 +49,27 @@ def _reach_rare_kernels() -> None:
     sim.telemetry_direct()
     box = car_corners(0.0, 0.0, 0.0)
     corners_overlap(box, box)
+    _reach_path_kernel()
+
+
+def _reach_path_kernel() -> None:
+    """planner/trajectory.py `extend_path` (its path_kernel): the controller calls it from
+    compiled code (planner/extend_kernel.py), which loaded from numba's cache leaves the
+    kernel's own entry point uncompiled; other callers call it from Python."""
+    import numpy as np
+
+    from agent.rollout import make_controller
+    from planner.lateral import LateralPlan
+    from planner.sent_path import PointState
+    from planner.trajectory import extend_path
+
+    track = make_controller(WARMUP_POLICY).track
+    x, y = track.to_xy(np.array([10.0]), np.array([6.0]))
+    anchor = PointState(float(x[0]), float(y[0]), 10.0, 6.0, 20.0, 0.0)
+    step = np.full(3, 0.4)
+    extend_path(
+        track, LateralPlan.hold(6.0, 10.0), anchor, np.zeros((6, 0)), step, step, step.cumsum()
+    )
 
 
 def kernels() -> dict[str, Any]:

@@ -11,20 +11,22 @@ packed once per controller (`extend_constants`).
 Invariant: the same bits as `speed_profile` then `extend_path` (tests/planner/
 test_extend_kernel.py holds the two equal over arbitrary inputs and over a closed-loop lap).
 The kernels it calls live in planner/speed.py and planner/frame_kernels.py, and numba's cache
-notices changes to this file only: after editing them, the test of this kernel against its own
-source run by the interpreter (which calls them as they now are) fails on a stale cache; clear
-planner/__pycache__ (its *.nbi, *.nbc files) then.
+notices changes to the kernel's own file only: their files' stamps are part of its cache key
+(`_callee_stamp`), so that editing them recompiles it rather than loading the old code.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
+from typing import Any
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from planner import frame_kernels, speed
 from planner.config import PlannerConfig
 from planner.frame_kernels import path_kernel
 from planner.lateral import LateralPlan
@@ -82,77 +84,97 @@ def extend_block(
     )
 
 
-@numba.njit(cache=True)
-def extend_kernel(
-    rows: FloatArray,
-    h: float,
-    max_s: float,
-    plan: FloatArray,
-    kept: FloatArray,
-    s0: float,
-    x0: float,
-    y0: float,
-    v0: float,
-    a0: float,
-    n: int,
-    leaders: FloatArray,
-    v_cap: float,
-    path_curvature_per_m: float,
-    close_follower: bool,
-    constants: FloatArray,
-) -> FloatArray:
-    """`extend_block`'s maths: speed_profile's a_min and `_profile_kernel` from the anchor's
-    (v0, a0), then `path_kernel` from its (s0, x0, y0)."""
-    c = constants
-    budget_sq = c[2]
-    noise = c[3]
-    max_decel = c[4]
-    comfort = c[5]
-    # speed.py `_braking_floor`, Python's max and min as conditionals (the same values, NaN
-    # included): -max(comfort, min(max_decel, sqrt(max(budget_sq - a_n^2, 0)))).
-    a_n = v0 * v0 * path_curvature_per_m + noise
-    room_sq = budget_sq - a_n * a_n
-    if room_sq < 0.0:
-        room_sq = 0.0
-    room = math.sqrt(room_sq)
-    if not room < max_decel:
-        room = max_decel
-    a_min = -(room if room > comfort else comfort)
-    k = leaders.shape[0]
-    gaps = np.empty(k)
-    speeds = np.empty(k)
-    for j in range(k):
-        gaps[j] = leaders[j, 0]
-        speeds[j] = leaders[j, 1]
-    v, a, dist = _profile_kernel(
-        v0,
-        a0,
-        n,
-        gaps,
-        speeds,
-        v_cap,
-        path_curvature_per_m,
-        close_follower,
-        DT_S,
-        a_min,
-        c[0],
-        c[1],
-        budget_sq,
-        noise,
-        max_decel,
-        comfort,
-        c[6],
-        c[7],
-        c[8],
-        c[9],
-        c[10],
-        c[11],
-    )
-    anchor = np.empty(3)
-    anchor[0] = s0
-    anchor[1] = x0
-    anchor[2] = y0
-    grid = np.empty(2)
-    grid[0] = c[_PROFILE_CONSTANTS]
-    grid[1] = c[_PROFILE_CONSTANTS + 1]
-    return path_kernel(rows, h, max_s, plan, anchor, kept, v, a, dist, grid)
+def _callee_stamp() -> tuple[int, ...]:
+    """(modification time in ns, size) of each file whose kernels `extend_kernel` calls: the
+    stamp numba keeps of a kernel's own file, for the files it does not watch."""
+    stamp: list[int] = []
+    for module in (speed, frame_kernels):
+        stat = os.stat(str(module.__file__))
+        stamp += (stat.st_mtime_ns, stat.st_size)
+    return tuple(stamp)
+
+
+def _compiled(callees: tuple[int, ...]) -> Any:
+    """`extend_kernel`, with `callees` in its closure: numba's cache key includes the values a
+    kernel closes over."""
+
+    @numba.njit(cache=True)
+    def extend_kernel(
+        rows: FloatArray,
+        h: float,
+        max_s: float,
+        plan: FloatArray,
+        kept: FloatArray,
+        s0: float,
+        x0: float,
+        y0: float,
+        v0: float,
+        a0: float,
+        n: int,
+        leaders: FloatArray,
+        v_cap: float,
+        path_curvature_per_m: float,
+        close_follower: bool,
+        constants: FloatArray,
+    ) -> FloatArray:
+        """`extend_block`'s maths: speed_profile's a_min and `_profile_kernel` from the anchor's
+        (v0, a0), then `path_kernel` from its (s0, x0, y0)."""
+        _ = callees  # in the closure, hence in the cache key; unused
+        c = constants
+        budget_sq = c[2]
+        noise = c[3]
+        max_decel = c[4]
+        comfort = c[5]
+        # speed.py `_braking_floor`, Python's max and min as conditionals (the same values, NaN
+        # included): -max(comfort, min(max_decel, sqrt(max(budget_sq - a_n^2, 0)))).
+        a_n = v0 * v0 * path_curvature_per_m + noise
+        room_sq = budget_sq - a_n * a_n
+        if room_sq < 0.0:
+            room_sq = 0.0
+        room = math.sqrt(room_sq)
+        if not room < max_decel:
+            room = max_decel
+        a_min = -(room if room > comfort else comfort)
+        k = leaders.shape[0]
+        gaps = np.empty(k)
+        speeds = np.empty(k)
+        for j in range(k):
+            gaps[j] = leaders[j, 0]
+            speeds[j] = leaders[j, 1]
+        v, a, dist = _profile_kernel(
+            v0,
+            a0,
+            n,
+            gaps,
+            speeds,
+            v_cap,
+            path_curvature_per_m,
+            close_follower,
+            DT_S,
+            a_min,
+            c[0],
+            c[1],
+            budget_sq,
+            noise,
+            max_decel,
+            comfort,
+            c[6],
+            c[7],
+            c[8],
+            c[9],
+            c[10],
+            c[11],
+        )
+        anchor = np.empty(3)
+        anchor[0] = s0
+        anchor[1] = x0
+        anchor[2] = y0
+        grid = np.empty(2)
+        grid[0] = c[_PROFILE_CONSTANTS]
+        grid[1] = c[_PROFILE_CONSTANTS + 1]
+        return path_kernel(rows, h, max_s, plan, anchor, kept, v, a, dist, grid)
+
+    return extend_kernel
+
+
+extend_kernel = _compiled(_callee_stamp())

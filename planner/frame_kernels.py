@@ -42,7 +42,8 @@ SCENE_COLUMNS = 7  # a scene row: id, lane, s, d, gap, speed, speed - ego speed
 @register_jitable
 def _interval(n_rows: int, h: float, max_s: float, s: float) -> tuple[int, float]:
     """(knot interval, local parameter t) of s: np.mod, truncation, the last interval's cap."""
-    u = (s % max_s) / h
+    # Inside (0, max_s) the floor modulo is s itself, exactly (fmod is exact): skip its call.
+    u = (s if 0.0 < s < max_s else s % max_s) / h
     if not u >= 0.0:  # NaN or infinite s: numpy's form raised (an out-of-range index)
         raise ValueError("spline parameter is not finite")
     k = int(u)
