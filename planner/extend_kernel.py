@@ -69,17 +69,18 @@ def extend_block(
         track.max_s,
         plan.kernel_params,
         np.ascontiguousarray(kept, dtype=np.float64),
-        float(anchor.s),
-        float(anchor.x),
-        float(anchor.y),
-        float(anchor.v),
-        float(anchor.a),
-        max(int(n_new), 0),
+        # PointState holds floats (as the planner's other numbers passed on: one signature).
+        anchor.s,
+        anchor.x,
+        anchor.y,
+        anchor.v,
+        anchor.a,
+        max(n_new, 0),
         # One (k, 2) float64 array: (gap, speed) per leader.
         np.array(leaders, dtype=np.float64) if leaders else np.empty((0, 2)),
-        float(v_cap),
-        float(path_curvature_per_m),
-        bool(close_follower),
+        v_cap,
+        path_curvature_per_m,
+        close_follower,
         constants,
     )
 

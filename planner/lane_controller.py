@@ -53,7 +53,7 @@ from planner.observer import Publisher
 from planner.records import ControllerStats, Decision
 from planner.safety import SafetyVerdict, cars_to_check
 from planner.scene import LANE_COUNT, Scene, build_scene, lane_centre_m, lane_of
-from planner.sent_path import PointState, SentPath, matches, search_match
+from planner.sent_path import MATCH_TOLERANCE_M, PointState, SentPath, matches, search_match
 from planner.track import MAP_MISMATCH_M, Track
 from planner.traffic_history import TrafficHistory
 from planner.view_snapshot import decision_snapshot, safety_snapshot
@@ -242,8 +242,10 @@ class LaneChangeController:
         if sent is None:
             self._reset(t)
             return
-        n = len(sent)
+        n = sent.block.shape[1]
         consumed = n - n_prev
+        if 0 < consumed < n and self._sync_driven(sent.block, consumed, t):
+            return
         if not matches(sent, consumed, t):
             consumed = search_match(sent, t)
         if consumed < 0:
@@ -269,12 +271,38 @@ class LaneChangeController:
         if car >= 0:
             self._car = sent.point(car)
 
+    def _sync_driven(self, block: FloatArray, consumed: int, t: Telemetry) -> bool:
+        """`_sync`'s usual frame, 0 < consumed < len(sent), with one list of the points
+        concerned (the consumed ones, the first unconsumed one that previous_path must start
+        with): False, with nothing changed, when previous_path does not start there
+        (planner/sent_path.py `matches`; `_sync` then searches)."""
+        points = block[:, : consumed + 1].T.tolist()
+        x, y = points[consumed][:2]
+        if not (
+            abs(x - t.previous_path_x[0]) < MATCH_TOLERANCE_M
+            and abs(y - t.previous_path_y[0]) < MATCH_TOLERANCE_M
+        ):
+            return False
+        self.sim_time_s += consumed * DT_S
+        self._driven_since_plan += consumed
+        # Counted in the d the simulator's lane monitor measures (planner/monitor_frenet.py).
+        monitor_d = self._tables.monitor_d
+        steps = self._straddle_steps
+        for point in points[:consumed]:
+            steps = steps + 1 if in_straddle_band(monitor_d(point[2], point[3])) else 0
+        self._straddle_steps = steps
+        self._remaining = SentPath(block[:, consumed:])
+        self._car = PointState(*points[consumed - 1])
+        return True
+
     def _reset(self, t: Telemetry) -> None:
         """Start the path from the telemetry pose (first frame, or sync lost)."""
         s_arr, d_arr = self.track.to_frenet(t.x_m, t.y_m)
         s = float(s_arr[0])
         d = float(d_arr[0])
-        self._car = PointState(t.x_m, t.y_m, s, d, t.speed_mph * MPH_TO_MPS, 0.0)
+        # Floats, whatever the JSON numbers were: the path kernels take one signature.
+        speed = float(t.speed_mph) * MPH_TO_MPS
+        self._car = PointState(float(t.x_m), float(t.y_m), s, d, speed, 0.0)
         self._remaining = SentPath.empty()
         self._lane = lane_of(d)
         self._target_lane = self._lane
@@ -423,10 +451,11 @@ class LaneChangeController:
     # ---- deciding -----------------------------------------------------------------------
     def _anchor(self) -> tuple[PointState, int]:
         """The last point kept from the previous path (the car itself if none) and how many."""
-        keep = min(len(self._remaining), self.config.keep_points)
+        block = self._remaining.block
+        keep = min(block.shape[1], self.config.keep_points)
         if keep == 0:
             return self._car, 0
-        return self._remaining.point(keep - 1), keep
+        return PointState(*block[:, keep - 1].tolist()), keep
 
     def _decide(self, asked: Action) -> None:
         cfg = self.config

@@ -28,7 +28,9 @@ from planner.extend_kernel import _callee_stamp, extend_block, extend_constants,
 from planner.frame_kernels import _interval
 from planner.lane_controller import DT_S, LaneChangeController
 from planner.lateral import LateralPlan
-from planner.sent_path import PointState
+from planner.manoeuvre import in_straddle_band
+from planner.messages import Telemetry
+from planner.sent_path import PointState, SentPath, matches, search_match
 from planner.speed import _braking_floor, _profile_kernel, speed_profile
 from planner.track import Track
 from planner.trajectory import extend_path
@@ -381,3 +383,142 @@ def test_the_controllers_path_is_the_earlier_extend_over_a_lap(
     map_path = REAL_MAP_PATH if real else None
     frames = 600
     assert _checked_lap(policy, map_path, traffic, seed, ticks, frames) == frames
+
+
+# ---- the sync with the consumed points --------------------------------------------------
+
+
+def _reference_sync(c: LaneChangeController, t: Telemetry) -> None:
+    """LaneChangeController._sync as it was before its usual-frame shortcut."""
+    sent = c._sent
+    n_prev = len(t.previous_path_x)
+    if sent is None:
+        c._reset(t)
+        return
+    n = len(sent)
+    consumed = n - n_prev
+    if not matches(sent, consumed, t):
+        consumed = search_match(sent, t)
+    if consumed < 0:
+        c._reset(t)
+        return
+    c.sim_time_s += consumed * DT_S
+    c._driven_since_plan += consumed
+    monitor_d = c._tables.monitor_d
+    used = max(consumed, 0)
+    s_used, d_used = sent.block[2:4, :used].tolist()
+    for s, d in zip(s_used, d_used, strict=True):
+        inside = in_straddle_band(monitor_d(s, d))
+        c._straddle_steps = c._straddle_steps + 1 if inside else 0
+    if n_prev == 0:
+        car = n - 2 if n >= 2 else n - 1
+        c._remaining = SentPath.empty()
+    else:
+        car = consumed - 1
+        c._remaining = sent.tail(consumed)
+    if car >= 0:
+        c._car = sent.point(car)
+
+
+def _sync_state(c: LaneChangeController) -> tuple[Any, ...]:
+    car = c._car
+    return (
+        c.sim_time_s,
+        c._driven_since_plan,
+        c._straddle_steps,
+        c.stats.resets,
+        np.array((car.x, car.y, car.s, car.d, car.v, car.a)).tobytes(),
+        c._remaining.block.shape,
+        np.ascontiguousarray(c._remaining.block).tobytes(),
+    )
+
+
+def _perturbed(t: Telemetry, sent: SentPath | None, rng: np.random.Generator) -> Telemetry:
+    """Now and then a frame that is not the usual one: previous_path empty (all used), shorter
+    (more consumed), the same as sent (none consumed), or not ours (a search, then a reset)."""
+    kind = rng.integers(0, 6)
+    n_prev = len(t.previous_path_x)
+    if kind == 0:
+        return t.model_copy(update={"previous_path_x": (), "previous_path_y": ()})
+    if kind == 1 and n_prev > 2:
+        cut = int(rng.integers(1, n_prev))
+        return t.model_copy(
+            update={
+                "previous_path_x": t.previous_path_x[cut:],
+                "previous_path_y": t.previous_path_y[cut:],
+            }
+        )
+    if kind == 2 and sent is not None and len(sent):
+        xs, ys = sent.block[:2].tolist()
+        return t.model_copy(update={"previous_path_x": tuple(xs), "previous_path_y": tuple(ys)})
+    if kind == 3 and n_prev:
+        shift = float(rng.choice([0.04, 0.2, 30.0]))
+        return t.model_copy(
+            update={
+                "previous_path_x": tuple(x + shift for x in t.previous_path_x),
+                "previous_path_y": t.previous_path_y,
+            }
+        )
+    return t
+
+
+_SYNCED = (
+    "_sent",
+    "_remaining",
+    "_car",
+    "sim_time_s",
+    "_driven_since_plan",
+    "_straddle_steps",
+    "_plan",
+    "_lane",
+    "_target_lane",
+    "_lane_change_active",
+)
+
+
+@pytest.mark.parametrize(
+    ("policy", "traffic", "seed", "ticks"),
+    [("rule-based", "udacity", 0, 1), ("random", "dense", 4, 3), ("random", "udacity", 9, 2)],
+)
+def test_sync_is_the_earlier_sync_frame_by_frame(
+    policy: str, traffic: str, seed: int, ticks: int
+) -> None:
+    """Two controllers take the same frames: one syncs as it now does, the other as it did;
+    their state after each sync and their answers are the same. Before a third of the frames,
+    both also sync with a perturbed copy of it (then put back as they were)."""
+    now = make_controller(policy, None, seed)
+    then = make_controller(policy, None, seed)
+    then._sync = lambda t: _reference_sync(then, t)  # type: ignore[method-assign]
+    rng = np.random.default_rng(seed)
+    sim = MockSim(None, traffic, seed)
+    sim.reset(seed)
+    perturbed = 0
+    for _ in range(500):
+        t = sim_telemetry(sim)
+        odd = _perturbed(t, now._sent, rng)
+        if odd is not t:
+            perturbed += 1
+            saved = [
+                ({name: getattr(c, name) for name in _SYNCED}, c.stats.resets) for c in (now, then)
+            ]
+            now._sync(odd)
+            then._sync(odd)
+            assert _sync_state(now) == _sync_state(then)
+            for c, (fields, resets) in zip((now, then), saved, strict=True):
+                for name, value in fields.items():
+                    setattr(c, name, value)
+                c.stats.resets = resets
+        now._sync(t)
+        then._sync(t)
+        assert _sync_state(now) == _sync_state(then)
+        # The rest of the frame, as on_telemetry runs it after the sync.
+        answers = []
+        for c in (now, then):
+            c.stats.frames += 1
+            scene = c._observe_scene(t)
+            action = c.policy.act(scene) if c.decision_due() else None
+            answers.append(c.plan(action))
+        assert answers[0] == answers[1]
+        sim.apply_control(answers[0].next_x, answers[0].next_y)
+        sim.advance(ticks)
+    assert perturbed > 50
