@@ -68,7 +68,10 @@ def extend_block(
         track.knot_spacing_m,
         track.max_s,
         plan.kernel_params,
-        np.ascontiguousarray(kept, dtype=np.float64),
+        # The controller's kept columns are a view of the previous block, strided (no copy:
+        # the kernel reads them once); empty or all of it, they are contiguous. Two
+        # signatures, both compiled on a lap's first frames.
+        kept,
         # PointState holds floats (as the planner's other numbers passed on: one signature).
         anchor.s,
         anchor.x,

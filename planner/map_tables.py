@@ -40,12 +40,16 @@ class MapTables:
     monitor_offset_lists: tuple[list[float], list[float]] = field(
         init=False, repr=False, compare=False
     )
+    # span -> the max of |curvature| over the `span` entries from each index on (wrapping),
+    # built on first use of a span (`curvature_ahead`; a span is int(speed) + 2).
+    _curvature_windows: dict[int, list[float]] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "envelope_list", self.envelope_mps.tolist())
         object.__setattr__(self, "abs_curvature_list", self.abs_curvature_per_m.tolist())
         lines = self.monitor_offset_m.tolist()
         object.__setattr__(self, "monitor_offset_lists", (lines[0], lines[1]))
+        object.__setattr__(self, "_curvature_windows", {})
 
     def speed_cap_mps(self, s_m: float, cruise_mps: float) -> float:
         """The cruise speed, lowered where the road curves ahead of (unwrapped) s."""
@@ -67,14 +71,40 @@ class MapTables:
         return _monitor_d_kernel(self.monitor_offset_m, self.max_s, s, d)
 
     def curvature_ahead(self, s_m: float, v_mps: float) -> float:
-        """Worst |curvature| of the road over the next second (from the 1 m table)."""
+        """Worst |curvature| of the road over the next second (from the 1 m table): the max
+        over the int(v) + 2 entries from s on, wrapping."""
         kappa = self.abs_curvature_list
         n = len(kappa)
         i = int(math.fmod(s_m, self.max_s)) % n
         span = int(v_mps) + 2
-        if i + span <= n:
-            return max(kappa[i : i + span])
-        return max(max(kappa[i:]), max(kappa[: i + span - n]))
+        windows = self._curvature_windows.get(span)
+        if windows is None:
+            windows = self._window_maxima(span)
+            if windows is None:  # no span, or a NaN in the table: the max itself
+                if i + span <= n:
+                    return max(kappa[i : i + span])
+                return max(max(kappa[i:]), max(kappa[: i + span - n]))
+        return windows[i]
+
+    def _window_maxima(self, span: int) -> list[float] | None:
+        """The maxima of every window of `span` entries (wrapping; the whole table for a span
+        past its length), kept for the next frames. np.maximum picks one of its inputs, so
+        each is the value Python's max of the window gives; not for a table with NaN (whose
+        max depends on the order) nor for an empty window (max raises)."""
+        table = self.abs_curvature_per_m
+        n = len(table)
+        if span < 1 or not np.isfinite(table).all():
+            return None
+        if span >= n:
+            maxima = np.full(n, table.max())
+        else:
+            ring = np.concatenate((table, table[: span - 1]))
+            maxima = ring[:n].copy()
+            for k in range(1, span):
+                np.maximum(maxima, ring[k : k + n], out=maxima)
+        windows: list[float] = maxima.tolist()
+        self._curvature_windows[span] = windows
+        return windows
 
 
 _CACHE: weakref.WeakKeyDictionary[Track, dict[PlannerConfig, MapTables]] = (

@@ -29,6 +29,7 @@ from planner.frame_kernels import _interval
 from planner.lane_controller import DT_S, LaneChangeController
 from planner.lateral import LateralPlan
 from planner.manoeuvre import in_straddle_band
+from planner.map_tables import MapTables, map_tables
 from planner.messages import Telemetry
 from planner.sent_path import PointState, SentPath, matches, search_match
 from planner.speed import _braking_floor, _profile_kernel, speed_profile
@@ -522,3 +523,46 @@ def test_sync_is_the_earlier_sync_frame_by_frame(
         sim.apply_control(answers[0].next_x, answers[0].next_y)
         sim.advance(ticks)
     assert perturbed > 50
+
+
+# ---- the road's curvature ahead -------------------------------------------------------------
+
+
+def _reference_curvature_ahead(tables: MapTables, s_m: float, v_mps: float) -> float:
+    """MapTables.curvature_ahead as it was: the max over the window's slice(s)."""
+    kappa = tables.abs_curvature_list
+    n = len(kappa)
+    i = int(math.fmod(s_m, tables.max_s)) % n
+    span = int(v_mps) + 2
+    if i + span <= n:
+        return max(kappa[i : i + span])
+    return max(max(kappa[i:]), max(kappa[: i + span - n]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    s=st.one_of(
+        st.floats(min_value=-3e4, max_value=3e4, allow_nan=False),
+        st.sampled_from([0.0, -0.0, 0.5, -0.5, 6944.9, 6945.6, 13891.0]),
+    ),
+    v=st.one_of(st.floats(min_value=-1.0, max_value=60.0), st.sampled_from([0.0, 1e4, 1e5])),
+    real=st.booleans(),
+)
+def test_curvature_ahead_is_the_max_over_its_window(
+    generated_track: Track, s: float, v: float, real: bool
+) -> None:
+    """The window maxima (built once per span) are the slices' max, wrapping included."""
+    tables = map_tables(_track(generated_track, real), PlannerConfig())
+    assert tables.curvature_ahead(s, v) == _reference_curvature_ahead(tables, s, v)
+
+
+def test_curvature_ahead_of_a_table_with_nan_is_still_the_slice_max() -> None:
+    kappa = np.array([0.1, math.nan, 0.3, 0.2, 0.0])
+    tables = MapTables(5.0, np.ones(5), kappa, np.zeros((2, 5)))
+    for s in (0.0, 1.0, 2.5, 4.0):
+        for v in (0.0, 1.0, 3.0, 9.0):
+            got = tables.curvature_ahead(s, v)
+            want = _reference_curvature_ahead(tables, s, v)
+            assert np.float64(got).tobytes() == np.float64(want).tobytes()
+    with pytest.raises(ValueError):  # an empty window, as before
+        tables.curvature_ahead(1.0, -3.5)
