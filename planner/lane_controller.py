@@ -220,7 +220,8 @@ class LaneChangeController:
         self._held = None
         self.stats.held_frames += 1
         self._sent = left = self._remaining
-        return Control(tuple(left.block[0].tolist()), tuple(left.block[1].tolist()))
+        next_x, next_y = left.block[:2].tolist()
+        return Control(tuple(next_x), tuple(next_y))
 
     # ---- observing ----------------------------------------------------------------------
     def _check_map(self, t: Telemetry) -> None:
