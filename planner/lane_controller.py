@@ -93,9 +93,8 @@ class LaneChangeController:
 
     def __post_init__(self) -> None:
         self._tables = map_tables(self.track, self.config)
-        self._extend_numbers = extend_constants(
-            self.config
-        )  # the config's, as extend_block takes them
+        # The config's numbers as the path's kernel takes them (planner/extend_kernel.py).
+        self._extend_numbers = extend_constants(self.config)
         self._sent: SentPath | None = None
         self._remaining = SentPath.empty()
         self._car = PointState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
