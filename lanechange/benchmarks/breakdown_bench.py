@@ -15,7 +15,8 @@ Stages of the in-process frame (they partition it; `loop_other` is the rest of r
 - plan: `LaneChangeController.plan` (decision, safety check, path extension);
 - sim_control, sim_tick: `MockSim.apply_control`, `MockSim.advance`.
 Parts of the above (inclusive): scene (`build_scene`, in observe), safety (the safety check's
-functions, in observe and plan), speed_profile (in plan).
+functions, in observe and plan), speed_profile (in plan: the path's speed profile, with its
+points since `extend_block`).
 What the bridge adds per frame, timed beside the lap (not part of it): encode (`encode_control`
 of the frame's control) and, every 20th frame, the wire reference path the in-process frame
 skips: wire_telemetry_build (`MockSim.telemetry`: print and parse) and wire_validation
@@ -153,6 +154,8 @@ def _instrumented_lap(max_sim_s: float) -> tuple[_Recorder, dict[str, Any]]:
         ("cars_to_check", "safety"),
         ("assess", "safety"),
         ("speed_profile", "speed_profile"),
+        # The path's speed profile and block in one compiled call (planner/extend_kernel.py).
+        ("extend_block", "speed_profile"),
     ):
         if name in lc.__dict__:
             patches.append((lc, name, rec.timed(stage, lc.__dict__[name])))
