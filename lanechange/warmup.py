@@ -32,6 +32,7 @@ def warm_kernels() -> float:
     try:
         run_lap(WARMUP_POLICY, None, "udacity", 0, ticks_per_cycle=1, max_sim_s=WARMUP_SIM_S)
         _reach_rare_kernels()
+        _reach_earlier_forms()
     finally:
         logging.disable(previous)
     return time.perf_counter() - started
@@ -49,6 +50,29 @@ def _reach_rare_kernels() -> None:
     sim.telemetry_direct()
     box = car_corners(0.0, 0.0, 0.0)
     corners_overlap(box, box)
+
+
+def _reach_earlier_forms() -> None:
+    """The simulator's kernels that a frame no longer calls, kept beside the one-call kernels
+    that replaced them: the control parse with numpy's logarithms (parse_and_trim's form where
+    numpy's logarithms are not trusted at the decade thresholds, mock_sim.control_parse), the
+    cars' Frenet and the frame's wire pass as two kernels (CarFrenet.frenet and
+    wire_fast.frame_wire_kernel, where mock_sim.frame_kernel does both in one call)."""
+    import numpy as np
+
+    from mock_sim.api import MockSim
+    from mock_sim.control_parse import parse_and_trim_with_logs
+    from mock_sim.wire_fast import frame_wire_kernel
+
+    parse_and_trim_with_logs([900.0, 1100.0], 1, 900.0, 1100.0)
+    sim = MockSim(None, "udacity", 0)
+    world = sim.world
+    world.telemetry_direct()
+    direct, tr = world._direct, world.traffic
+    assert direct is not None
+    car_s, car_d = direct.cars.frenet(tr.x, tr.y)
+    cars = (tr.x, tr.y, tr.v, tr.j_next, tr.ux, tr.uy, tr.ux2, tr.uy2, car_s, car_d)
+    frame_wire_kernel((0.0,) * 8, cars, np.zeros(0), 0, 0, 0)
 
 
 def kernels() -> dict[str, Any]:

@@ -4,8 +4,9 @@ proportional to what changed since the previous frame.
 What is kept between frames, an invisible cache (an answer is a function of its inputs
 alone, so a frame built with it equals one built from scratch, whatever happened between):
 the closest waypoint of the ego and of every car, as a hint for an exact search, and every
-car's Frenet answer for its last position (mock_sim.fusion_frenet). Every number of a frame,
-path included, is rounded to the wire's digits in one compiled pass (wire_fast).
+car's Frenet answer for its last position (mock_sim.fusion_frenet). The cars' Frenet and every
+number of a frame, path included, rounded to the wire's digits, come from one compiled call
+(mock_sim.frame_kernel).
 
 Reference: `World.telemetry` (print, then parse); tests/mock_sim/test_telemetry_direct.py
 holds the two equal, bit for bit, over arbitrary states and over random control sequences.
@@ -19,11 +20,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mock_sim import frenet
+from mock_sim.frame_kernel import frame_kernel
 from mock_sim.fusion_frenet import CarFrenet, NearestWaypoints
 from mock_sim.track import Track
-from mock_sim.wire_fast import frame_f32_kernel, frame_wire_kernel, wire_numbers_f32
+from mock_sim.wire_fast import frame_f32_kernel, wire_numbers_f32
 
 if TYPE_CHECKING:
+    from mock_sim.traffic import Traffic
     from mock_sim.world import World
 
 MPS_TO_MPH = 2.23693629
@@ -48,6 +51,11 @@ class DirectTelemetry:
         self.nearest = nearest_waypoints(track)
         self.cars = CarFrenet(track, self.nearest, n_cars)
         self.n_cars = n_cars
+        # Where the frame's numbers are (mock_sim.wire_fast._frame_f32's order): 8 scalars,
+        # then per car the columns x, y, vx, vy, s, d, then the path's x and y.
+        self._columns = tuple(8 + k * n_cars for k in range(6))
+        self._path_at = 8 + 6 * n_cars
+        self._ids = range(n_cars)
 
     @property
     def usable(self) -> bool:
@@ -68,8 +76,6 @@ class DirectTelemetry:
         else:
             end_s, end_d = 0.0, 0.0
         s, d = frenet.frenet_from_waypoint(t, x, y, c)
-        car_x, car_y = tr.x, tr.y
-        car_s, car_d = self.cars.frenet(car_x, car_y)
         yaw_deg = math.degrees(w.yaw_rad) % 360.0
         scalars = (x, y, yaw_deg, w.speed_mps * MPS_TO_MPH, s, d, end_s, end_d)
         n_path = len(left_x)
@@ -78,28 +84,21 @@ class DirectTelemetry:
             path, x_at, y_at = kept[0], kept[1] + i, kept[2] + i
         else:  # path lists set from outside World.apply_control
             path, x_at, y_at = np.array(left_x + left_y, dtype=np.float64), 0, n_path
-        # Every number of the frame in one compiled pass (wire_fast.frame_wire_kernel): the
-        # velocities, the float32 casts, the Frenet's nan_to_num and the wire's rounding.
-        cars = (car_x, car_y, tr.v, tr.j_next, tr.ux, tr.uy, tr.ux2, tr.uy2, car_s, car_d)
-        args = (scalars, cars, path, x_at, y_at, n_path)
-        out, n_bad = frame_wire_kernel(*args)
-        # A value beyond the wire's exact range (never seen in a lap): the printer's rule.
-        v = wire_numbers_f32(frame_f32_kernel(*args)) if n_bad else out.tolist()
-        n = self.n_cars
-        path_at = 8 + 6 * n
-        rows = map(
-            list,
-            zip(
-                range(n),
-                v[8 : 8 + n],
-                v[8 + n : 8 + 2 * n],
-                v[8 + 2 * n : 8 + 3 * n],
-                v[8 + 3 * n : 8 + 4 * n],
-                v[8 + 4 * n : 8 + 5 * n],
-                v[8 + 5 * n : path_at],
-                strict=True,
-            ),
+        # Every number of the frame in one compiled pass (mock_sim.frame_kernel): the cars'
+        # Frenet, the velocities, the float32 casts, the Frenet's nan_to_num and the wire's
+        # rounding.
+        out, n_bad = frame_kernel(
+            scalars, *tr.frame_arrays(), *self.cars.kernel_args, path, x_at, y_at, n_path
         )
+        # A value beyond the wire's exact range (never seen in a lap): the printer's rule.
+        v = self._inexact_numbers(tr, scalars, path, x_at, y_at, n_path) if n_bad else out.tolist()
+        # The sensor rows: id, then x, y, vx, vy, s, d from their columns in v.
+        c_x, c_y, c_vx, c_vy, c_s, c_d = self._columns
+        rows = [
+            [k, v[c_x + k], v[c_y + k], v[c_vx + k], v[c_vy + k], v[c_s + k], v[c_d + k]]
+            for k in self._ids
+        ]
+        path_at = self._path_at
         return {
             "x": v[0],
             "y": v[1],
@@ -111,5 +110,21 @@ class DirectTelemetry:
             "previous_path_y": v[path_at + n_path :],
             "end_path_s": v[6],
             "end_path_d": v[7],
-            "sensor_fusion": list(rows),
+            "sensor_fusion": rows,
         }
+
+    def _inexact_numbers(
+        self,
+        tr: Traffic,
+        scalars: tuple[float, float, float, float, float, float, float, float],
+        path: np.ndarray,
+        x_at: int,
+        y_at: int,
+        n_path: int,
+    ) -> list[float | str]:
+        """The frame's numbers with the printer's rule for the values beyond the wire's exact
+        range (frame_f32_kernel, then wire_numbers_f32), the cars' Frenet as frame_kernel
+        left it in the cache."""
+        car_s, car_d = self.cars.last_s, self.cars.last_d
+        cars = (tr.x, tr.y, tr.v, tr.j_next, tr.ux, tr.uy, tr.ux2, tr.uy2, car_s, car_d)
+        return wire_numbers_f32(frame_f32_kernel(scalars, cars, path, x_at, y_at, n_path))

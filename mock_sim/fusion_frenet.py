@@ -107,12 +107,26 @@ class CarFrenet:
         # A zero-length segment would divide by zero in Python (numpy gives inf/NaN there).
         self.usable = all(seg[4] > 0.0 for seg in track.seg_l)
         self.hint = np.zeros(n_cars, dtype=np.int64)
-        self.last_x = np.full(n_cars, math.nan)
-        self.last_y = np.full(n_cars, math.nan)
-        self.last_s = np.zeros(n_cars)
-        self.last_d = np.zeros(n_cars)
+        # Each car's last position and answer, one array (rows x, y, s, d: one argument of
+        # mock_sim.frame_kernel); the names are its row views.
+        self.last = np.zeros((4, n_cars))
+        self.last[:2] = math.nan
+        self.last_x, self.last_y, self.last_s, self.last_d = self.last
         self._wp_dir = np.array(track.wp_dir_l, dtype=np.float64).reshape(-1, 4)
         self._seg = np.array(track.seg_l, dtype=np.float64).reshape(-1, 6)
+        # The tables and the cache as mock_sim.frame_kernel takes them (cars_frenet's
+        # arguments after the positions, the last_* rows as one array).
+        self.kernel_args = (
+            track.x,
+            track.y,
+            nearest.near_d,
+            nearest.near_w,
+            nearest.reach_a,
+            self._wp_dir,
+            self._seg,
+            self.hint,
+            self.last,
+        )
 
     def frenet(
         self, xs: Sequence[float] | np.ndarray, ys: Sequence[float] | np.ndarray
@@ -181,6 +195,29 @@ def _closest(
 
 @numba.njit(cache=True)
 def car_frenet_kernel(
+    xs: np.ndarray,
+    ys: np.ndarray,
+    wx: np.ndarray,
+    wy: np.ndarray,
+    near_d: np.ndarray,
+    near_w: np.ndarray,
+    reach: np.ndarray,
+    wp_dir: np.ndarray,
+    seg: np.ndarray,
+    hint: np.ndarray,
+    last_x: np.ndarray,
+    last_y: np.ndarray,
+    last_s: np.ndarray,
+    last_d: np.ndarray,
+) -> None:
+    """CarFrenet.frenet's loop over the cars (`cars_frenet`)."""
+    cars_frenet(
+        xs, ys, wx, wy, near_d, near_w, reach, wp_dir, seg, hint, last_x, last_y, last_s, last_d
+    )
+
+
+@register_jitable  # compiled into the kernels that call it
+def cars_frenet(
     xs: np.ndarray,
     ys: np.ndarray,
     wx: np.ndarray,

@@ -166,6 +166,16 @@ class TrafficState:
         commit makes the next chord the current one)."""
         return self._pnext[:, self._col] if self.plan_len else self._no_next
 
+    def frame_arrays(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool, np.ndarray, np.ndarray]:
+        """What x, y, v, j_next and the chord directions read, for a compiled reader
+        (mock_sim.frame_kernel): the plan's positions (2, n, columns) and speeds (n, columns),
+        its next-chord flags, the current column, whether those flags apply (a plan is
+        current; else j_next is all False), and the unit directions (2, n) of each car's
+        chord and of its next one (rows: ux, uy and ux2, uy2)."""
+        return self._pxy, self._pv, self._pnext, self._col, bool(self.plan_len), self._u, self._u2
+
     # -- geometry ---------------------------------------------------------------------------
 
     def _chord(self, j: np.ndarray, k: np.ndarray, lat: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -1,0 +1,58 @@
+"""One telemetry frame's numbers in one compiled call, for mock_sim.direct_telemetry.
+
+`frame_kernel` does in one call what two kernels did one after the other: every car's
+sensor-fusion Frenet (`fusion_frenet.cars_frenet`, updating CarFrenet's cache) and the frame's
+float32 numbers through the wire (`wire_fast._frame_f32`, then `wire_fast._wire_pass`). The
+same compiled functions in the same order, so the same bits; what it saves is the calls and
+their arguments: the cars' positions, speeds and next-chord flags are read from the traffic
+plan's arrays (`TrafficState.frame_arrays`), not passed as the strided views the properties
+x, y, v and j_next make, and the tables come as CarFrenet.kernel_args.
+tests/mock_sim/test_fast_control.py holds it equal to the two kernels and to its source.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from mock_sim.fusion_frenet import cars_frenet
+from mock_sim.wire_fast import _frame_f32, _wire_pass
+
+
+@numba.njit(cache=True)
+def frame_kernel(
+    scalars: tuple[float, float, float, float, float, float, float, float],
+    pxy: np.ndarray,
+    pv: np.ndarray,
+    pnext: np.ndarray,
+    col: int,
+    has_next: bool,
+    u: np.ndarray,
+    u2: np.ndarray,
+    wx: np.ndarray,
+    wy: np.ndarray,
+    near_d: np.ndarray,
+    near_w: np.ndarray,
+    reach: np.ndarray,
+    wp_dir: np.ndarray,
+    seg: np.ndarray,
+    hint: np.ndarray,
+    last: np.ndarray,
+    path: np.ndarray,
+    x_at: int,
+    y_at: int,
+    n_path: int,
+) -> tuple[np.ndarray, int]:
+    """(the frame's wire values, how many are not exact), as frame_wire_kernel gives them
+    for the cars at column `col` of the plan (x = pxy[0, :, col], y = pxy[1, :, col],
+    v = pv[:, col], on the next chord: pnext[:, col] where has_next, else none), their
+    Frenet s and d computed first into last[2], last[3] (last: CarFrenet.last)."""
+    xs = pxy[0, :, col]
+    ys = pxy[1, :, col]
+    cars_frenet(
+        xs, ys, wx, wy, near_d, near_w, reach, wp_dir, seg, hint, last[0], last[1], last[2], last[3]
+    )
+    on_next = pnext[:, col] if has_next else np.zeros(xs.size, dtype=np.bool_)
+    cars = (xs, ys, pv[:, col], on_next, u[0], u[1], u2[0], u2[1], last[2], last[3])
+    out, _, n_bad = _wire_pass(_frame_f32(scalars, cars, path, x_at, y_at, n_path))
+    return out, n_bad
