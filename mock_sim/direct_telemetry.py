@@ -68,22 +68,24 @@ class DirectTelemetry:
         i = w.path_i
         left_x, left_y = w.path_x[i:], w.path_y[i:]
         c = self.nearest.closest(x, y, w.wp)  # the ego's waypoint, for both projections
-        if left_x:
-            # float32 of the last point, as the reference's float32 path array holds it.
-            end_s, end_d = frenet.frenet_from_waypoint(
-                t, float(np.float32(left_x[-1])), float(np.float32(left_y[-1])), c
-            )
-        else:
-            end_s, end_d = 0.0, 0.0
-        s, d = frenet.frenet_from_waypoint(t, x, y, c)
-        yaw_deg = math.degrees(w.yaw_rad) % 360.0
-        scalars = (x, y, yaw_deg, w.speed_mps * MPS_TO_MPH, s, d, end_s, end_d)
         n_path = len(left_x)
         kept = w.path_values_of()
         if kept is not None:
             path, x_at, y_at = kept[0], kept[1] + i, kept[2] + i
         else:  # path lists set from outside World.apply_control
             path, x_at, y_at = np.array(left_x + left_y, dtype=np.float64), 0, n_path
+        if left_x:
+            # The last point as the reference's float32 path array holds it: a parsed
+            # control's values are float32 values already (kept), others are cast.
+            end_x, end_y = left_x[-1], left_y[-1]
+            if kept is None:
+                end_x, end_y = float(np.float32(end_x)), float(np.float32(end_y))
+            s, d, end_s, end_d = frenet.frenet_two(t, x, y, end_x, end_y, c)
+        else:
+            s, d = frenet.frenet_from_waypoint(t, x, y, c)
+            end_s, end_d = 0.0, 0.0
+        yaw_deg = math.degrees(w.yaw_rad) % 360.0
+        scalars = (x, y, yaw_deg, w.speed_mps * MPS_TO_MPH, s, d, end_s, end_d)
         # Every number of the frame in one compiled pass (mock_sim.frame_kernel): the cars'
         # Frenet, the velocities, the float32 casts, the Frenet's nan_to_num and the wire's
         # rounding.

@@ -6,7 +6,7 @@ float32 numbers through the wire (`wire_fast._frame_f32`, then `wire_fast._wire_
 same compiled functions in the same order, so the same bits; what it saves is the calls and
 their arguments: the cars' positions, speeds and next-chord flags are read from the traffic
 plan's arrays (`TrafficState.frame_arrays`), not passed as the strided views the properties
-x, y, v and j_next make, and the tables come as CarFrenet.kernel_args.
+x, y, v and j_next make, and the track's tables come as one array (CarFrenet.kernel_args).
 tests/mock_sim/test_fast_control.py holds it equal to the two kernels and to its source.
 """
 
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from mock_sim.fusion_frenet import cars_frenet
+from mock_sim.fusion_frenet import TABLE_NEAR_D, cars_frenet
 from mock_sim.wire_fast import _frame_f32, _wire_pass
 
 
@@ -29,13 +29,8 @@ def frame_kernel(
     has_next: bool,
     u: np.ndarray,
     u2: np.ndarray,
-    wx: np.ndarray,
-    wy: np.ndarray,
-    near_d: np.ndarray,
+    table: np.ndarray,
     near_w: np.ndarray,
-    reach: np.ndarray,
-    wp_dir: np.ndarray,
-    seg: np.ndarray,
     hint: np.ndarray,
     last: np.ndarray,
     path: np.ndarray,
@@ -46,9 +41,12 @@ def frame_kernel(
     """(the frame's wire values, how many are not exact), as frame_wire_kernel gives them
     for the cars at column `col` of the plan (x = pxy[0, :, col], y = pxy[1, :, col],
     v = pv[:, col], on the next chord: pnext[:, col] where has_next, else none), their
-    Frenet s and d computed first into last[2], last[3] (last: CarFrenet.last)."""
+    Frenet s and d computed first into last[2], last[3] (table, near_w, hint, last:
+    CarFrenet.kernel_args; the table's columns are views of cars_frenet's arrays)."""
     xs = pxy[0, :, col]
     ys = pxy[1, :, col]
+    wx, wy, reach = table[:, 0], table[:, 1], table[:, 2]
+    wp_dir, seg, near_d = table[:, 3:7], table[:, 7:TABLE_NEAR_D], table[:, TABLE_NEAR_D:]
     cars_frenet(
         xs, ys, wx, wy, near_d, near_w, reach, wp_dir, seg, hint, last[0], last[1], last[2], last[3]
     )

@@ -38,6 +38,8 @@ from mock_sim.track import Track
 _BOUND_REL = 1e-9
 _BOUND_ABS_M = 1e-6
 NEAR_WAYPOINTS = 24  # neighbours listed per waypoint (a few hundred metres on the real map)
+# CarFrenet.table's columns: x, y, reach, wp_dir, seg, then near_d from column 13 on.
+TABLE_NEAR_D = 13
 
 
 class NearestWaypoints:
@@ -114,19 +116,22 @@ class CarFrenet:
         self.last_x, self.last_y, self.last_s, self.last_d = self.last
         self._wp_dir = np.array(track.wp_dir_l, dtype=np.float64).reshape(-1, 4)
         self._seg = np.array(track.seg_l, dtype=np.float64).reshape(-1, 6)
-        # The tables and the cache as mock_sim.frame_kernel takes them (cars_frenet's
-        # arguments after the positions, the last_* rows as one array).
-        self.kernel_args = (
-            track.x,
-            track.y,
-            nearest.near_d,
-            nearest.near_w,
-            nearest.reach_a,
-            self._wp_dir,
-            self._seg,
-            self.hint,
-            self.last,
+        # The tables and the cache as mock_sim.frame_kernel takes them (few arguments: each
+        # costs a kernel call about 0.07 us): per waypoint one row of x, y, reach, wp_dir (4),
+        # seg (6) and near_d (NEAR_WAYPOINTS) (`TABLE_COLUMNS`), near_w, the hints and the
+        # last_* rows as one array.
+        self.table = np.concatenate(
+            (
+                track.x[:, None],
+                track.y[:, None],
+                nearest.reach_a[:, None],
+                self._wp_dir,
+                self._seg,
+                nearest.near_d,
+            ),
+            axis=1,
         )
+        self.kernel_args = (self.table, nearest.near_w, self.hint, self.last)
 
     def frenet(
         self, xs: Sequence[float] | np.ndarray, ys: Sequence[float] | np.ndarray

@@ -172,10 +172,12 @@ def _wire_value(v: float) -> tuple[float, bool]:
     product are odd functions, and no nonzero v in range rounds to 0). Returns the value
     (-0.0 as 0.0) and whether it is exact."""
     a = abs(v)
-    n_dec = _DECADES.size
-    j = 0  # searchsorted(_DECADES, a, side="right"); a NaN goes past the end
-    while j < n_dec and not a < _DECADES[j]:
-        j += 1
+    # searchsorted(_DECADES, a, side="right"): how many thresholds are at or below a (a NaN
+    # is below none, so it stays past the end), counted from the top: a frame's numbers are
+    # mostly map coordinates (1e3) and speeds (1e1), a few steps from there.
+    j = _DECADES.size
+    while j > 0 and a < _DECADES[j - 1]:
+        j -= 1
     scale = _SCALE[j]
     m = a * scale
     good = (m >= 1e6 and m < 1e7) or m == 0.0

@@ -434,3 +434,36 @@ def test_build_matches_the_earlier_build_while_driving(
         want = _earlier_build(reference, world)
     assert got["sensor_fusion"][0][1] == "INFINITY"
     assert _encoded(got) == _encoded(want)
+
+
+# -- the ego's and the path end's Frenet in one call ----------------------------------------
+
+
+def _frenet_pair_or_error(p: tuple[float, float], q: tuple[float, float], c: int) -> Any:
+    """The two frenet_from_waypoint calls (the reference), or the error they raise."""
+    try:
+        return (
+            *frenet.frenet_from_waypoint(TRACK, *p, c),
+            *frenet.frenet_from_waypoint(TRACK, *q, c),
+        )
+    except OverflowError:  # a value beyond float32 in the float32 round trip
+        return "OverflowError"
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    p=st.one_of(road_xy, st.tuples(frame_value, frame_value)),
+    q=st.one_of(road_xy, st.tuples(frame_value, frame_value)),
+    c=st.integers(0, len(TRACK.xl) - 1),
+)
+def test_frenet_two_equals_two_frenet_calls(
+    p: tuple[float, float], q: tuple[float, float], c: int
+) -> None:
+    want = _frenet_pair_or_error(p, q, c)
+    try:
+        got: Any = frenet.frenet_two(TRACK, *p, *q, c)
+    except OverflowError:
+        got = "OverflowError"
+    assert _encoded(list(got) if isinstance(got, tuple) else got) == _encoded(
+        list(want) if isinstance(want, tuple) else want
+    )
