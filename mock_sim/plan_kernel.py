@@ -136,3 +136,71 @@ def near_kernel(pxy: np.ndarray, active: np.ndarray, x: float, y: float, r2: flo
             out[k] = i
             k += 1
     return out
+
+
+@numba.njit(cache=True)
+def commit_kernel(
+    pd: np.ndarray,
+    pnext: np.ndarray,
+    j: int,
+    length: np.ndarray,
+    length2: np.ndarray,
+    k: np.ndarray,
+    next_wp: np.ndarray,
+    a: np.ndarray,
+    a2: np.ndarray,
+    u: np.ndarray,
+    u2: np.ndarray,
+    lat: np.ndarray,
+    track_xy: np.ndarray,
+    track_nxy: np.ndarray,
+) -> tuple[np.ndarray, bool]:
+    """TrafficState._commit's chord part for the plan's column j: (f, True) with f = the
+    fraction along each car's chord, the cars that crossed onto their next chord moved to it
+    in place (k, a, u, length from the next chord; the new next chord k -> k + 1 at the car's
+    lane offset into a2, u2, length2), as _commit and _cross_few do, the same operations in
+    the same order (np.hypot: the C library's, in numba and numpy alike). (f, False), having
+    changed nothing, where a length is 0 (numpy's division and Python's differ there: the
+    caller's numpy form decides)."""
+    n = length.size
+    f = np.empty(n)
+    for i in range(n):
+        if length[i] == 0.0:
+            return f, False
+        if pnext[i, j]:  # the crossing below would divide by these
+            chord = _chord_from(next_wp[k[i]], lat[i], next_wp, track_xy, track_nxy)[4]
+            if length2[i] == 0.0 or chord == 0.0:
+                return f, False
+    for i in range(n):
+        f[i] = pd[i, j] / length[i]
+    for i in range(n):
+        if not pnext[i, j]:
+            continue
+        over = pd[i, j] - length[i]
+        k[i] = next_wp[k[i]]
+        # The old next chord becomes the current one.
+        a[0, i], a[1, i] = a2[0, i], a2[1, i]
+        u[0, i], u[1, i] = u2[0, i], u2[1, i]
+        new_length = length2[i]
+        length[i] = new_length
+        # The new next chord, k -> k + 1, at the car's lane offset.
+        p1x, p1y, dx, dy, chord = _chord_from(k[i], lat[i], next_wp, track_xy, track_nxy)
+        a2[0, i], a2[1, i] = p1x, p1y
+        u2[0, i], u2[1, i] = dx / chord, dy / chord
+        length2[i] = chord
+        f[i] = over / new_length
+    return f, True
+
+
+@register_jitable  # compiled into the kernels that call it
+def _chord_from(
+    k1: int, la: float, next_wp: np.ndarray, track_xy: np.ndarray, track_nxy: np.ndarray
+) -> tuple[float, float, float, float, float]:
+    """The chord from waypoint k1 to the next at lane offset la: (start x, y, the difference
+    x, y, its length), as TrafficState._chord computes them."""
+    k2 = next_wp[k1]
+    p1x = track_xy[0, k1] + track_nxy[0, k1] * la
+    p1y = track_xy[1, k1] + track_nxy[1, k1] * la
+    dx = track_xy[0, k2] + track_nxy[0, k2] * la - p1x
+    dy = track_xy[1, k2] + track_nxy[1, k2] * la - p1y
+    return p1x, p1y, dx, dy, np.hypot(dx, dy)

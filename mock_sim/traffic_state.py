@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from mock_sim.plan_kernel import near_kernel, plan_kernel
+from mock_sim.plan_kernel import commit_kernel, near_kernel, plan_kernel
 from mock_sim.track import Track
 from mock_sim.traffic_config import (
     ACCEL_FULL_MPS2,
@@ -356,16 +356,28 @@ class TrafficState:
 
     def _commit(self, j: int) -> None:
         """Make the plan's column j the car state (f, k, lat, v) and drop the plan."""
-        d = self._pd[:, j]
-        self.f = d / self.length
-        crossed = self._pnext[:, j].nonzero()[0]
-        if 0 < crossed.size <= FEW_CROSSINGS:
-            self._cross_few(crossed.tolist(), d)
-        elif crossed.size:
-            over = d[crossed] - self.length[crossed]
-            self.k[crossed] = self._next_wp[self.k[crossed]]
-            self._next_chords(crossed)
-            self.f[crossed] = over / self.length[crossed]
+        # The crossings by mock_sim.plan_kernel.commit_kernel; the numpy form where it declines
+        # (a zero length, never on a real track).
+        f, done = commit_kernel(
+            self._pd,
+            self._pnext,
+            j,
+            self.length,
+            self.length2,
+            self.k,
+            self._next_wp,
+            self._a,
+            self._a2,
+            self._u,
+            self._u2,
+            self.lat,
+            self._track_xy,
+            self._track_nxy,
+        )
+        if done:
+            self.f = f
+        else:
+            self._commit_chords(j)
         if self.changing:
             shift = self._plat[:, j] if self._plat.shape[0] == self.n else np.zeros(self.n)
             moving = (np.abs(shift) > 0.0).nonzero()[0]
@@ -387,6 +399,20 @@ class TrafficState:
         self._col = j
         self.plan_len = 0
         self.plan_j = -1
+
+    def _commit_chords(self, j: int) -> None:
+        """commit_kernel's work in numpy (the form it replaced): f, and the cars that crossed
+        onto their next chord moved to it."""
+        d = self._pd[:, j]
+        self.f = d / self.length
+        crossed = self._pnext[:, j].nonzero()[0]
+        if 0 < crossed.size <= FEW_CROSSINGS:
+            self._cross_few(crossed.tolist(), d)
+        elif crossed.size:
+            over = d[crossed] - self.length[crossed]
+            self.k[crossed] = self._next_wp[self.k[crossed]]
+            self._next_chords(crossed)
+            self.f[crossed] = over / self.length[crossed]
 
     def _cross_few(self, cars: list[int], d: np.ndarray) -> None:
         """The crossing branch of _commit (k += 1, _next_chords, f from the overshoot) for a

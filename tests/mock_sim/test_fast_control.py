@@ -17,6 +17,7 @@ import math
 import struct
 import warnings
 from fractions import Fraction
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mock_sim import control_parse, frenet
+from mock_sim import traffic_state as ts
 from mock_sim.api import MockSim
 from mock_sim.control_parse import (
     _TABLES,
@@ -41,7 +43,9 @@ from mock_sim.direct_telemetry import MPS_TO_MPH, DirectTelemetry
 from mock_sim.driver import LaneKeeper
 from mock_sim.frame_kernel import frame_kernel
 from mock_sim.fusion_frenet import CarFrenet, car_frenet_kernel
+from mock_sim.plan_kernel import commit_kernel
 from mock_sim.track import load_track
+from mock_sim.traffic_state import TrafficState
 from mock_sim.wire_fast import frame_f32_kernel, frame_wire_kernel, wire_numbers_f32
 from tests.conftest import REAL_MAP_PATH
 
@@ -467,3 +471,141 @@ def test_frenet_two_equals_two_frenet_calls(
     assert _encoded(list(got) if isinstance(got, tuple) else got) == _encoded(
         list(want) if isinstance(want, tuple) else want
     )
+
+
+# -- the commit of a traffic plan's column --------------------------------------------------
+
+
+# Chord lengths: mostly usual ones, a zero now and then (the kernel declines those).
+chord_length = st.integers(0, 9).map(lambda r: 0.0 if r == 0 else 5.0 * r + 0.3)
+
+
+@st.composite
+def commit_inputs(draw: st.DrawFn) -> dict[str, Any]:
+    """A plan column over n cars: distances along the chord (some past its end: crossing),
+    chord lengths (zero ones too), waypoints, lane offsets, chord geometry."""
+    n = draw(st.integers(0, 9))
+    columns = draw(st.integers(1, 3))
+    n_wp = len(TRACK.xl)
+    length = np.array(draw(st.lists(chord_length, min_size=n, max_size=n)))
+    pnext = np.array(draw(st.lists(st.booleans(), min_size=n * columns, max_size=n * columns)))
+    pd = np.array(draw(st.lists(st.floats(-5.0, 80.0), min_size=n * columns, max_size=n * columns)))
+    return {
+        "pd": pd.reshape(n, columns),
+        "pnext": pnext.reshape(n, columns).astype(np.bool_),
+        "j": draw(st.integers(0, columns - 1)),
+        "length": length,
+        "length2": np.array(draw(st.lists(chord_length, min_size=n, max_size=n))),
+        "k": np.array(
+            draw(st.lists(st.integers(0, n_wp - 1), min_size=n, max_size=n)), dtype=np.int64
+        ),
+        "lat": np.array(
+            draw(st.lists(st.sampled_from([2.0, 6.0, 10.0, 7.3]), min_size=n, max_size=n))
+        ),
+        "a": np.array(draw(st.lists(frame_value, min_size=2 * n, max_size=2 * n))).reshape(2, n),
+        "a2": np.array(draw(st.lists(frame_value, min_size=2 * n, max_size=2 * n))).reshape(2, n),
+        "u": np.array(draw(st.lists(frame_value, min_size=2 * n, max_size=2 * n))).reshape(2, n),
+        "u2": np.array(draw(st.lists(frame_value, min_size=2 * n, max_size=2 * n))).reshape(2, n),
+    }
+
+
+_NEXT_WP = np.roll(np.arange(len(TRACK.xl)), -1)
+_TRACK_XY = np.stack((TRACK.x, TRACK.y))
+_TRACK_NXY = np.stack((TRACK.nx, TRACK.ny))
+_MUTABLE = ("length", "length2", "k", "a", "a2", "u", "u2")
+
+
+def _commit_call(f: Any, args: dict[str, Any]) -> tuple[Any, ...]:
+    a = {
+        name: value.copy() if isinstance(value, np.ndarray) else value
+        for name, value in args.items()
+    }
+    with np.errstate(all="ignore"):
+        out, done = f(
+            a["pd"],
+            a["pnext"],
+            a["j"],
+            a["length"],
+            a["length2"],
+            a["k"],
+            _NEXT_WP,
+            a["a"],
+            a["a2"],
+            a["u"],
+            a["u2"],
+            a["lat"],
+            _TRACK_XY,
+            _TRACK_NXY,
+        )
+    return (out if done else None, done, *(a[name] for name in _MUTABLE))
+
+
+@settings(max_examples=300, deadline=None)
+@given(args=commit_inputs())
+def test_commit_kernel_matches_its_source_and_the_numpy_form(args: dict[str, Any]) -> None:
+    got = _commit_call(commit_kernel, args)
+    src = _commit_call(commit_kernel.py_func, args)
+    assert got[1] == src[1]
+    if got[1]:
+        assert all(
+            _bits(x) == _bits(y) for x, y in zip(got, src, strict=True) if isinstance(x, np.ndarray)
+        )
+    else:  # declined: nothing changed
+        assert all(_bits(x) == _bits(args[name]) for x, name in zip(got[2:], _MUTABLE, strict=True))
+        return
+    # The numpy form on a stand-in state holding the same arrays.
+    state = SimpleNamespace(
+        **{name: v.copy() for name, v in args.items() if isinstance(v, np.ndarray)}
+    )
+    state._pd, state._pnext = state.pd, state.pnext
+    state._a, state._a2, state._u, state._u2 = state.a, state.a2, state.u, state.u2
+    state._next_wp, state._next_wp_l = _NEXT_WP, _NEXT_WP.tolist()
+    state._track_xy, state._track_nxy, state.track = _TRACK_XY, _TRACK_NXY, TRACK
+    state.ax, state.ay = state._a
+    state.ux, state.uy = state._u
+    for name in ("_commit_chords", "_cross_few", "_next_chords"):
+        setattr(state, name, getattr(TrafficState, name).__get__(state))
+    with np.errstate(all="ignore"):
+        state._commit_chords(args["j"])
+    want = (state.f, state.length, state.length2, state.k, state._a, state._a2, state._u, state._u2)
+    assert all(_bits(x) == _bits(y) for x, y in zip((got[0], *got[2:]), want, strict=True))
+
+
+def _traffic_state(sim: MockSim) -> bytes:
+    tr = sim.world.traffic
+    rows = [tr.x, tr.y, tr.v, tr.lat, tr.lat_target, tr.f, tr.length, tr.length2]
+    rows += [*tr._a, *tr._a2, *tr._u, *tr._u2]
+    return np.stack(rows).tobytes() + tr.k.tobytes() + tr.active.tobytes()
+
+
+@pytest.mark.parametrize(
+    ("traffic", "n_cars", "ticks_per_frame", "seed"),
+    [("udacity", None, 1, 0), ("dense", None, 3, 1), ("dense", None, 1, 2), ("udacity", 60, 3, 3)],
+)
+def test_world_with_commit_kernel_matches_the_earlier_commit(
+    traffic: str, n_cars: int | None, ticks_per_frame: int, seed: int
+) -> None:
+    """Two worlds, one committing by the numpy form: the same traffic after every frame
+    (crossings, lane changes in dense traffic, many cars crossing at once)."""
+    sims = [MockSim(MAP_PATH, traffic, seed, n_cars=n_cars, start="scattered") for _ in range(2)]
+    kernel_calls = []
+
+    def numpy_commit(*args: Any) -> tuple[np.ndarray, bool]:
+        kernel_calls.append(args[2])
+        return np.empty(0), False  # declined: _commit takes the numpy form
+
+    driver = LaneKeeper(sims[0].track)
+    consumed = 0
+    original = ts.commit_kernel
+    while sims[0].ticks < 1200:
+        x, y = driver.points(consumed)
+        for k, sim in enumerate(sims):
+            ts.commit_kernel = original if k == 0 else numpy_commit  # type: ignore[assignment]
+            try:
+                sim.apply_control(x, y)
+                sim.advance(ticks_per_frame)
+            finally:
+                ts.commit_kernel = original
+        consumed += ticks_per_frame
+        assert _traffic_state(sims[0]) == _traffic_state(sims[1])
+    assert kernel_calls  # the reference world did commit by the numpy form
