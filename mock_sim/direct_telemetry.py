@@ -66,21 +66,20 @@ class DirectTelemetry:
         tr = w.traffic
         x, y = w.x, w.y
         i = w.path_i
-        left_x, left_y = w.path_x[i:], w.path_y[i:]
+        path_x, path_y = w.path_x, w.path_y
         c = self.nearest.closest(x, y, w.wp)  # the ego's waypoint, for both projections
-        n_path = len(left_x)
+        n_path = max(len(path_x) - i, 0)  # the path left: path_x[i:]
         kept = w.path_values_of()
-        if kept is not None:
+        # The last point as the reference's float32 path array holds it.
+        if kept is not None:  # a parsed control: its lists are as long, float32 values
             path, x_at, y_at = kept[0], kept[1] + i, kept[2] + i
-        else:  # path lists set from outside World.apply_control
+            end = (path_x[-1], path_y[-1]) if n_path else None
+        else:  # path lists set from outside World.apply_control: cast
+            left_x, left_y = path_x[i:], path_y[i:]
             path, x_at, y_at = np.array(left_x + left_y, dtype=np.float64), 0, n_path
-        if left_x:
-            # The last point as the reference's float32 path array holds it: a parsed
-            # control's values are float32 values already (kept), others are cast.
-            end_x, end_y = left_x[-1], left_y[-1]
-            if kept is None:
-                end_x, end_y = float(np.float32(end_x)), float(np.float32(end_y))
-            s, d, end_s, end_d = frenet.frenet_two(t, x, y, end_x, end_y, c)
+            end = (float(np.float32(left_x[-1])), float(np.float32(left_y[-1]))) if n_path else None
+        if end is not None:
+            s, d, end_s, end_d = frenet.frenet_two(t, x, y, end[0], end[1], c)
         else:
             s, d = frenet.frenet_from_waypoint(t, x, y, c)
             end_s, end_d = 0.0, 0.0

@@ -110,9 +110,8 @@ class World:
         if parsed is None:
             raise ValueError("control values must be finite numbers")
         array, start = parsed
-        values = array.tolist()
-        self.path_x = values[start:n]
-        self.path_y = values[n + start :]
+        self.path_x = array[start:n].tolist()
+        self.path_y = array[n + start :].tolist()
         self.path_i = 0
         self._path_values = (array, start, n + start, self.path_x, self.path_y)
         self.controls_applied += 1
