@@ -78,6 +78,9 @@ class World:
         self._path_values: tuple[np.ndarray, int, int, list[float], list[float]] | None = None
         self.wp = frenet.closest_waypoint(t, self.x, self.y)
         self.s, self.d = frenet.frenet_from_waypoint(t, self.x, self.y, self.wp)
+        # The latest ego Frenet computed (x, y, waypoint, s, d): frenet_from_waypoint's answer
+        # for that point and waypoint, which telemetry_direct reuses where they are its own.
+        self.ego_frenet = (self.x, self.y, self.wp, self.s, self.d)
         self.traffic = Traffic(t, self.traffic_config, self.rng)
         if self.traffic_config.start == "scattered":
             self.traffic.scatter(self.s, self.d)
@@ -167,7 +170,8 @@ class World:
             speed = 0.0
         self.speed_mps = speed
         # Ego Frenet (CarAIControl on the ego), for the lane monitor and lap progress.
-        self.wp, s, d = _closest_and_frenet(t, x, y, self.wp)
+        self.wp, s, d = wp_sd = _closest_and_frenet(t, x, y, self.wp)
+        self.ego_frenet = (x, y, *wp_sd)
         if _isfinite(s):
             ds = s - self.s
             half = t.max_s / 2.0

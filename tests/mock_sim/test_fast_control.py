@@ -609,3 +609,33 @@ def test_world_with_commit_kernel_matches_the_earlier_commit(
         consumed += ticks_per_frame
         assert _traffic_state(sims[0]) == _traffic_state(sims[1])
     assert kernel_calls  # the reference world did commit by the numpy form
+
+
+@pytest.mark.parametrize(("traffic", "ticks_per_frame"), [("udacity", 1), ("dense", 3)])
+def test_the_ego_frenet_kept_is_frenet_from_waypoint(traffic: str, ticks_per_frame: int) -> None:
+    """World.ego_frenet, which telemetry_direct reuses, is frenet_from_waypoint's answer for
+    its point and waypoint after every frame (reset included), and a frame built with it
+    equals one built without it (the point moved by hand: no reuse)."""
+    sim = MockSim(MAP_PATH, traffic, 4)
+    world = sim.world
+    driver = LaneKeeper(sim.track)
+    consumed = 0
+    reused = 0
+    for frame in range(300):
+        fx, fy, fc, fs, fd = world.ego_frenet
+        assert (fs, fd) == frenet.frenet_from_waypoint(sim.track, fx, fy, fc) or math.isnan(fs)
+        direct = world._direct
+        if direct is not None and fx is world.x:
+            reused += fc == direct.nearest.closest(world.x, world.y, world.wp)
+        got = _encoded(world.telemetry_direct())
+        world.x += 0.0  # a new float object, the same value: the frame computes the Frenet
+        assert got == _encoded(world.telemetry_direct())
+        if frame % 50 == 49:
+            sim.reset(frame)
+            consumed = 0
+            continue
+        x, y = driver.points(consumed)
+        sim.apply_control(x, y)
+        sim.advance(ticks_per_frame)
+        consumed += ticks_per_frame
+    assert reused > 200
