@@ -62,14 +62,13 @@ def _reach_earlier_forms() -> None:
 
     from mock_sim.api import MockSim
     from mock_sim.control_parse import parse_and_trim_with_logs
+    from mock_sim.direct_telemetry import DirectTelemetry
     from mock_sim.wire_fast import frame_wire_kernel
 
     parse_and_trim_with_logs([900.0, 1100.0], 1, 900.0, 1100.0)
     sim = MockSim(None, "udacity", 0)
-    world = sim.world
-    world.telemetry_direct()
-    direct, tr = world._direct, world.traffic
-    assert direct is not None
+    tr = sim.world.traffic
+    direct = DirectTelemetry(sim.track, sim.config.n_cars)
     car_s, car_d = direct.cars.frenet(tr.x, tr.y)
     cars = (tr.x, tr.y, tr.v, tr.j_next, tr.ux, tr.uy, tr.ux2, tr.uy2, car_s, car_d)
     frame_wire_kernel((0.0,) * 8, cars, np.zeros(0), 0, 0, 0)
