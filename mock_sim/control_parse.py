@@ -6,6 +6,14 @@ The same operations in the same order as the reference, so the same bits
 max are minimum.reduce and maximum.reduce, and in the usual branch (every magnitude in
 (0, 1e6)) every result is finite by construction, so the reference's finiteness test is left
 out there.
+
+`parse_and_trim` (what apply_control calls) does that usual branch and the trim in one
+compiled pass, `parse_trim_kernel`, without numpy's logarithms and powers: a float32 magnitude's
+decade floor(log10 a) is found from exact float32 thresholds, and the scale 10 ** (6 - decade)
+is the one numpy's own expression gave at the threshold (`decade_tables`). Numpy's answer is
+the same for every float32 of a decade (checked for all of them, 1 232 348 159 values, and at
+every array position near the thresholds, by scripts/prove_control_decades.py; a check at
+import keeps numpy's logarithms on a machine where the thresholds would disagree).
 """
 
 from __future__ import annotations
