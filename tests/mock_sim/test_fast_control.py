@@ -8,7 +8,12 @@
   every float32 in (0, 1e6), is checked by scripts/prove_control_decades.py);
 - `frame_kernel.frame_kernel` (the cars' Frenet and the frame's wire numbers in one call):
   against its own source and against the two kernels it replaces, and
-  `DirectTelemetry.build` against its earlier form (kept below) while driving.
+  `DirectTelemetry.build` against its earlier form (kept below) while driving;
+- `frenet.frenet_two` (the ego's and the path end's Frenet in one call) against two
+  frenet_from_waypoint calls, and World.ego_frenet (the tick's, reused by the frame) against
+  frenet_from_waypoint;
+- `plan_kernel.commit_kernel` (a traffic plan's commit): against its own source and the numpy
+  form it replaced (`TrafficState._commit_chords`), and whole worlds with either.
 """
 
 from __future__ import annotations
