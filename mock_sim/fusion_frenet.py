@@ -38,6 +38,8 @@ from mock_sim.track import Track
 _BOUND_REL = 1e-9
 _BOUND_ABS_M = 1e-6
 NEAR_WAYPOINTS = 24  # neighbours listed per waypoint (a few hundred metres on the real map)
+# CarFrenet.table's columns: x, y, reach, wp_dir, seg, then near_d from column 13 on.
+TABLE_NEAR_D = 13
 
 
 class NearestWaypoints:
@@ -107,12 +109,29 @@ class CarFrenet:
         # A zero-length segment would divide by zero in Python (numpy gives inf/NaN there).
         self.usable = all(seg[4] > 0.0 for seg in track.seg_l)
         self.hint = np.zeros(n_cars, dtype=np.int64)
-        self.last_x = np.full(n_cars, math.nan)
-        self.last_y = np.full(n_cars, math.nan)
-        self.last_s = np.zeros(n_cars)
-        self.last_d = np.zeros(n_cars)
+        # Each car's last position and answer, one array (rows x, y, s, d: one argument of
+        # mock_sim.frame_kernel); the names are its row views.
+        self.last = np.zeros((4, n_cars))
+        self.last[:2] = math.nan
+        self.last_x, self.last_y, self.last_s, self.last_d = self.last
         self._wp_dir = np.array(track.wp_dir_l, dtype=np.float64).reshape(-1, 4)
         self._seg = np.array(track.seg_l, dtype=np.float64).reshape(-1, 6)
+        # The tables and the cache as mock_sim.frame_kernel takes them (few arguments: each
+        # costs a kernel call about 0.07 us): per waypoint one row of x, y, reach, wp_dir (4),
+        # seg (6) and near_d (NEAR_WAYPOINTS) (`TABLE_COLUMNS`), near_w, the hints and the
+        # last_* rows as one array.
+        self.table = np.concatenate(
+            (
+                track.x[:, None],
+                track.y[:, None],
+                nearest.reach_a[:, None],
+                self._wp_dir,
+                self._seg,
+                nearest.near_d,
+            ),
+            axis=1,
+        )
+        self.kernel_args = (self.table, nearest.near_w, self.hint, self.last)
 
     def frenet(
         self, xs: Sequence[float] | np.ndarray, ys: Sequence[float] | np.ndarray
@@ -181,6 +200,29 @@ def _closest(
 
 @numba.njit(cache=True)
 def car_frenet_kernel(
+    xs: np.ndarray,
+    ys: np.ndarray,
+    wx: np.ndarray,
+    wy: np.ndarray,
+    near_d: np.ndarray,
+    near_w: np.ndarray,
+    reach: np.ndarray,
+    wp_dir: np.ndarray,
+    seg: np.ndarray,
+    hint: np.ndarray,
+    last_x: np.ndarray,
+    last_y: np.ndarray,
+    last_s: np.ndarray,
+    last_d: np.ndarray,
+) -> None:
+    """CarFrenet.frenet's loop over the cars (`cars_frenet`)."""
+    cars_frenet(
+        xs, ys, wx, wy, near_d, near_w, reach, wp_dir, seg, hint, last_x, last_y, last_s, last_d
+    )
+
+
+@register_jitable  # compiled into the kernels that call it
+def cars_frenet(
     xs: np.ndarray,
     ys: np.ndarray,
     wx: np.ndarray,
