@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean clean-kernels sweep-safety
+.PHONY: demo test lint bench clean clean-kernels sweep-safety prove-decades same-bits
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,17 @@ bench: $(STAMP)
 # The safety check's soundness sweep (long; not in CI): see scripts/sweep_safety.py.
 sweep-safety: $(STAMP)
 	nice -n 10 $(BIN)/python scripts/sweep_safety.py $(SWEEP_ARGS)
+
+# The control parse's decade table against numpy for every float32 in (0, 1e6) (about 4
+# minutes; not in CI): see scripts/prove_control_decades.py.
+prove-decades: $(STAMP)
+	nice -n 10 $(BIN)/python scripts/prove_control_decades.py
+
+# Every lap and traffic tick the same bits as before a speed change (a few minutes; not in CI):
+# compare the two ALL / all lines with the README's.
+same-bits: $(STAMP)
+	nice -n 10 $(BIN)/python scripts/lap_fingerprint.py | tail -2
+	nice -n 10 $(BIN)/python scripts/traffic_digest.py | tail -1
 
 # numba's cache of compiled kernels (*.nbi, *.nbc in __pycache__) is checked against the
 # kernel's own source file only: after editing a module that a kernel imports constants or
