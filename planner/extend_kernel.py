@@ -17,7 +17,6 @@ notices changes to the kernel's own file only: their files' stamps are part of i
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -31,7 +30,7 @@ from planner.config import PlannerConfig
 from planner.frame_kernels import path_kernel
 from planner.lateral import LateralPlan
 from planner.sent_path import PointState
-from planner.speed import DT_S, _profile_kernel, profile_constants
+from planner.speed import DT_S, _profile_kernel, braking_floor_compiled, profile_constants
 from planner.track import Track
 from planner.trajectory import GRID_MARGIN, GRID_STEP_M
 
@@ -129,16 +128,10 @@ def _compiled(callees: tuple[int, ...]) -> Any:
         noise = c[3]
         max_decel = c[4]
         comfort = c[5]
-        # speed.py `_braking_floor`, Python's max and min as conditionals (the same values, NaN
-        # included): -max(comfort, min(max_decel, sqrt(max(budget_sq - a_n^2, 0)))).
-        a_n = v0 * v0 * path_curvature_per_m + noise
-        room_sq = budget_sq - a_n * a_n
-        if room_sq < 0.0:
-            room_sq = 0.0
-        room = math.sqrt(room_sq)
-        if not room < max_decel:
-            room = max_decel
-        a_min = -(room if room > comfort else comfort)
+        # speed.py `_braking_floor` at the anchor, as speed_profile takes it.
+        a_min = braking_floor_compiled(
+            v0 * v0 * path_curvature_per_m + noise, budget_sq, max_decel, comfort
+        )
         k = leaders.shape[0]
         gaps = np.empty(k)
         speeds = np.empty(k)

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 import numba
 import numpy as np
+from numba.extending import register_jitable
 from numpy.typing import NDArray
 
 from planner.config import PlannerConfig
@@ -70,6 +71,19 @@ def _braking_floor(a_n: float, budget_sq: float, max_decel: float, comfort: floa
     """The hardest braking allowed beside a lateral acceleration a_n: the budget left, at most
     max_decel, never less than the comfortable rate (negative: an acceleration)."""
     return -max(comfort, min(max_decel, math.sqrt(max(budget_sq - a_n * a_n, 0.0))))
+
+
+@register_jitable  # compiled into the kernels that call it (and plain Python elsewhere)
+def braking_floor_compiled(a_n: float, budget_sq: float, max_decel: float, comfort: float) -> float:
+    """`_braking_floor` for the kernels: Python's max and min as conditionals (the same values,
+    NaN included), so compiled and interpreted code agree without the calls."""
+    room_sq = budget_sq - a_n * a_n
+    if room_sq < 0.0:
+        room_sq = 0.0
+    room = math.sqrt(room_sq)
+    if not room < max_decel:
+        room = max_decel
+    return -(room if room > comfort else comfort)
 
 
 def speed_profile(
@@ -211,15 +225,9 @@ def _profile_kernel(
         # caps at the comfortable rate is still wanted at once, not ramped in at 3 m/s^3.
         urgent = a_cmd < neg_comfort or a < neg_comfort
         if bend and i:
-            # _braking_floor inlined (max and min as conditionals: the same values, no calls).
-            a_n = v * v * path_curvature_per_m + noise
-            room_sq = budget_sq - a_n * a_n
-            if room_sq < 0.0:
-                room_sq = 0.0
-            room = math.sqrt(room_sq)
-            if not room < max_decel:
-                room = max_decel
-            a_min = -(room if room > comfort else comfort)
+            a_min = braking_floor_compiled(
+                v * v * path_curvature_per_m + noise, budget_sq, max_decel, comfort
+            )
         if a_cmd < a_min:
             a_cmd = a_min
         jerk = jerk_emergency if urgent else jerk_normal
