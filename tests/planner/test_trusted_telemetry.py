@@ -10,6 +10,7 @@ ints, rows and paths as lists).
 from __future__ import annotations
 
 import math
+import pickle
 import struct
 from typing import Any
 
@@ -101,6 +102,8 @@ def _assert_same_object(got: Telemetry, want: Telemetry) -> None:
     assert got.__pydantic_private__ == want.__pydantic_private__
     assert got.model_dump() == want.model_dump()
     assert got.model_dump_json() == want.model_dump_json()
+    # What other code does with a frame: pickle it (Ray, the learner process), copy it.
+    assert pickle.loads(pickle.dumps(got)) == want and got.model_copy() == want
 
 
 def _outcomes(values: list[float], n_cars: int, n_path: int) -> tuple[Any, Any]:
