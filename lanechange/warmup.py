@@ -74,25 +74,18 @@ def _reach_path_kernel() -> None:
 
 
 def _reach_earlier_forms() -> None:
-    """The simulator's kernels that a frame no longer calls, kept beside the one-call kernels
-    that replaced them: the control parse with numpy's logarithms (parse_and_trim's form where
-    numpy's logarithms are not trusted at the decade thresholds, mock_sim.control_parse), the
-    cars' Frenet and the frame's wire pass as two kernels (CarFrenet.frenet and
-    wire_fast.frame_wire_kernel, where mock_sim.frame_kernel does both in one call)."""
-    import numpy as np
-
+    """The simulator's kernels that a lap's frames do not call: the control parse with numpy's
+    logarithms (parse_and_trim's form where numpy's logarithms are not trusted at the decade
+    thresholds, mock_sim.control_parse) and CarFrenet.frenet's kernel (the cars' Frenet on its
+    own; mock_sim.frame_kernel computes it inside the frame)."""
     from mock_sim.api import MockSim
     from mock_sim.control_parse import parse_and_trim_with_logs
     from mock_sim.direct_telemetry import DirectTelemetry
-    from mock_sim.wire_fast import frame_wire_kernel
 
     parse_and_trim_with_logs([900.0, 1100.0], 1, 900.0, 1100.0)
     sim = MockSim(None, "udacity", 0)
     tr = sim.world.traffic
-    direct = DirectTelemetry(sim.track, sim.config.n_cars)
-    car_s, car_d = direct.cars.frenet(tr.x, tr.y)
-    cars = (tr.x, tr.y, tr.v, tr.j_next, tr.ux, tr.uy, tr.ux2, tr.uy2, car_s, car_d)
-    frame_wire_kernel((0.0,) * 8, cars, np.zeros(0), 0, 0, 0)
+    DirectTelemetry(sim.track, sim.config.n_cars).cars.frenet(tr.x, tr.y)
 
 
 def kernels() -> dict[str, Any]:

@@ -98,15 +98,12 @@ class DirectTelemetry:
         # The ego's own Frenet: the tick's where it was for this point and waypoint (the
         # same function of them: frenet.closest_and_frenet), else computed here.
         fx, fy, fc, s, d = w.ego_frenet
-        reuse = fc == c and fx is x and fy is y  # the same float objects: the same point
+        if not (fc == c and fx is x and fy is y):  # the same float objects: the same point
+            s, d = frenet.frenet_from_waypoint(t, x, y, c)
         if end is None:
             end_s, end_d = 0.0, 0.0
-            if not reuse:
-                s, d = frenet.frenet_from_waypoint(t, x, y, c)
-        elif reuse:
-            end_s, end_d = frenet.frenet_from_waypoint(t, end[0], end[1], c)
         else:
-            s, d, end_s, end_d = frenet.frenet_two(t, x, y, end[0], end[1], c)
+            end_s, end_d = frenet.frenet_from_waypoint(t, end[0], end[1], c)
         yaw_deg = math.degrees(w.yaw_rad) % 360.0
         scalars = (x, y, yaw_deg, w.speed_mps * MPS_TO_MPH, s, d, end_s, end_d)
         # Every number of the frame in one compiled pass (mock_sim.frame_kernel): the cars'

@@ -7,7 +7,8 @@ same compiled functions in the same order, so the same bits; what it saves is th
 their arguments: the cars' positions, speeds and next-chord flags are read from the traffic
 plan's arrays (`TrafficState.frame_arrays`), not passed as the strided views the properties
 x, y, v and j_next make, and the track's tables come as one array (CarFrenet.kernel_args).
-tests/mock_sim/test_fast_control.py holds it equal to the two kernels and to its source.
+tests/mock_sim/test_fast_control.py holds it equal to the two kernels (the second one now
+tests/mock_sim/reference_kernels.py) and to its source.
 
 Its callees live in mock_sim/fusion_frenet.py and mock_sim/wire_fast.py, and numba's cache
 notices changes to the kernel's own file only: their files' stamps are in its closure, which
@@ -60,11 +61,12 @@ def _compiled(callees: tuple[int, ...]) -> Any:
         y_at: int,
         n_path: int,
     ) -> tuple[np.ndarray, int]:
-        """(the frame's wire values, how many are not exact), as frame_wire_kernel gives them
-        for the cars at column `col` of the plan (x = pxy[0, :, col], y = pxy[1, :, col],
-        v = pv[:, col], on the next chord: pnext[:, col] where has_next, else none), their
-        Frenet s and d computed first into last[2], last[3] (table, near_w, hint, last:
-        CarFrenet.kernel_args; the table's columns are views of cars_frenet's arrays)."""
+        """(the frame's wire values, how many are not exact), as round ten's frame_wire_kernel
+        (tests/mock_sim/reference_kernels.py) gave them for the cars at column `col` of the
+        plan (x = pxy[0, :, col], y = pxy[1, :, col], v = pv[:, col], on the next chord:
+        pnext[:, col] where has_next, else none), their Frenet s and d computed first into
+        last[2], last[3] (table, near_w, hint, last: CarFrenet.kernel_args; the table's
+        columns are views of cars_frenet's arrays)."""
         _ = callees  # in the closure, hence in the cache key; unused
         xs = pxy[0, :, col]
         ys = pxy[1, :, col]

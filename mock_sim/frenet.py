@@ -65,39 +65,6 @@ def frenet_from_waypoint(track: Track, px: float, py: float, c: int) -> tuple[fl
 
 
 _F32_PAIR = struct.Struct("ff")  # one round trip through float32 for both values
-_F32_QUAD = struct.Struct("ffff")
-
-
-def frenet_two(
-    track: Track, px: float, py: float, qx: float, qy: float, c: int
-) -> tuple[float, float, float, float]:
-    """(*frenet_from_waypoint(track, px, py, c), *frenet_from_waypoint(track, qx, qy, c)) in
-    one call, for a frame's ego and path end (both projected from the ego's waypoint c): the
-    same operations in the same order, the waypoint's entry looked up once, both float32
-    round trips in one (tests/mock_sim/test_fast_control.py)."""
-    wx, wy, dirx, diry = track.wp_dir_l[c]
-    seg_l = track.seg_l
-    hypot = _hypot
-    prv = c if (wx - px) * dirx + (wy - py) * diry < 0.0 else (c - 1) % len(seg_l)
-    ax, ay, vx, vy, vv, s0 = seg_l[prv]
-    rx, ry = px - ax, py - ay
-    t = (rx * vx + ry * vy) / vv if vv > 0.0 else math.nan
-    projx, projy = t * vx, t * vy
-    d_p = hypot(rx - projx, ry - projy)
-    s_p = s0 + hypot(projx, projy)
-    if hypot(_CX - px, _CY - py) <= hypot(_CX - ax - projx, _CY - ay - projy):
-        d_p = -d_p
-    prv = c if (wx - qx) * dirx + (wy - qy) * diry < 0.0 else (c - 1) % len(seg_l)
-    ax, ay, vx, vy, vv, s0 = seg_l[prv]
-    rx, ry = qx - ax, qy - ay
-    t = (rx * vx + ry * vy) / vv if vv > 0.0 else math.nan
-    projx, projy = t * vx, t * vy
-    d_q = hypot(rx - projx, ry - projy)
-    s_q = s0 + hypot(projx, projy)
-    if hypot(_CX - qx, _CY - qy) <= hypot(_CX - ax - projx, _CY - ay - projy):
-        d_q = -d_q
-    fs_p, fd_p, fs_q, fd_q = _F32_QUAD.unpack(_F32_QUAD.pack(s_p, d_p, s_q, d_q))
-    return fs_p, fd_p, fs_q, fd_q
 
 
 def frenet_many(

@@ -67,24 +67,6 @@ def wire_f32_kernel(v32: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 @numba.njit(cache=True)
-def frame_wire_kernel(
-    scalars: tuple[float, float, float, float, float, float, float, float],
-    cars: FrameCars,
-    path: np.ndarray,
-    x_at: int,
-    y_at: int,
-    n_path: int,
-) -> tuple[np.ndarray, int]:
-    """One telemetry frame's numbers through the wire (`_frame_f32`, then `_wire_pass`): the
-    wire's values and how many of them are not exact. Where one is not (never seen in a lap),
-    the caller redoes the frame by `frame_f32_kernel` and `wire_numbers_f32`, which apply the
-    printer's rule to it (only the values are returned, so one array is boxed, not three:
-    about 0.35 us each)."""
-    out, _, n_bad = _wire_pass(_frame_f32(scalars, cars, path, x_at, y_at, n_path))
-    return out, n_bad
-
-
-@numba.njit(cache=True)
 def frame_f32_kernel(
     scalars: tuple[float, float, float, float, float, float, float, float],
     cars: FrameCars,

@@ -30,7 +30,7 @@ from planner.config import PlannerConfig
 from planner.frame_kernels import path_kernel
 from planner.lateral import LateralPlan
 from planner.sent_path import PointState
-from planner.speed import DT_S, _profile_kernel, braking_floor_compiled, profile_constants
+from planner.speed import DT_S, _profile_kernel, braking_floor, profile_constants
 from planner.track import Track
 from planner.trajectory import GRID_MARGIN, GRID_STEP_M
 
@@ -128,10 +128,8 @@ def _compiled(callees: tuple[int, ...]) -> Any:
         noise = c[3]
         max_decel = c[4]
         comfort = c[5]
-        # speed.py `_braking_floor` at the anchor, as speed_profile takes it.
-        a_min = braking_floor_compiled(
-            v0 * v0 * path_curvature_per_m + noise, budget_sq, max_decel, comfort
-        )
+        # speed.py `braking_floor` at the anchor, as speed_profile takes it.
+        a_min = braking_floor(v0 * v0 * path_curvature_per_m + noise, budget_sq, max_decel, comfort)
         k = leaders.shape[0]
         gaps = np.empty(k)
         speeds = np.empty(k)

@@ -67,16 +67,13 @@ def follow_accel(
     return a_max * (1.0 - ratio * ratio)
 
 
-def _braking_floor(a_n: float, budget_sq: float, max_decel: float, comfort: float) -> float:
+@register_jitable  # compiled into the kernels that call it, plain Python in speed_profile
+def braking_floor(a_n: float, budget_sq: float, max_decel: float, comfort: float) -> float:
     """The hardest braking allowed beside a lateral acceleration a_n: the budget left, at most
-    max_decel, never less than the comfortable rate (negative: an acceleration)."""
-    return -max(comfort, min(max_decel, math.sqrt(max(budget_sq - a_n * a_n, 0.0))))
-
-
-@register_jitable  # compiled into the kernels that call it (and plain Python elsewhere)
-def braking_floor_compiled(a_n: float, budget_sq: float, max_decel: float, comfort: float) -> float:
-    """`_braking_floor` for the kernels: Python's max and min as conditionals (the same values,
-    NaN included), so compiled and interpreted code agree without the calls."""
+    max_decel, never less than the comfortable rate (negative: an acceleration). That is
+    -max(comfort, min(max_decel, sqrt(max(budget_sq - a_n^2, 0)))) with Python's max and min
+    spelled out as conditionals (the same values, NaN and -0 included), so the kernels and the
+    interpreter agree without the calls."""
     room_sq = budget_sq - a_n * a_n
     if room_sq < 0.0:
         room_sq = 0.0
@@ -112,7 +109,7 @@ def speed_profile(
     leader_speeds_mps = np.array([v_l for _, v_l in leaders], dtype=np.float64)
     budget_sq = config.accel_budget_mps2**2
     noise = config.accel_noise_mps2
-    a_min = _braking_floor(
+    a_min = braking_floor(
         v0 * v0 * path_curvature_per_m + noise,
         budget_sq,
         config.max_decel_mps2,
@@ -225,7 +222,7 @@ def _profile_kernel(
         # caps at the comfortable rate is still wanted at once, not ramped in at 3 m/s^3.
         urgent = a_cmd < neg_comfort or a < neg_comfort
         if bend and i:
-            a_min = braking_floor_compiled(
+            a_min = braking_floor(
                 v * v * path_curvature_per_m + noise, budget_sq, max_decel, comfort
             )
         if a_cmd < a_min:

@@ -48,12 +48,12 @@ from mock_sim.wire_fast import (
     _DECADES,
     _SCALE,
     frame_f32_kernel,
-    frame_wire_kernel,
     wire_f32_kernel,
     wire_fallback,
     wire_numbers_f32,
 )
 from tests.conftest import REAL_MAP_PATH
+from tests.mock_sim.reference_kernels import frame_wire_kernel
 
 MAP_PATH = REAL_MAP_PATH if REAL_MAP_PATH.is_file() else None
 SPECIAL = (0.0, -0.0, 1.0, -1.0, math.inf, -math.inf, math.nan, 1e-300, -5e-324)

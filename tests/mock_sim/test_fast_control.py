@@ -9,9 +9,7 @@
 - `frame_kernel.frame_kernel` (the cars' Frenet and the frame's wire numbers in one call):
   against its own source and against the two kernels it replaces, and
   `DirectTelemetry.build` against its earlier form (kept below) while driving;
-- `frenet.frenet_two` (the ego's and the path end's Frenet in one call) against two
-  frenet_from_waypoint calls, and World.ego_frenet (the tick's, reused by the frame) against
-  frenet_from_waypoint;
+- World.ego_frenet (the tick's, reused by the frame) against frenet_from_waypoint;
 - `plan_kernel.commit_kernel` (a traffic plan's commit): against its own source and the numpy
   form it replaced (`TrafficState._commit_chords`), and whole worlds with either.
 """
@@ -51,8 +49,9 @@ from mock_sim.fusion_frenet import CarFrenet, car_frenet_kernel
 from mock_sim.plan_kernel import commit_kernel
 from mock_sim.track import load_track
 from mock_sim.traffic_state import TrafficState
-from mock_sim.wire_fast import frame_f32_kernel, frame_wire_kernel, wire_numbers_f32
+from mock_sim.wire_fast import frame_f32_kernel, wire_numbers_f32
 from tests.conftest import REAL_MAP_PATH
+from tests.mock_sim.reference_kernels import frame_wire_kernel
 
 MAP_PATH = REAL_MAP_PATH if REAL_MAP_PATH.is_file() else None
 TRACK = load_track(MAP_PATH)
@@ -443,39 +442,6 @@ def test_build_matches_the_earlier_build_while_driving(
         want = _earlier_build(reference, world)
     assert got["sensor_fusion"][0][1] == "INFINITY"
     assert _encoded(got) == _encoded(want)
-
-
-# -- the ego's and the path end's Frenet in one call ----------------------------------------
-
-
-def _frenet_pair_or_error(p: tuple[float, float], q: tuple[float, float], c: int) -> Any:
-    """The two frenet_from_waypoint calls (the reference), or the error they raise."""
-    try:
-        return (
-            *frenet.frenet_from_waypoint(TRACK, *p, c),
-            *frenet.frenet_from_waypoint(TRACK, *q, c),
-        )
-    except OverflowError:  # a value beyond float32 in the float32 round trip
-        return "OverflowError"
-
-
-@settings(max_examples=400, deadline=None)
-@given(
-    p=st.one_of(road_xy, st.tuples(frame_value, frame_value)),
-    q=st.one_of(road_xy, st.tuples(frame_value, frame_value)),
-    c=st.integers(0, len(TRACK.xl) - 1),
-)
-def test_frenet_two_equals_two_frenet_calls(
-    p: tuple[float, float], q: tuple[float, float], c: int
-) -> None:
-    want = _frenet_pair_or_error(p, q, c)
-    try:
-        got: Any = frenet.frenet_two(TRACK, *p, *q, c)
-    except OverflowError:
-        got = "OverflowError"
-    assert _encoded(list(got) if isinstance(got, tuple) else got) == _encoded(
-        list(want) if isinstance(want, tuple) else want
-    )
 
 
 # -- the commit of a traffic plan's column --------------------------------------------------

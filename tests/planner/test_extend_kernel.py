@@ -10,11 +10,14 @@ fingerprint (scripts/lap_fingerprint.py) relies on them.
 
 from __future__ import annotations
 
+import itertools
 import math
+import struct
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -32,7 +35,7 @@ from planner.manoeuvre import in_straddle_band
 from planner.map_tables import MapTables, map_tables
 from planner.messages import Telemetry
 from planner.sent_path import PointState, SentPath, matches, search_match
-from planner.speed import _braking_floor, _profile_kernel, speed_profile
+from planner.speed import _profile_kernel, braking_floor, speed_profile
 from planner.track import Track
 from planner.trajectory import extend_path
 from tests.conftest import REAL_MAP_PATH
@@ -47,6 +50,11 @@ def _same(a: FloatArray, b: FloatArray) -> bool:
 # ---- references: the wrappers the kernel replaced -------------------------------------------
 
 
+def _braking_floor(a_n: float, budget_sq: float, max_decel: float, comfort: float) -> float:
+    """speed.py's braking floor as it was: Python's max and min."""
+    return -max(comfort, min(max_decel, math.sqrt(max(budget_sq - a_n * a_n, 0.0))))
+
+
 def _reference_speed_profile(
     v0: float,
     a0: float,
@@ -58,7 +66,8 @@ def _reference_speed_profile(
     close_follower: bool = False,
     step_s: float = DT_S,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """speed_profile as it was before its constants moved into `profile_constants`."""
+    """speed_profile as it was before its constants moved into `profile_constants` (and its
+    braking floor was Python's max and min)."""
     leaders = list(leaders)
     gaps_m = np.array([gap for gap, _ in leaders], dtype=np.float64)
     leader_speeds_mps = np.array([v_l for _, v_l in leaders], dtype=np.float64)
@@ -566,3 +575,14 @@ def test_curvature_ahead_of_a_table_with_nan_is_still_the_slice_max() -> None:
             assert np.float64(got).tobytes() == np.float64(want).tobytes()
     with pytest.raises(ValueError):  # an empty window, as before
         tables.curvature_ahead(1.0, -3.5)
+
+
+def test_braking_floor_is_pythons_max_and_min() -> None:
+    """speed.braking_floor (conditionals) against the max/min form, NaN, infinities and signed
+    zeros included, interpreted and compiled."""
+    edges = [0.0, -0.0, 1.0, -1.0, 3.0, 9.0, math.nan, math.inf, -math.inf, 1e308, 5e-324]
+    compiled = numba.njit(cache=False)(lambda a, b, c, d: braking_floor(a, b, c, d))
+    for args in itertools.product(edges, repeat=4):
+        want = struct.pack("<d", _braking_floor(*args))
+        assert struct.pack("<d", braking_floor(*args)) == want, args
+        assert struct.pack("<d", compiled(*args)) == want, args
