@@ -44,6 +44,7 @@ def with_levers(
     dueling: bool | None = None,
     n_step: int | None = None,
     state: str | None = None,
+    gamma: float | None = None,
 ) -> TrainArgs:
     """`args` with the given levers changed (None: keep the preset's); the state goes to both
     the env and the network so that they always agree."""
@@ -57,6 +58,10 @@ def with_levers(
         if n_step < 1:
             raise ValueError("--n-step must be at least 1")
         dqn = replace(dqn, n_step=n_step)
+    if gamma is not None:
+        if not 0.0 < gamma < 1.0:
+            raise ValueError("--gamma must lie in (0, 1)")
+        dqn = replace(dqn, gamma=gamma)
     if state is not None:
         dqn = replace(dqn, state=state)
         env = replace(env, state=state)

@@ -58,6 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--n-step", type=int, default=None, help="n-step returns (default: the preset's)"
     )
     parser.add_argument(
+        "--gamma",
+        type=float,
+        default=None,
+        help="discount per decision (about 1 s); the preset's is 0.95 (a horizon of about 20 s)",
+    )
+    parser.add_argument(
         "--state",
         choices=("paper", "lookahead"),
         default=None,
@@ -147,6 +153,18 @@ def run(args: argparse.Namespace) -> int:
             raise CliError(f"unknown traffic {name!r}; choose from {names}")
     if len(profiles) > 1 and args.actors is not None:
         raise CliError("a traffic curriculum (--traffic A,B) trains in one process; drop --actors")
+    # The config first: a bad lever is refused before --out is made.
+    try:
+        base = with_levers(
+            preset(args.preset),
+            double=args.double,
+            dueling=args.dueling,
+            n_step=args.n_step,
+            state=args.state,
+            gamma=args.gamma,
+        )
+    except ValueError as error:
+        raise CliError(str(error)) from None
     from lanechange.outputs import check_writable
 
     if args.actors is not None and args.learner != "auto":
@@ -158,16 +176,6 @@ def run(args: argparse.Namespace) -> int:
     if not getattr(args, "verbose", False):
         # One info line per veto is right for serving, noise under a progress bar.
         logging.getLogger("planner").setLevel(logging.WARNING)
-    try:
-        base = with_levers(
-            preset(args.preset),
-            double=args.double,
-            dueling=args.dueling,
-            n_step=args.n_step,
-            state=args.state,
-        )
-    except ValueError as error:
-        raise CliError(str(error)) from None
     env = replace(
         base.env,
         map_path=args.map,

@@ -147,6 +147,11 @@ def test_levers_keep_env_and_network_states_together(tmp_path: Path) -> None:
     assert args.dqn.double and args.dqn.n_step == 2
     with pytest.raises(ValueError, match="n-step"):
         with_levers(PAPER, n_step=0)
+    assert with_levers(PAPER, gamma=0.99).dqn.gamma == 0.99
+    assert with_levers(PAPER).dqn.gamma == PAPER.dqn.gamma == 0.95
+    for bad in (0.0, 1.0, -0.5, float("nan")):
+        with pytest.raises(ValueError, match="gamma"):
+            with_levers(PAPER, gamma=bad)
     mismatched = TrainArgs(episodes=1, out=tmp_path, dqn=DQNConfig(state="lookahead"))
     with pytest.raises(TrainError, match="state"):
         train(mismatched, progress=False)

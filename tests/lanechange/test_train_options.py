@@ -28,6 +28,16 @@ def test_an_unknown_preset_is_one_line(tmp_path: Path, capsys: pytest.CaptureFix
     assert code == 2 and len(err.splitlines()) == 1 and "unknown preset 'nope'" in err
 
 
+@pytest.mark.parametrize("gamma", ["1", "0", "1.5", "nan"])
+def test_a_gamma_outside_zero_one_is_one_line(
+    gamma: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(["train", "--gamma", gamma, "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "--gamma must lie in (0, 1)" in err
+    assert not (tmp_path / "run").exists()  # refused before anything is written
+
+
 @pytest.mark.parametrize(
     ("traffic", "message"),
     [
