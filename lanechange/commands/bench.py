@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import platform
 import sys
 from pathlib import Path
 
@@ -17,7 +16,9 @@ DESCRIPTION = """\
 Run the project's benchmarks and print their figures as one JSON object.
 
 Figures are medians and percentiles over repeated runs on this machine; compare ratios, not
-absolute times, across machines. Each package contributes one module in
+absolute times, across machines. The 'machine' block says what ran them: the CPU model, numpy's
+SIMD level and python_loop_ms, a fixed plain-Python workload (scale two machines' figures by
+the ratio of theirs). Each package contributes one module in
 lanechange/benchmarks/.
 """
 
@@ -52,12 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    figures: dict[str, object] = {
-        "machine": {
-            "python": platform.python_version(),
-            "cpu": platform.processor() or platform.machine(),
-        },
-    }
+    from lanechange.machine import machine_info
+
+    figures: dict[str, object] = {"machine": machine_info()}
     runs: list[dict[str, object]] = []
     for i in range(args.runs):
         measured: dict[str, object] = {}

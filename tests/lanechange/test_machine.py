@@ -1,0 +1,43 @@
+"""The bench's `machine` block: what ran the figures, and the calibration that scales them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from lanechange.machine import cpu_model, cpu_model_from_cpuinfo, machine_info, python_loop_ms
+
+CPUINFO = """processor\t: 0
+vendor_id\t: AuthenticAMD
+model name\t: AMD EPYC 7B13
+flags\t\t: fpu vme avx2
+
+processor\t: 1
+model name\t: AMD EPYC 7B13
+"""
+
+
+def test_the_model_name_is_the_first_one_and_absent_without_one() -> None:
+    assert cpu_model_from_cpuinfo(CPUINFO) == "AMD EPYC 7B13"
+    assert cpu_model_from_cpuinfo("processor\t: 0\nflags\t: sse\n") is None
+    assert cpu_model_from_cpuinfo("model name\t:   \n") is None
+
+
+def test_a_missing_cpuinfo_falls_back_to_platform(tmp_path: Path) -> None:
+    assert cpu_model(tmp_path / "no-such-file")  # a name, never an error
+
+
+def test_the_machine_block_names_the_cpu_and_times_the_calibration() -> None:
+    info = machine_info()
+    assert set(info) == {
+        "python",
+        "cpu",
+        "cpu_model",
+        "logical_cpus",
+        "numpy_simd",
+        "python_loop_ms",
+    }
+    assert isinstance(info["cpu_model"], str) and info["cpu_model"]
+    assert isinstance(info["numpy_simd"], list)
+    assert all(isinstance(name, str) for name in info["numpy_simd"])
+    assert isinstance(info["python_loop_ms"], float) and info["python_loop_ms"] > 0.0
+    assert python_loop_ms(loops=10, repeats=1) > 0.0
