@@ -37,7 +37,8 @@ prove-decades: $(STAMP)
 	nice -n 10 $(BIN)/python scripts/prove_control_decades.py
 
 # Every lap and traffic tick the same bits as before a speed change (a few minutes; not in CI):
-# compare the two ALL / all lines with the README's.
+# compare the two ALL / all lines with the same target run on the earlier tree, on this host
+# (the lap fingerprint depends on the host: README, Speed, round twelve).
 same-bits: $(STAMP)
 	nice -n 10 $(BIN)/python scripts/lap_fingerprint.py | tail -2
 	nice -n 10 $(BIN)/python scripts/traffic_digest.py | tail -1
