@@ -2,8 +2,8 @@
 
 The figures of one tree moved by 1.4-1.6x between two sessions of the same "2-core machine"
 (round twelve, README *Speed*): the host's CPU had changed. So every bench now records the CPU
-model, numpy's SIMD level and `python_loop_ms`, a fixed plain-Python workload: figures from two
-machines compare through the ratio of their `python_loop_ms`, not as they stand.
+model, numpy's SIMD level and `python_loop_ms`, a fixed plain-Python workload. The ratio of two
+machines' `python_loop_ms` is a first, rough scale between their figures.
 """
 
 from __future__ import annotations

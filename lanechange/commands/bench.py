@@ -17,8 +17,8 @@ Run the project's benchmarks and print their figures as one JSON object.
 
 Figures are medians and percentiles over repeated runs on this machine; compare ratios, not
 absolute times, across machines. The 'machine' block says what ran them: the CPU model, numpy's
-SIMD level and python_loop_ms, a fixed plain-Python workload (scale two machines' figures by
-the ratio of theirs). Each package contributes one module in
+SIMD level and python_loop_ms, a fixed plain-Python workload (the ratio of two machines'
+python_loop_ms is a rough scale between their figures). Each package contributes one module in
 lanechange/benchmarks/.
 """
 
