@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import struct
 import warnings
 from typing import Any
 
@@ -16,24 +15,9 @@ from agent.sim_telemetry import sim_telemetry, wire_telemetry
 from mock_sim.api import MockSim
 from mock_sim.driver import LaneKeeper
 from planner.messages import Telemetry, validation_reason
+from tests.telemetry_identity import assert_same_telemetry
 
 _SIMS: dict[str, MockSim] = {}
-
-
-def _bits(value: Any) -> Any:
-    """A value with every float replaced by (type, its bits), recursively."""
-    if isinstance(value, tuple):
-        return ("tuple", tuple(_bits(v) for v in value))
-    if isinstance(value, float):
-        return ("float", struct.pack("<d", value))
-    return (type(value).__name__, value)
-
-
-def assert_identical(a: Telemetry, b: Telemetry) -> None:
-    assert list(a.__dict__) == list(b.__dict__)
-    for name in a.__dict__:
-        assert _bits(a.__dict__[name]) == _bits(b.__dict__[name]), name
-    assert a == b and a.model_fields_set == b.model_fields_set
 
 
 @settings(max_examples=25, deadline=None)
@@ -49,7 +33,7 @@ def test_in_process_frames_equal_the_wire_path(traffic: str, seed: int, ticks: i
     driver = LaneKeeper(sim.track)
     consumed = 0
     while True:
-        assert_identical(sim_telemetry(sim), wire_telemetry(sim))
+        assert_same_telemetry(sim_telemetry(sim), wire_telemetry(sim))
         if sim.ticks >= ticks:
             break
         sim.apply_control(*driver.points(consumed))
@@ -62,7 +46,7 @@ def test_on_the_real_map(real_map_path) -> None:
     sim.reset(3)
     driver = LaneKeeper(sim.track)
     for consumed in range(0, 600, 3):
-        assert_identical(sim_telemetry(sim), wire_telemetry(sim))
+        assert_same_telemetry(sim_telemetry(sim), wire_telemetry(sim))
         sim.apply_control(*driver.points(consumed))
         sim.advance(3)
 
@@ -123,7 +107,7 @@ def test_any_state_gets_the_wire_path_s_object_or_its_reason(
     event("valid" if isinstance(want, Telemetry) else f"rejected: {want}")
     if isinstance(want, Telemetry):
         assert isinstance(got, Telemetry)
-        assert_identical(got, want)
+        assert_same_telemetry(got, want)
     else:
         assert got == want
 

@@ -10,8 +10,6 @@ ints, rows and paths as lists).
 from __future__ import annotations
 
 import math
-import pickle
-import struct
 from typing import Any
 
 import numpy as np
@@ -22,6 +20,7 @@ from pydantic import ValidationError
 
 from planner.messages import MAX_PATH_POINTS, MAX_SENSOR_ROWS, Telemetry
 from planner.trusted_telemetry import _LIMITS, CAR_COLUMNS, SCALARS, telemetry_from_columns
+from tests.telemetry_identity import assert_same_telemetry
 
 SCALAR_KEYS = ("x", "y", "yaw", "speed", "s", "d", "end_path_s", "end_path_d")
 
@@ -83,29 +82,6 @@ def _wire_object(values: list[float], n_cars: int, n_path: int) -> dict[str, Any
     return obj
 
 
-def _bits(value: Any) -> Any:
-    if isinstance(value, tuple):
-        return ("tuple", tuple(_bits(v) for v in value))
-    if isinstance(value, float):
-        return ("float", struct.pack("<d", value))
-    return (type(value).__name__, value)
-
-
-def _assert_same_object(got: Telemetry, want: Telemetry) -> None:
-    assert type(got) is Telemetry
-    assert list(got.__dict__) == list(want.__dict__)
-    for name in want.__dict__:
-        assert _bits(got.__dict__[name]) == _bits(want.__dict__[name]), name
-    assert got == want and hash(got) == hash(want) and repr(got) == repr(want)
-    assert got.model_fields_set == want.model_fields_set
-    assert got.model_extra is None and want.model_extra is None
-    assert got.__pydantic_private__ == want.__pydantic_private__
-    assert got.model_dump() == want.model_dump()
-    assert got.model_dump_json() == want.model_dump_json()
-    # What other code does with a frame: pickle it (Ray, the learner process), copy it.
-    assert pickle.loads(pickle.dumps(got)) == want and got.model_copy() == want
-
-
 def _outcomes(values: list[float], n_cars: int, n_path: int) -> tuple[Any, Any]:
     fast = telemetry_from_columns(np.array(values, dtype=np.float64), values, n_cars, n_path)
     try:
@@ -121,7 +97,7 @@ def test_a_valid_frame_is_built_as_pydantic_builds_it(frame: tuple[list[float], 
     values, n_cars, n_path = frame
     fast, reference = _outcomes(values, n_cars, n_path)
     assert reference is not None and fast is not None
-    _assert_same_object(fast, reference)
+    assert_same_telemetry(fast, reference)
 
 
 @settings(max_examples=300, deadline=None)
@@ -144,7 +120,7 @@ def test_any_frame_gets_pydantic_s_verdict(frame: tuple[list[float], int, int]) 
     fast, reference = _outcomes(values, n_cars, n_path)
     assert (fast is None) == (reference is None)
     if fast is not None:
-        _assert_same_object(fast, reference)
+        assert_same_telemetry(fast, reference)
 
 
 def test_a_frame_off_the_track_is_left_to_pydantic() -> None:
@@ -171,4 +147,4 @@ def test_an_empty_frame_and_a_full_one() -> None:
         values += [10.0] * (CAR_COLUMNS * n_cars) + [1234.5] * (2 * n_path)
         fast, reference = _outcomes(values, n_cars, n_path)
         assert fast is not None and reference is not None
-        _assert_same_object(fast, reference)
+        assert_same_telemetry(fast, reference)
