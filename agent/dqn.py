@@ -67,18 +67,19 @@ def obs_tensors(obs: dict[str, np.ndarray], device: torch.device) -> tuple[torch
     return grid, vector
 
 
-def target_values(target: nn.Module, batch: Batch, device: torch.device) -> torch.Tensor:
+def target_values(target: QNetwork, batch: Batch, device: torch.device) -> torch.Tensor:
     """Q_target(s', .) of a batch, (B, 3): the part of the TD target that needs only the target
-    net, so the training loop can compute it while the learner's last update runs."""
+    net, so the training loop can compute it while the learner's last update runs. Batches go
+    through `QNetwork.forward_batch` (the same function as acting's `forward`, cheaper here)."""
     next_grid = torch.as_tensor(batch.next_grid, device=device)
     next_vector = torch.as_tensor(batch.next_vector, device=device)
     with torch.no_grad():
-        return target(next_grid, next_vector)
+        return target.forward_batch(next_grid, next_vector)
 
 
 def td_loss(
-    online: nn.Module,
-    target: nn.Module,
+    online: QNetwork,
+    target: QNetwork,
     batch: Batch,
     gamma: float,
     device: torch.device,
@@ -100,12 +101,12 @@ def td_loss(
         if double:
             next_grid = torch.as_tensor(batch.next_grid, device=device)
             next_vector = torch.as_tensor(batch.next_vector, device=device)
-            best = online(next_grid, next_vector).argmax(dim=1, keepdim=True)
+            best = online.forward_batch(next_grid, next_vector).argmax(dim=1, keepdim=True)
             next_q = next_target.gather(1, best).squeeze(1)
         else:
             next_q = next_target.max(dim=1).values
         td_target = reward + gamma * (1.0 - done) * next_q
-    q = online(grid, vector).gather(1, action.unsqueeze(1)).squeeze(1)
+    q = online.forward_batch(grid, vector).gather(1, action.unsqueeze(1)).squeeze(1)
     return nn.functional.smooth_l1_loss(q, td_target)
 
 

@@ -15,12 +15,22 @@ lookahead state (agent/state.py).
 
 The strides along s halve the cost of a training step against unstrided convolutions (the
 update is most of a training lap's CPU time) for no loss we could measure.
+
+`forward` runs torch's convolutions (acting, evaluation, export: the bits every evaluation so
+far was run with). `forward_batch` is the same function written as matrix products, for the
+training step's batches: with its gradient it costs about half as much on a CPU core at batch
+64 (oneDNN's backward of these tiny convolutions was most of a gradient step), and it equals
+`forward` to float rounding (tests/agent/test_network.py). The weights are the same
+parameters, so model files do not change.
 """
 
 from __future__ import annotations
 
+from typing import cast
+
 import torch
 from torch import nn
+from torch.nn import functional
 
 from agent.state import COLUMNS, GRID_SHAPE, ROWS, VECTOR_SIZE
 
@@ -48,7 +58,43 @@ class QNetwork(nn.Module):
     def forward(self, grid: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
         """grid (B, 135) (45x3 row-major), vector (B, vector_size) -> Q-values (B, 3)."""
         image = grid.reshape(-1, 1, ROWS, COLUMNS)
-        features = torch.cat([self.conv(image), self.vector(vector)], dim=1)
+        return self._q(torch.cat([self.conv(image), self.vector(vector)], dim=1))
+
+    def forward_batch(self, grid: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
+        """`forward`'s Q-values with the convolutions as matrix products (training batches)."""
+        return self._q(torch.cat([self._conv_matmul(grid), self.vector(vector)], dim=1))
+
+    def _conv_matmul(self, grid: torch.Tensor) -> torch.Tensor:
+        """self.conv(grid as 1x45x3 images) -> (B, 352), without a convolution call.
+
+        Layer 1 (1 channel, 4x3 kernel, stride 2 along s, padding 1): the padded image's 4x3
+        windows (a strided view) times the weights, channels last. Layer 2 (4x3 kernel over
+        the whole 3-lane width, stride 2 along s, padding 1 along s): each output row reads
+        padded rows 2r..2r+3, that is the 2-row blocks r and r+1, so one product of the blocks
+        with both halves of the kernel gives both terms, and output row r adds the first
+        half's term of block r to the second half's of block r + 1. Then the reference's
+        flatten order (channel, row)."""
+        conv1, conv2 = cast(nn.Conv2d, self.conv[0]), cast(nn.Conv2d, self.conv[2])
+        batch = grid.shape[0]
+        padded = functional.pad(grid.reshape(batch, ROWS, COLUMNS), (1, 1, 1, 1))
+        windows = padded.unfold(1, 4, 2).unfold(2, 3, 1)  # (B, rows1, 3, 4, 3)
+        rows1 = windows.shape[1]
+        hidden = torch.addmm(
+            conv1.bias, windows.reshape(-1, 12), conv1.weight.reshape(conv1.out_channels, 12).t()
+        ).relu_()  # (B * rows1 * 3, 16): row, lane, channel
+        blocks = functional.pad(hidden.reshape(batch, rows1, -1), (0, 0, 1, 1))
+        n_blocks = blocks.shape[1] // 2
+        width = 2 * COLUMNS * conv1.out_channels  # one block: 2 rows x 3 lanes x 16 channels
+        out2 = conv2.out_channels
+        # (kh, kw, in, out) -> (kh // 2, (kh % 2, kw, in), out), both halves side by side.
+        kernel = conv2.weight.permute(2, 3, 1, 0).reshape(2, width, out2)
+        terms = torch.mm(blocks.reshape(-1, width), torch.cat((kernel[0], kernel[1]), dim=1))
+        terms = terms.reshape(batch, n_blocks, 2 * out2)
+        rows2 = n_blocks - 1
+        out = (terms[:, :rows2, :out2] + terms[:, 1:, out2:]).add_(conv2.bias).relu_()
+        return out.transpose(1, 2).reshape(batch, out2 * rows2)
+
+    def _q(self, features: torch.Tensor) -> torch.Tensor:
         out = self.head(features)
         if not self.dueling:
             return out
