@@ -35,6 +35,11 @@ from torch.nn import functional
 from agent.state import COLUMNS, GRID_SHAPE, ROWS, VECTOR_SIZE
 
 ACTIONS = 3
+KERNEL = (4, 3)  # both convolutions: 4 rows along s by 3 lanes
+STRIDE = (2, 1)  # 2 along s
+# forward_batch's form of the convolutions rests on this geometry: a kernel of two strides
+# along s, as wide as the road's three lanes.
+assert (2 * STRIDE[0], COLUMNS) == KERNEL and STRIDE[1] == 1
 
 
 class QNetwork(nn.Module):
@@ -43,9 +48,9 @@ class QNetwork(nn.Module):
         self.vector_size = vector_size
         self.dueling = dueling
         self.conv = nn.Sequential(
-            nn.Conv2d(1, 16, kernel_size=(4, 3), stride=(2, 1), padding=(1, 1)),
+            nn.Conv2d(1, 16, kernel_size=KERNEL, stride=STRIDE, padding=(1, 1)),
             nn.ReLU(),
-            nn.Conv2d(16, 32, kernel_size=(4, 3), stride=(2, 1), padding=(1, 0)),
+            nn.Conv2d(16, 32, kernel_size=KERNEL, stride=STRIDE, padding=(1, 0)),
             nn.ReLU(),
             nn.Flatten(),
         )
@@ -77,10 +82,12 @@ class QNetwork(nn.Module):
         conv1, conv2 = cast(nn.Conv2d, self.conv[0]), cast(nn.Conv2d, self.conv[2])
         batch = grid.shape[0]
         padded = functional.pad(grid.reshape(batch, ROWS, COLUMNS), (1, 1, 1, 1))
-        windows = padded.unfold(1, 4, 2).unfold(2, 3, 1)  # (B, rows1, 3, 4, 3)
-        rows1 = windows.shape[1]
+        windows = padded.unfold(1, KERNEL[0], STRIDE[0]).unfold(2, KERNEL[1], 1)  # (B, r, 3, 4, 3)
+        rows1, taps = windows.shape[1], KERNEL[0] * KERNEL[1]
         hidden = torch.addmm(
-            conv1.bias, windows.reshape(-1, 12), conv1.weight.reshape(conv1.out_channels, 12).t()
+            conv1.bias,
+            windows.reshape(-1, taps),
+            conv1.weight.reshape(conv1.out_channels, taps).t(),
         ).relu_()  # (B * rows1 * 3, 16): row, lane, channel
         blocks = functional.pad(hidden.reshape(batch, rows1, -1), (0, 0, 1, 1))
         n_blocks = blocks.shape[1] // 2
