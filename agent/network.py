@@ -81,7 +81,9 @@ class QNetwork(nn.Module):
         flatten order (channel, row)."""
         conv1, conv2 = cast(nn.Conv2d, self.conv[0]), cast(nn.Conv2d, self.conv[2])
         batch = grid.shape[0]
-        padded = functional.pad(grid.reshape(batch, ROWS, COLUMNS), (1, 1, 1, 1))
+        pad_rows, pad_lanes = cast(tuple[int, int], conv1.padding)
+        image = grid.reshape(batch, ROWS, COLUMNS)
+        padded = functional.pad(image, (pad_lanes, pad_lanes, pad_rows, pad_rows))
         windows = padded.unfold(1, KERNEL[0], STRIDE[0]).unfold(2, KERNEL[1], 1)  # (B, r, 3, 4, 3)
         rows1, taps = windows.shape[1], KERNEL[0] * KERNEL[1]
         hidden = torch.addmm(
@@ -89,7 +91,8 @@ class QNetwork(nn.Module):
             windows.reshape(-1, taps),
             conv1.weight.reshape(conv1.out_channels, taps).t(),
         ).relu_()  # (B * rows1 * 3, 16): row, lane, channel
-        blocks = functional.pad(hidden.reshape(batch, rows1, -1), (0, 0, 1, 1))
+        pad_rows2 = cast(tuple[int, int], conv2.padding)[0]  # none across: one output lane
+        blocks = functional.pad(hidden.reshape(batch, rows1, -1), (0, 0, pad_rows2, pad_rows2))
         n_blocks = blocks.shape[1] // 2
         width = 2 * COLUMNS * conv1.out_channels  # one block: 2 rows x 3 lanes x 16 channels
         out2 = conv2.out_channels

@@ -40,8 +40,8 @@ from typing import Any
 # two more (the room to stop on a way back); 9_500_000 + i is round five's claim. 10_000_000 + i
 # was round six's claim (1 collision, traced in round seven: the turn count), 10_500_000 + i
 # round seven's first sweep (1 collision, lap 74: no holding mid-change), 11_000_000 + i
-# round seven's claim, and 12_000_000 + i round twelve's, on a new host. A later claim should
-# pick a range nobody has looked at with --seed-base.
+# round seven's claim, 12_000_000 + i round twelve's, on a new host, and 13_000_000 + i round
+# thirteen's. A later claim should pick a range nobody has looked at with --seed-base.
 SWEEP_SEED_BASE = 9_500_000
 DEFAULT_LAPS = {"random": 100, "adversarial": 100, "rule-based": 24, "rule-based-dqn": 24}
 MAX_SIM_S = 900.0
