@@ -23,6 +23,9 @@ from planner.track import Track
 
 DT_S = 0.02
 STOP_SNAP_STEPS = 3  # braking that would stop within this many steps stops now
+# A planned speed is 0 or at least this: 5 mm a step, five times the 1 mm that the simulator's
+# 7-digit rounding leaves of a coordinate above 1000 m (both maps reach 3100 m).
+MIN_MOVING_MPS = 0.25
 NEEDED_GAP_M = 1.0  # with a close follower: brake to stop this short of a leader, not IDM's s0
 NEEDED_MARGIN = 1.3  # and this much harder than that kinematic need
 FloatArray = NDArray[np.float64]
@@ -240,6 +243,16 @@ def _profile_kernel(
             # simulator's 7-digit rounding, and their direction noise reads as huge curvature.
             v_next = 0.0
             a = 0.0
+        elif v_next < MIN_MOVING_MPS:
+            # Nor creep off, nor crawl: moving off from rest at a jerk-limited rate plans
+            # steps of 0.001-1 mm, which the simulator's rounding and closest-point trim turn
+            # into 1 mm jumps off the heading. Its acceleration monitor read 10.1 m/s^2 over
+            # one such start (sweep lap adversarial 15000010, real map, dense, 1 tick a frame).
+            if a > 0.0 and v_cap >= MIN_MOVING_MPS:
+                v_next = MIN_MOVING_MPS
+            else:
+                v_next = 0.0
+                a = 0.0
         travelled += v_next * dt
         v = v_next
         vs[i] = v

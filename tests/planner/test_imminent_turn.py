@@ -143,7 +143,9 @@ def test_the_first_conflict_is_the_earliest_negative_margin() -> None:
 def test_a_flight_into_the_lane_the_car_is_still_in_is_not_bounded_by_the_turn_count() -> None:
     """Random lap 10000086 at t = 66.62 s: 3 turns made, heading into lane 1 with a conflict
     0.8 s away (a car cutting in alongside), the way back into lane 0 (the car still in it)
-    first conflicting 3 s away."""
+    first conflicting 3 s away. (The lap itself was replayed in closed loop until round
+    fourteen, whose moving-off rule changed every lap from its first second: the replay no
+    longer meets the scene, so this decision is what stays tested.)"""
     heading, back = _verdict(-6.0, 0.8), _verdict(-5.3, 3.0)
     assert take_other_way(back, heading, MAX_TURNS, into_own_lane=True)
     assert not take_other_way(back, heading, MAX_TURNS, into_own_lane=False)  # across a line
