@@ -4,6 +4,11 @@ The figures of one tree moved by 1.4-1.6x between two sessions of the same "2-co
 (round twelve, README *Speed*): the host's CPU had changed. So every bench now records the CPU
 model, numpy's SIMD level and `python_loop_ms`, a fixed plain-Python workload. The ratio of two
 machines' `python_loop_ms` is a first, rough scale between their figures.
+
+A shared host can also change speed within one run: round fourteen's host read 12-13 ms and
+21-24 ms a few seconds apart. So the bench samples `python_loop_ms` again after every
+benchmark, and `host_speed` says how far the samples spread; figures from an unsteady run are
+not comparable with a steady run's.
 """
 
 from __future__ import annotations
@@ -18,6 +23,9 @@ from pathlib import Path
 
 CALIBRATION_LOOPS = 50_000  # about 12 ms of plain Python on the AMD EPYC 2-core machine
 CALIBRATION_REPEATS = 7
+# Samples of one run further apart than this ratio (slowest over fastest) mark the host as
+# unsteady: the same tree's figures moved by about that much between two such spells.
+STEADY_RATIO = 1.25
 
 
 def cpu_model_from_cpuinfo(text: str) -> str | None:
@@ -84,3 +92,30 @@ def machine_info() -> dict[str, object]:
         "numpy_simd": numpy_simd(),
         "python_loop_ms": python_loop_ms(),
     }
+
+
+def host_speed(samples_ms: list[float], steady_ratio: float = STEADY_RATIO) -> dict[str, object]:
+    """The bench's `host_speed` block from its `python_loop_ms` samples (one before the run and
+    one after each benchmark): the samples, their spread (slowest over fastest) and whether
+    the host stayed steady within `steady_ratio`."""
+    if not samples_ms or min(samples_ms) <= 0.0:
+        raise ValueError("host_speed needs positive python_loop_ms samples")
+    ratio = max(samples_ms) / min(samples_ms)
+    return {
+        "python_loop_ms": [round(v, 3) for v in samples_ms],
+        "slowest_over_fastest": round(ratio, 3),
+        "steady": ratio <= steady_ratio,
+    }
+
+
+def unsteady_warning(block: dict[str, object]) -> str | None:
+    """One line for stderr when `host_speed` found the host unsteady, else None."""
+    if block["steady"]:
+        return None
+    samples = block["python_loop_ms"]
+    assert isinstance(samples, list)
+    return (
+        f"bench: this machine's speed changed during the run (python_loop_ms "
+        f"{min(samples):.1f} to {max(samples):.1f} ms, {block['slowest_over_fastest']}x): "
+        "compare these figures only with runs of the same spell, or run two trees alternately"
+    )

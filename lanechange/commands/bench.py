@@ -18,7 +18,9 @@ Run the project's benchmarks and print their figures as one JSON object.
 Figures are medians and percentiles over repeated runs on this machine; compare ratios, not
 absolute times, across machines. The 'machine' block says what ran them: the CPU model, numpy's
 SIMD level and python_loop_ms, a fixed plain-Python workload (the ratio of two machines'
-python_loop_ms is a rough scale between their figures). Each package contributes one module in
+python_loop_ms is a rough scale between their figures). The 'host_speed' block samples
+python_loop_ms again after every benchmark: a shared machine can change speed within a run, and
+the bench says so on stderr when it did. Each package contributes one module in
 lanechange/benchmarks/.
 """
 
@@ -53,9 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lanechange.machine import machine_info
+    from lanechange.machine import host_speed, machine_info, python_loop_ms, unsteady_warning
 
-    figures: dict[str, object] = {"machine": machine_info()}
+    machine = machine_info()
+    figures: dict[str, object] = {"machine": machine}
+    samples = [float(machine["python_loop_ms"])]  # type: ignore[arg-type]
     runs: list[dict[str, object]] = []
     for i in range(args.runs):
         measured: dict[str, object] = {}
@@ -64,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
             of_runs = f" (run {i + 1} of {args.runs})" if args.runs > 1 else ""
             print(f"bench: running {name}{of_runs} ...", file=sys.stderr, flush=True)
             measured.update(module.run(quick=args.quick))
+            samples.append(python_loop_ms())
         runs.append(measured)
     if args.runs == 1:
         figures.update(runs[0])
@@ -71,6 +76,10 @@ def run(args: argparse.Namespace) -> int:
         figures["runs"] = args.runs
         figures.update(median_figures(runs))
         figures["runs_values"] = spread(runs)
+    figures["host_speed"] = speed = host_speed(samples)
+    warning = unsteady_warning(speed)
+    if warning:
+        print(warning, file=sys.stderr)
     text = json.dumps(figures, indent=2)
     print(text)
     if args.json:

@@ -60,3 +60,32 @@ def test_bench_runs_twice_and_reports_medians(tmp_path: Path) -> None:
     values = figures["runs_values"]["bridge_work_ms.p99"]
     assert len(values) == 2
     assert figures["bridge_work_ms"]["p99"] == pytest.approx(sum(values) / 2, abs=1e-4)
+
+
+def test_the_bench_samples_the_host_after_each_benchmark_and_warns_when_it_changed(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    import sys
+    import types
+
+    from lanechange import machine
+
+    fake = types.ModuleType("fake_bench")
+    fake.run = lambda quick: {"figure_s": 1.0}  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "lanechange.benchmarks.sim_bench", fake)
+    monkeypatch.setitem(sys.modules, "lanechange.benchmarks.planner_bench", fake)
+    # One sample for the machine block, then one after each of the 2 x 2 benchmark runs.
+    samples = iter([12.0, 12.5, 22.0, 12.2, 12.4])
+    monkeypatch.setattr(machine, "python_loop_ms", lambda *a, **k: next(samples))
+    out = tmp_path / "bench.json"
+    argv = ["bench", "--only", "sim_bench", "--only", "planner_bench", "--runs", "2"]
+    assert cli.main([*argv, "--json", str(out)]) == 0
+    figures = json.loads(out.read_text())
+    assert figures["host_speed"] == {
+        "python_loop_ms": [12.0, 12.5, 22.0, 12.2, 12.4],
+        "slowest_over_fastest": 1.833,
+        "steady": False,
+    }
+    assert figures["figure_s"] == 1.0  # the medians are unchanged by the samples
+    err = capsys.readouterr().err
+    assert "speed changed during the run (python_loop_ms 12.0 to 22.0 ms, 1.833x)" in err
