@@ -13,6 +13,12 @@ usually the traffic model driving into a stopped queue, an artefact of the mock'
 
     python scripts/sweep_safety.py                      # the full sweep (long: hours)
     python scripts/sweep_safety.py --laps 16 --policies random,adversarial --jobs 2
+    python scripts/sweep_safety.py --jobs 2 --telemetry direct   # the same laps, 2-3x sooner
+
+Each frame goes through the wire's reference path by default (printed, parsed and validated by
+pydantic, as a socket delivers it); `--telemetry direct` builds the same values in process
+(agent/sim_telemetry.py, held equal to the wire's in tests/mock_sim/test_telemetry_direct.py),
+so every lap is the same, about 2-3 times sooner.
 
 Writes one JSON line per lap to --out (default runs/sweep_safety/laps.jsonl) and a Markdown
 summary beside it (.md). Not run in CI.
@@ -89,10 +95,11 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
     """One lap; the lap summary, the controller's counters and each collision's class."""
     import logging
 
+    from agent.sim_telemetry import sim_telemetry, wire_telemetry
     from lanechange.policies import make_controller_factory
     from mock_sim.api import MockSim
-    from planner.messages import Telemetry
 
+    frame = sim_telemetry if spec.get("telemetry") == "direct" else wire_telemetry
     logging.getLogger("planner").setLevel(logging.WARNING)
     map_path = Path(spec["map"]) if spec["map"] else None
     controller = make_controller_factory(spec["policy"], map_path, seed=spec["seed"])()
@@ -102,7 +109,7 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
     classes: list[str] = []
     max_ticks = int(MAX_SIM_S / 0.02)
     while not sim.lap_completed and sim.ticks < max_ticks:
-        control = controller.on_telemetry(Telemetry.model_validate(sim.telemetry()))
+        control = controller.on_telemetry(frame(sim))
         sim.apply_control(control.next_x, control.next_y)
         sim.advance(spec["ticks"])
         if sim.ego_collided_since_last_check():
@@ -198,6 +205,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         help=f"lap i runs on seed BASE + i (default: {SWEEP_SEED_BASE}, a range not tuned on)",
     )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default: 1)")
+    parser.add_argument(
+        "--telemetry",
+        choices=("wire", "direct"),
+        default="wire",
+        help="each frame printed, parsed and validated as the wire carries it (default), or "
+        "the same values built in process (the same laps, 2-3x sooner)",
+    )
     parser.add_argument("--real-map", type=Path, default=REAL_MAP, help="highway_map.csv")
     parser.add_argument("--out", type=Path, default=Path("runs/sweep_safety/laps.jsonl"))
     args = parser.parse_args(argv)
@@ -221,6 +235,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             for p in policies
             if i < counts[p]
         ]
+    for spec in specs:
+        spec["telemetry"] = args.telemetry
     args.out.parent.mkdir(parents=True, exist_ok=True)
     laps: list[dict[str, Any]] = []
     started = time.perf_counter()
