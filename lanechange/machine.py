@@ -5,8 +5,8 @@ The figures of one tree moved by 1.4-1.6x between two sessions of the same "2-co
 model, numpy's SIMD level and `python_loop_ms`, a fixed plain-Python workload. The ratio of two
 machines' `python_loop_ms` is a first, rough scale between their figures.
 
-A shared host can also change speed within one run: round fourteen's host read 12-13 ms and
-21-24 ms a few seconds apart. So the bench samples `python_loop_ms` again after every
+A shared host can also change speed within one run: round fourteen's host read 11-13 ms and
+18-24 ms a few seconds apart. So the bench samples `python_loop_ms` again after every
 benchmark, and `host_speed` says how far the samples spread; figures from an unsteady run are
 not comparable with a steady run's.
 """

@@ -13,12 +13,12 @@ usually the traffic model driving into a stopped queue, an artefact of the mock'
 
     python scripts/sweep_safety.py                      # the full sweep (long: hours)
     python scripts/sweep_safety.py --laps 16 --policies random,adversarial --jobs 2
-    python scripts/sweep_safety.py --jobs 2 --telemetry direct   # the same laps, 2-3x sooner
+    python scripts/sweep_safety.py --jobs 2 --telemetry direct   # the same laps, ~4x sooner
 
 Each frame goes through the wire's reference path by default (printed, parsed and validated by
 pydantic, as a socket delivers it); `--telemetry direct` builds the same values in process
 (agent/sim_telemetry.py, held equal to the wire's in tests/mock_sim/test_telemetry_direct.py),
-so every lap is the same, about 2-3 times sooner.
+so every lap is the same, about 4 times sooner.
 
 Writes one JSON line per lap to --out (default runs/sweep_safety/laps.jsonl) and a Markdown
 summary beside it (.md). Not run in CI.
@@ -212,7 +212,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         choices=("wire", "direct"),
         default="wire",
         help="each frame printed, parsed and validated as the wire carries it (default), or "
-        "the same values built in process (the same laps, 2-3x sooner)",
+        "the same values built in process (the same laps, about 4x sooner)",
     )
     parser.add_argument("--real-map", type=Path, default=REAL_MAP, help="highway_map.csv")
     parser.add_argument("--out", type=Path, default=Path("runs/sweep_safety/laps.jsonl"))

@@ -60,7 +60,7 @@ def test_host_speed_is_steady_within_the_ratio_and_says_its_spread() -> None:
         "steady": True,
     }
     assert unsteady_warning(steady) is None
-    # Round fourteen's host: 12-13 ms and 21-24 ms a few seconds apart.
+    # Round fourteen's host: 11-13 ms and 18-24 ms a few seconds apart.
     unsteady = host_speed([12.3, 21.9, 12.8], steady_ratio=1.25)
     assert unsteady["steady"] is False and unsteady["slowest_over_fastest"] == 1.78
     line = unsteady_warning(unsteady)
