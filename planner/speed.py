@@ -245,7 +245,7 @@ def _profile_kernel(
             a = 0.0
         elif v_next < MIN_MOVING_MPS:
             # Neither creep off nor crawl: moving off from rest at a jerk-limited rate plans
-            # steps of 0.001-1 mm, which the simulator's rounding and closest-point trim turn
+            # steps of 0.02-1 mm, which the simulator's rounding and closest-point trim turn
             # into 1 mm jumps off the heading. Its acceleration monitor read 10.1 m/s^2 over
             # one such start (sweep lap adversarial 15000010, real map, dense, 1 tick a frame).
             if a > 0.0 and v_cap >= MIN_MOVING_MPS:

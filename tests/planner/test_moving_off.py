@@ -1,7 +1,7 @@
 """Moving off from rest: the planned speed is 0 or at least MIN_MOVING_MPS, never a crawl.
 
 Sweep lap adversarial 15000010 (real map, dense traffic, 1 tick a frame): the ego braked to a
-stop and at once moved off again at the jerk-limited rate, planning steps of 0.001-1 mm. The
+stop and at once moved off again at the jerk-limited rate, planning steps of 0.02-1 mm. The
 simulator keeps 7 significant digits of each coordinate (1 mm above 1000 m) and trims the
 path to the point after the closest one, so the car moved in 1 mm jumps off its heading, and
 its acceleration monitor, which reads curvature from three consecutive positions, flagged
