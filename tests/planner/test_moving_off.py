@@ -17,7 +17,13 @@ import pytest
 
 from mock_sim.api import MockSim
 from planner.config import PlannerConfig
-from planner.speed import MIN_MOVING_MPS, _profile_kernel, profile_constants, speed_profile
+from planner.speed import (
+    DT_S,
+    MIN_MOVING_MPS,
+    _profile_kernel,
+    profile_constants,
+    speed_profile,
+)
 
 # (gap centre to centre in m, speed in m/s) of the car ahead: none, stopped, crawling, leaving.
 LEADERS = [[], [(8.5, 0.0)], [(9.0, 0.1)], [(8.0, 1.5)], [(30.0, 3.3)]]
@@ -67,7 +73,7 @@ def _measured_accel(x0: float, y0: float, heading_rad: float, v0: float, lead_in
     tick the next 50 planned points are sent, as a planner re-sends its path."""
     _, _, dist = speed_profile(v0, -3.0, 150, [], 22.0, PlannerConfig())
     c, s = math.cos(heading_rad), math.sin(heading_rad)
-    step = v0 * 0.02
+    step = v0 * DT_S
     along = [step * (k - lead_in) for k in range(lead_in + 1)] + [float(d) for d in dist]
     xs = [x0 + c * a for a in along]
     ys = [y0 + s * a for a in along]
