@@ -162,9 +162,23 @@ def take_other_way(alt: Assessment, current: Assessment, turns: int, into_own_la
     by their worst margins. Fleeing into the lane the car is still in crosses no line, so it
     cannot swing, and the count does not bound it: random lap 10000086, after 3 turns, went
     on from lane 0 into a car cutting into lane 1 alongside (0.8 s away) while lane 0's first
-    conflict was 3 s away."""
+    conflict was 3 s away.
+
+    A flight never turns into a way whose own prediction trips the straddle monitor from one
+    that does not: a sure incident for a conflict that braking may still answer. Random lap
+    14000040 fled a car 1 s away into a way predicted 165 steps astride (the car, still in
+    the band, had to cross back first); Table II lap 1000003 into a way predicted to stop
+    mid-move. Both stayed astride past the monitor's 3 s."""
     if alt.safe:
         return True
     if turns == 0 and less_dangerous(alt, current):
         return True
+    if flight_trips_monitor(alt, current):
+        return False
     return (turns < MAX_TURNS or into_own_lane) and sooner_danger(alt, current)
+
+
+def flight_trips_monitor(alt: Assessment, current: Assessment) -> bool:
+    """Turning to `alt` would trade a way that keeps within the straddle monitor for one
+    predicted to trip it."""
+    return alt.trips_straddle_monitor and not current.trips_straddle_monitor

@@ -43,8 +43,13 @@ from planner.ego_prediction import (
 )
 from planner.extend_kernel import extend_block, extend_constants
 from planner.following import close_follower, leaders_ahead, path_limits
+from planner.lane_change_plan import (
+    flight_trips_monitor,
+    shortened_change,
+    sooner_danger,
+    take_other_way,
+)
 from planner.lane_change_plan import lane_change_plan as _plan_change
-from planner.lane_change_plan import shortened_change, take_other_way
 from planner.lateral import LateralPlan
 from planner.manoeuvre import Assessment, assess, in_straddle_band
 from planner.map_tables import map_tables
@@ -436,6 +441,19 @@ class LaneChangeController:
                     alt.reason() or "safe",
                     current.first_conflict_s,
                     alt.first_conflict_s,
+                )
+            elif sooner_danger(alt, current) and flight_trips_monitor(alt, current):
+                self.stats.flights_refused += 1
+                log.info(
+                    "lane change to lane %d at t=%.2f s (d %.2f m) goes on: %s (first conflict "
+                    "t+%.2f s); fleeing to lane %d would trip the straddle monitor: %s",
+                    heading,
+                    self.sim_time_s,
+                    self._car.d,
+                    current.reason(),
+                    current.first_conflict_s,
+                    other,
+                    alt.reason(),
                 )
         self._bound_change_time()
 

@@ -80,6 +80,12 @@ class Assessment:
         return self.straddle_steps <= STRADDLE_BUDGET_STEPS and self.stops_at_m is None
 
     @property
+    def trips_straddle_monitor(self) -> bool:
+        """The nominal prediction itself stays astride past the simulator's limit (or stops
+        mid-move): an out_of_lane incident unless the world differs from the prediction."""
+        return self.straddle_steps > STRADDLE_LIMIT_STEPS or self.stops_at_m is not None
+
+    @property
     def collision_safe(self) -> bool:
         return self.margin_m >= 0.0
 

@@ -35,3 +35,6 @@ class ControllerStats:
     illegal: int = 0
     resets: int = 0  # path restarted from telemetry (first frame, lost sync)
     aborts: int = 0  # lane changes turned back to the origin lane (a car came into the way)
+    # re-checks at which a flight from an imminent conflict was refused: its way out was
+    # predicted to trip the straddle monitor (planner/lane_change_plan.py `take_other_way`)
+    flights_refused: int = 0

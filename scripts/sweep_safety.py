@@ -129,6 +129,7 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
             "decisions": stats.decisions,
             "vetoes": stats.vetoes,
             "aborts": stats.aborts,
+            "flights_refused": stats.flights_refused,
             "collision_classes": classes,
             "wall_s": round(time.perf_counter() - started, 1),
         }

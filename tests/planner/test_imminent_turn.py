@@ -156,3 +156,22 @@ def test_a_flight_into_the_lane_the_car_is_still_in_is_not_bounded_by_the_turn_c
     # A safe way is always taken; the first turn may take a less dangerous one.
     assert take_other_way(_verdict(1.0, math.inf), heading, 10, into_own_lane=False)
     assert take_other_way(_verdict(-1.0, 0.9), _verdict(-6.0, 0.8), 0, into_own_lane=False)
+
+
+def test_a_flight_never_turns_into_a_way_predicted_to_trip_the_straddle_monitor() -> None:
+    """Random lap 14000040 at t = 265.94 s: heading into lane 1, a conflict 1 s away; the way
+    back into lane 2 (the car still in it, but in the band) conflicts 5 s away and is predicted
+    165 steps astride. Table II lap 1000003: the other way is predicted to stop mid-move."""
+    heading = _verdict(-4.6, 1.0)
+    back = replace(_verdict(-9.9, 5.0), straddle_steps=165)
+    assert sooner_danger(back, heading)  # the flight's own rule would take it
+    assert not take_other_way(back, heading, MAX_TURNS, into_own_lane=True)
+    assert not take_other_way(back, heading, 1, into_own_lane=False)
+    stops = replace(_verdict(-7.1, 1.6), straddle_steps=40, stops_at_m=3.4)
+    assert not take_other_way(stops, replace(heading, first_conflict_s=0.5), 1, False)
+    # At the monitor's limit (150 steps, not past it) the flight is still taken.
+    at_limit = replace(back, straddle_steps=150)
+    assert take_other_way(at_limit, heading, MAX_TURNS, into_own_lane=True)
+    # When the way we head for trips the monitor too, the conflicts alone decide.
+    astride = replace(heading, straddle_steps=170)
+    assert take_other_way(back, astride, MAX_TURNS, into_own_lane=True)
