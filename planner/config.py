@@ -44,9 +44,10 @@ class PlannerConfig:
     # last plan (or at once after a reset); before that it answers the points left, unchanged,
     # without looking at the scene (a change under way always plans every frame). 3 makes a
     # 1-tick lap plan like a 3-tick one, for a third of the planner's work (README, Speed,
-    # round seven), but it is off: its 1-tick sweep laps had three incidents (a collision, an
-    # out_of_lane, a max_accel) that the same laps without it do not have. 1: every frame.
-    replan_points: int = 1
+    # rounds seven and fifteen). Off from round seven to fourteen: its sweep incidents were
+    # traced to two planner faults that met other laps (moving off, turning into a way
+    # astride), both fixed, and its paired sweeps since show none of its own. 1: every frame.
+    replan_points: int = 3
     lane_change_min_s: float = 2.4  # duration of a lane change on a straight
     lane_change_max_s: float = 5.0
     lane_change_lateral_budget_mps2: float = 5.0  # road + lane-change lateral acceleration

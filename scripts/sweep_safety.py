@@ -49,7 +49,9 @@ from typing import Any
 # round seven's claim, 12_000_000 + i round twelve's, on a new host, and 13_000_000 + i round
 # thirteen's. Round fourteen looked at the 1-tick cells of 14_500_000 + i and 15_000_000 + i
 # (held frames against the default: the start-from-rest fault, lap 15000010), and claimed
-# 14_000_000 + i. A later claim should pick a range nobody has looked at with --seed-base.
+# 14_000_000 + i. Round fifteen claimed 16_000_000 + i and swept the 1-tick cells of
+# 16_500_000 + i (random and adversarial, held frames against every frame planned). A later
+# claim should pick a range nobody has looked at with --seed-base.
 SWEEP_SEED_BASE = 9_500_000
 DEFAULT_LAPS = {"random": 100, "adversarial": 100, "rule-based": 24, "rule-based-dqn": 24}
 MAX_SIM_S = 900.0

@@ -81,12 +81,12 @@ def test_rule_based_beats_keeping_the_lane(real_map_path: Path) -> None:
     if len(speeds) < 3:
         pytest.skip("needs the rule-based laps above (run the whole module)")
     # What this guards: a check that refuses (nearly) every change drives like keep-lane. On
-    # these laps keep-lane gives 37.9, 36.6 and 35.7 MPH, rule-based 44.2, 44.4 and 38.5 (with
-    # round seven's held frames, off by default, the second lap gave 39.4). One lap alone moves
-    # by 2 MPH or more whenever the planner changes (16 paired real-map laps at 1 tick a frame,
-    # held frames against none: -0.12 +- 0.53 MPH, a sd of 2.1 per lap), so round six's floor of
-    # 41 MPH on the mean of three laps sat about one sd of that noise under it. The gap to
-    # keep-lane is the thing itself: 5.7 MPH (4.0 with held frames).
+    # these laps (round fifteen, held frames on) keep-lane gives 38.6, 36.6 and 35.7 MPH,
+    # rule-based 46.0, 45.3 and 38.4. One lap alone moves by 2 MPH or more whenever the planner
+    # changes (16 paired real-map laps at 1 tick a frame, held frames against none: -0.12 +-
+    # 0.53 MPH, a sd of 2.1 per lap; round seven's held frames gave the second lap 39.4), so
+    # round six's floor of 41 MPH on the mean of three laps sat about one sd of that noise
+    # under it. The gap to keep-lane is the thing itself: 6.3 MPH here.
     keep = [
         run_lap("keep-lane", real_map_path if real else None, "udacity", seed, ticks)
         for real, ticks, seed in RULE_BASED_LAPS

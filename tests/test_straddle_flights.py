@@ -6,9 +6,10 @@ random lap 1000003 (generated track, udacity, 3 ticks, its second turn at t = 28
 way predicted to stop mid-move). Played in closed loop past the incident's moment: the flight
 is now refused (planner/lane_change_plan.py `flight_trips_monitor`) and the laps stay clean.
 
-A later change to the planner may redraw the laps so that the scene no longer arises; the
-`flights_refused` check says so, and the decision itself stays tested in
-tests/planner/test_imminent_turn.py."""
+Both are replayed as they were driven: every frame planned (replan_points 1, the default
+until round fifteen; held frames redraw lap 14000040 from its first second). A later change to
+the planner may redraw the laps so that the scene no longer arises; the `flights_refused`
+check says so, and the decision itself stays tested in tests/planner/test_imminent_turn.py."""
 
 from __future__ import annotations
 
@@ -19,10 +20,12 @@ import pytest
 from agent.sim_telemetry import sim_telemetry
 from lanechange.policies import make_controller_factory
 from mock_sim.api import MockSim
+from planner.config import PlannerConfig
 
 
 def _play(map_path: Path | None, traffic: str, ticks: int, seed: int, until_s: float) -> None:
-    controller = make_controller_factory("random", map_path, seed=seed)()
+    every_frame = PlannerConfig(replan_points=1)
+    controller = make_controller_factory("random", map_path, seed=seed, config=every_frame)()
     sim = MockSim(map_path, traffic, seed)
     sim.reset(seed)
     while sim.sim_time_s < until_s:

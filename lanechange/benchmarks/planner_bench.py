@@ -8,7 +8,8 @@ Figures:
   lock-step workload minus the socket; skipped with --quick), and closed_loop_lap_s_k5 the same
   at 5 ticks per cycle (one frame per 0.1 s, what the training env uses). Both include the mock
   simulator's own cost (its telemetry encoding is about half of a K = 1 lap);
-- closed_loop_lap_s_held: the K = 1 lap with held frames (replan_points 3, not the default).
+- closed_loop_lap_s_every_frame: the K = 1 lap re-planned on every frame (replan_points 1);
+  by default a lane-keeping frame re-plans once 3 points were driven (planner/config.py).
 """
 
 from __future__ import annotations
@@ -64,8 +65,9 @@ def run(quick: bool) -> dict[str, Any]:
             "frames": int(lap["frames"]),
         }
     if not quick:
-        # The same K = 1 lap with held frames (replan_points 3: off by default, see its comment).
-        held_controller = make_controller("rule-based", None, 0, PlannerConfig(replan_points=3))
-        lap = run_lap(held_controller, None, "udacity", 0, ticks_per_cycle=1)
-        figures["closed_loop_lap_s_held"] = round(float(lap["wall_s"]), 3)
+        # The same K = 1 lap without held frames: every frame re-planned (rounds seven to
+        # fourteen's default), for comparison with earlier figures.
+        every_frame = make_controller("rule-based", None, 0, PlannerConfig(replan_points=1))
+        lap = run_lap(every_frame, None, "udacity", 0, ticks_per_cycle=1)
+        figures["closed_loop_lap_s_every_frame"] = round(float(lap["wall_s"]), 3)
     return figures

@@ -108,9 +108,15 @@ def test_no_frame_is_held_while_a_change_is_under_way(generated_track: Track) ->
     assert c.stats.held_frames > 100  # lane keeping before and after the change is held
 
 
-def test_every_frame_plans_by_default(generated_track: Track) -> None:
-    assert PlannerConfig().replan_points == 1  # holding is off (planner/config.py says why)
+def test_lane_keeping_holds_by_default_and_replan_points_1_plans_every_frame(
+    generated_track: Track,
+) -> None:
+    assert PlannerConfig().replan_points == 3  # holding is on (planner/config.py says why)
     c = make(generated_track, Recorder())
+    sim = EgoSim.at(generated_track, 300.0, 6.0)
+    drive(c, sim, 3.0, 1, start_speed_mps=15.0)
+    assert c.stats.held_frames / c.stats.frames == pytest.approx(2 / 3, abs=0.02)
+    c = make(generated_track, Recorder(), replan_points=1)
     sim = EgoSim.at(generated_track, 300.0, 6.0)
     drive(c, sim, 3.0, 1, start_speed_mps=15.0)
     assert c.stats.held_frames == 0 and c.stats.frames >= 140

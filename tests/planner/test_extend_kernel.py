@@ -349,7 +349,7 @@ def _checked_lap(
     policy: str, map_path: Path | None, traffic: str, seed: int, ticks: int, frames: int
 ) -> int:
     """Drive `frames` frames; at every plan, the earlier `_extend`'s block from the same state
-    must be the block sent. Returns the frames checked."""
+    must be the block sent. Returns the frames checked, every frame that was not held."""
     controller = make_controller(policy, map_path, seed)
     original = controller._extend
     checked = 0
@@ -373,6 +373,7 @@ def _checked_lap(
         control = controller.on_telemetry(sim_telemetry(sim))
         sim.apply_control(control.next_x, control.next_y)
         sim.advance(ticks)
+    assert checked == frames - controller.stats.held_frames
     return checked
 
 
@@ -392,7 +393,9 @@ def test_the_controllers_path_is_the_earlier_extend_over_a_lap(
         pytest.skip(f"real map not found at {REAL_MAP_PATH}")
     map_path = REAL_MAP_PATH if real else None
     frames = 600
-    assert _checked_lap(policy, map_path, traffic, seed, ticks, frames) == frames
+    # At 1 tick a frame, lane keeping is held on two frames in three (planner/config.py).
+    planned = frames if ticks > 1 else frames // 4
+    assert _checked_lap(policy, map_path, traffic, seed, ticks, frames) >= planned
 
 
 # ---- the sync with the consumed points --------------------------------------------------
