@@ -173,8 +173,11 @@ def take_other_way(alt: Assessment, current: Assessment, turns: int, into_own_la
         return True
     if turns == 0 and less_dangerous(alt, current):
         return True
-    if flight_trips_monitor(alt, current):
-        return False
+    return would_flee(alt, current, turns, into_own_lane) and not flight_trips_monitor(alt, current)
+
+
+def would_flee(alt: Assessment, current: Assessment, turns: int, into_own_lane: bool) -> bool:
+    """A flight from an imminent conflict that the turn count allows (`take_other_way`)."""
     return (turns < MAX_TURNS or into_own_lane) and sooner_danger(alt, current)
 
 

@@ -46,8 +46,8 @@ from planner.following import close_follower, leaders_ahead, path_limits
 from planner.lane_change_plan import (
     flight_trips_monitor,
     shortened_change,
-    sooner_danger,
     take_other_way,
+    would_flee,
 )
 from planner.lane_change_plan import lane_change_plan as _plan_change
 from planner.lateral import LateralPlan
@@ -424,7 +424,8 @@ class LaneChangeController:
             resume = other == second
             threshold = cfg.safety_distance_m if resume else cfg.abort_distance_m
             alt = self._assess(alt_plan, other, threshold, leaving=heading)
-            if take_other_way(alt, current, self._turns, lane_of(self._car.d) == other):
+            into_own_lane = lane_of(self._car.d) == other
+            if take_other_way(alt, current, self._turns, into_own_lane):
                 self._turns += 1
                 self._plan = alt_plan
                 self._target_lane = other
@@ -442,7 +443,9 @@ class LaneChangeController:
                     current.first_conflict_s,
                     alt.first_conflict_s,
                 )
-            elif sooner_danger(alt, current) and flight_trips_monitor(alt, current):
+            elif would_flee(alt, current, self._turns, into_own_lane) and flight_trips_monitor(
+                alt, current
+            ):
                 self.stats.flights_refused += 1
                 log.info(
                     "lane change to lane %d at t=%.2f s (d %.2f m) goes on: %s (first conflict "
