@@ -20,6 +20,7 @@ from mock_sim.api import MockSim
 from mock_sim.track import default_map_path
 from planner.config import PlannerConfig
 from planner.lane_controller import LaneChangeController
+from planner.messages import Control
 from planner.policies import AdversarialPolicy, KeepLanePolicy, RandomPolicy, RuleBasedPolicy
 from planner.track import Track
 
@@ -58,6 +59,44 @@ def make_controller(
     )
 
 
+class FrameDriver:
+    """One in-process frame at a time: the controller answers the sim's frame, the sim takes
+    the answer and advances. A frame the planner holds reads only the path's head
+    (`MockSim.path_head`, `LaneChangeController.answer_held_frame`), so its telemetry is not
+    built, and its answer, the points left unchanged, is kept by the sim without parsing
+    them again (`MockSim.resend_path_left`); any other frame gets the whole telemetry. The
+    controls and the laps are the same as `on_telemetry` and `apply_control` on every frame
+    give (`full_frames=True`): tests/agent/test_held_answer.py, `scripts/lap_fingerprint.py
+    --full-frames`."""
+
+    def __init__(
+        self, controller: LaneChangeController, sim: MockSim, full_frames: bool = False
+    ) -> None:
+        self.sim = sim
+        self.full_frames = full_frames
+        # The per-frame calls bound once (a lap is ~18 000 frames at 1 tick a frame).
+        self._on_telemetry = controller.on_telemetry
+        self._answer_held = controller.answer_held_frame
+        self._path_head = sim.path_head
+        self._apply, self._resend, self._advance = (
+            sim.apply_control,
+            sim.resend_path_left,
+            sim.advance,
+        )
+
+    def step(self, ticks: int) -> Control:
+        """Answer the current frame, apply the answer, advance `ticks`; returns the answer."""
+        head = None if self.full_frames else self._path_head()
+        control = self._answer_held(*head) if head is not None else None
+        if control is not None:
+            self._resend()
+        else:
+            control = self._on_telemetry(sim_telemetry(self.sim))
+            self._apply(control.next_x, control.next_y)
+        self._advance(ticks)
+        return control
+
+
 def run_lap(
     policy: str | LaneChangeController,
     map_path: Path | None = None,
@@ -73,12 +112,9 @@ def run_lap(
     max_ticks = int(max_sim_s / 0.02)
     started = time.perf_counter()
     frames = 0
-    # The per-frame calls bound once (a lap is ~17 000 frames at 1 tick a frame).
-    on_telemetry, apply_control, advance = controller.on_telemetry, sim.apply_control, sim.advance
+    step = FrameDriver(controller, sim).step
     while not sim.lap_completed and sim.ticks < max_ticks:
-        control = on_telemetry(sim_telemetry(sim))
-        apply_control(control.next_x, control.next_y)
-        advance(ticks_per_cycle)
+        step(ticks_per_cycle)
         frames += 1
     summary = sim.lap_summary()
     stats = controller.stats

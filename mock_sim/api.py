@@ -77,6 +77,12 @@ class MockSim:
         (a NaN or infinite value, or an unusual track)."""
         return self.world.frame_values()
 
+    def path_head(self) -> tuple[int, float, float] | None:
+        """(previous_path's length, its first x, its first y) as this frame's telemetry gives
+        them, without building the frame; None when the path is empty or that point is not a
+        plain float on the wire."""
+        return self.world.path_head()
+
     def telemetry_frame(self) -> str:
         """The data-telemetry frame text, `42["telemetry",{...}]`."""
         return self.world.telemetry_frame()
@@ -84,6 +90,11 @@ class MockSim:
     def apply_control(self, next_x: Sequence[float], next_y: Sequence[float]) -> None:
         """Apply a path with the simulator's closest-point trimming (PROTOCOL.md §4)."""
         self.world.apply_control(next_x, next_y)
+
+    def resend_path_left(self) -> None:
+        """`apply_control` of the path left with the values it was sent as, without parsing
+        them again (what a planner's held frame answers)."""
+        self.world.resend_path_left()
 
     def advance(self, ticks: int, on_tick: Callable[[World], None] | None = None) -> None:
         """Run `ticks` physics steps of 0.02 s."""

@@ -153,6 +153,16 @@ def _trim_start(out: np.ndarray, n: int, x: float, y: float) -> int:
 
 
 @numba.njit(cache=True)
+def trim_start_at(values: np.ndarray, x_at: int, y_at: int, n: int, x: float, y: float) -> int:
+    """`_trim_start` over parsed values (the n x values at x_at, the n y values at y_at): the
+    index of the first of those points World.apply_control keeps for a car at (x, y)."""
+    both = np.empty(2 * n)
+    both[:n] = values[x_at : x_at + n]
+    both[n:] = values[y_at : y_at + n]
+    return _trim_start(both, n, x, y)
+
+
+@numba.njit(cache=True)
 def _abs_in_range(v: np.ndarray) -> tuple[np.ndarray, bool]:
     """(|v|, whether every magnitude is in (0, 1e6): min > 0 and max < 1e6, NaN failing)."""
     a = np.abs(v)

@@ -67,6 +67,15 @@ def wire_f32_kernel(v32: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 @numba.njit(cache=True)
+def wire_pair_kernel(x: float, y: float) -> tuple[float, float, bool]:
+    """`_wire_value` of float32(x) and of float32(y): both values, and whether both are exact
+    (else `wire_number` says them)."""
+    wx, x_exact = _wire_value(np.float64(np.float32(x)))
+    wy, y_exact = _wire_value(np.float64(np.float32(y)))
+    return wx, wy, x_exact and y_exact
+
+
+@numba.njit(cache=True)
 def frame_f32_kernel(
     scalars: tuple[float, float, float, float, float, float, float, float],
     cars: FrameCars,

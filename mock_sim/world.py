@@ -15,7 +15,7 @@ from typing import Any, cast
 import numpy as np
 
 from mock_sim import frenet, wire
-from mock_sim.control_parse import parse_and_trim
+from mock_sim.control_parse import parse_and_trim, trim_start_at
 from mock_sim.direct_telemetry import DirectTelemetry, FrameValues
 from mock_sim.monitors import (
     CAR_LENGTH_M,
@@ -28,6 +28,7 @@ from mock_sim.monitors import (
 from mock_sim.track import Track
 from mock_sim.traffic import SENSE_TICKS, Traffic, TrafficConfig
 from mock_sim.traffic_config import SLACK_M
+from mock_sim.wire_fast import wire_number, wire_pair_kernel
 
 DT_S = 0.02
 MPS_TO_MPH = 2.23693629
@@ -117,6 +118,28 @@ class World:
         self.path_y = array[n + start :].tolist()
         self.path_i = 0
         self._path_values = (array, start, n + start, self.path_x, self.path_y)
+        self.controls_applied += 1
+
+    def resend_path_left(self) -> None:
+        """`apply_control` of the path left, re-sent as the values it was sent as (the answer
+        to a frame a planner holds: agent/rollout.py): the same closest-point trim, over the
+        values parsed from them when they came, so they are not parsed again (a value's parse
+        depends on that value alone). Raises ValueError when the path left was not made by
+        `apply_control`."""
+        kept = self.path_values_of()
+        if kept is None:
+            raise ValueError("the path left was not set by apply_control: send it instead")
+        i = self.path_i
+        n = len(self.path_x) - i
+        if n == 0:
+            self.apply_control([], [])
+            return
+        values, x_at, y_at = kept
+        start = i + trim_start_at(values, x_at + i, y_at + i, n, self.x, self.y)
+        self.path_x = self.path_x[start:]
+        self.path_y = self.path_y[start:]
+        self.path_i = 0
+        self._path_values = (values, x_at + start, y_at + start, self.path_x, self.path_y)
         self.controls_applied += 1
 
     def path_values_of(self) -> tuple[np.ndarray, int, int] | None:
@@ -303,6 +326,23 @@ class World:
         if not exact:
             return None
         return FrameValues(array, cast("list[float]", values), direct.n_cars, n_path)
+
+    def path_head(self) -> tuple[int, float, float] | None:
+        """previous_path's length and first point as this frame's telemetry gives them
+        (float32, then the wire's 7 digits), without building the frame: all that a frame
+        the planner holds reads (agent/rollout.py). None when the path is empty or its first
+        point is not a plain float on the wire."""
+        i = self.path_i
+        n_prev = len(self.path_x) - i
+        if n_prev <= 0:
+            return None
+        x, y, exact = wire_pair_kernel(self.path_x[i], self.path_y[i])
+        if exact:
+            return n_prev, x, y
+        wire_x, wire_y = wire_number(self.path_x[i]), wire_number(self.path_y[i])
+        if isinstance(wire_x, str) or isinstance(wire_y, str):
+            return None
+        return n_prev, wire_x, wire_y
 
     def _direct_telemetry(self) -> DirectTelemetry:
         direct = self._direct

@@ -30,9 +30,6 @@ import logging
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-from numpy.typing import NDArray
-
 from planner.actions import Action, Policy
 from planner.config import PlannerConfig
 from planner.cut_ins import potential_cut_ins
@@ -74,7 +71,6 @@ MISMATCH_FRAMES = 3  # consecutive checks off the map before MapMismatchError (g
 RECHECK_S = 0.1  # a move under way is re-checked this often (traffic senses every 0.2 s)
 ABORT_MIN_S = 1.5  # shortest plan back across a line (a full change takes lane_change_min_s)
 ARRIVED_M = 0.8  # this close to the destination centre, a move is no longer watched
-FloatArray = NDArray[np.float64]
 
 
 @dataclass
@@ -167,6 +163,30 @@ class LaneChangeController:
             return self.scene
         return self._observe_scene(telemetry)
 
+    def answer_held_frame(self, n_prev: int, first_x_m: float, first_y_m: float) -> Control | None:
+        """`on_telemetry` for a frame that is held, from the only numbers such a frame reads:
+        previous_path's length and first point, as the telemetry gives them. None, with
+        nothing changed, unless the frame is held for sure (and the map check is not due):
+        then the caller passes the whole frame to `on_telemetry`. So an in-process lap skips
+        building the telemetry on two frames in three at 1 tick a frame (agent/rollout.py)."""
+        sent = self._sent
+        if sent is None or self.scene is None or not self.stats.frames % MAP_CHECK_EVERY:
+            return None
+        n_sent = len(sent)
+        consumed = n_sent - n_prev
+        config = self.config
+        held = (  # `_sync`'s usual frame, then `_may_hold` after it
+            0 < consumed < n_sent
+            and config.replan_points > 1
+            and not self._lane_change_active
+            and self._driven_since_plan + consumed < config.replan_points
+            and n_prev > config.keep_points  # the points left after the sync
+        )
+        if not (held and self._sync_driven(sent, consumed, first_x_m, first_y_m)):
+            return None
+        self.stats.frames += 1
+        return self._answer_held()
+
     def _may_hold(self) -> bool:
         # Never during a change: a move under way is re-judged, and braked for, every frame
         # (random sweep lap 10500074, dense, 1 tick a frame, held mid-way back: it braked too
@@ -224,6 +244,8 @@ class LaneChangeController:
         self._held = None
         self.stats.held_frames += 1
         self._sent = left = self._remaining
+        if left.xy is not None:  # the sent control's tuples, sliced (planner/sent_path.py)
+            return Control(*left.xy)
         next_x, next_y = left.block[:2].tolist()
         return Control(tuple(next_x), tuple(next_y))
 
@@ -249,7 +271,9 @@ class LaneChangeController:
             return
         n = sent.block.shape[1]
         consumed = n - n_prev
-        if 0 < consumed < n and self._sync_driven(sent.block, consumed, t):
+        if 0 < consumed < n and self._sync_driven(
+            sent, consumed, t.previous_path_x[0], t.previous_path_y[0]
+        ):
             return
         if not matches(sent, consumed, t):
             consumed = search_match(sent, t)
@@ -276,17 +300,16 @@ class LaneChangeController:
         if car >= 0:
             self._car = sent.point(car)
 
-    def _sync_driven(self, block: FloatArray, consumed: int, t: Telemetry) -> bool:
+    def _sync_driven(
+        self, sent: SentPath, consumed: int, first_x_m: float, first_y_m: float
+    ) -> bool:
         """`_sync`'s usual frame, 0 < consumed < len(sent), with one list of the points
         concerned (the consumed ones, the first unconsumed one that previous_path must start
-        with): False, with nothing changed, when previous_path does not start there
-        (planner/sent_path.py `matches`; `_sync` then searches)."""
-        points = block[:, : consumed + 1].T.tolist()
+        with, at first_x_m, first_y_m): False, with nothing changed, when previous_path does
+        not start there (planner/sent_path.py `matches`; `_sync` then searches)."""
+        points = sent.block[:, : consumed + 1].T.tolist()
         x, y = points[consumed][:2]
-        if not (
-            abs(x - t.previous_path_x[0]) < MATCH_TOLERANCE_M
-            and abs(y - t.previous_path_y[0]) < MATCH_TOLERANCE_M
-        ):
+        if not (abs(x - first_x_m) < MATCH_TOLERANCE_M and abs(y - first_y_m) < MATCH_TOLERANCE_M):
             return False
         self.sim_time_s += consumed * DT_S
         self._driven_since_plan += consumed
@@ -296,7 +319,7 @@ class LaneChangeController:
         for point in points[:consumed]:
             steps = steps + 1 if in_straddle_band(monitor_d(point[2], point[3])) else 0
         self._straddle_steps = steps
-        self._remaining = SentPath(block[:, consumed:])
+        self._remaining = sent.tail(consumed)
         self._car = PointState(*points[consumed - 1])
         return True
 
@@ -615,10 +638,11 @@ class LaneChangeController:
             close,
             self._extend_numbers,
         )
-        self._sent = SentPath(block)
         self._driven_since_plan = 0
         next_x, next_y = block[:2].tolist()
-        return Control(tuple(next_x), tuple(next_y))
+        control = Control(tuple(next_x), tuple(next_y))
+        self._sent = SentPath(block, (control.next_x, control.next_y))
+        return control
 
 
 def _as_verdict(assessment: Assessment) -> SafetyVerdict:

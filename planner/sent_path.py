@@ -35,9 +35,12 @@ class PointState:
 
 @dataclass(slots=True)
 class SentPath:
-    """Points sent and not yet consumed: rows x, y, s (unwrapped), d, v, a of `block`."""
+    """Points sent and not yet consumed: rows x, y, s (unwrapped), d, v, a of `block`; `xy`,
+    where known, the rows x and y as the control sent them (`block[:2].tolist()` as tuples),
+    so that re-sending the points left costs two tuple slices."""
 
     block: FloatArray  # (6, n)
+    xy: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
     @classmethod
     def empty(cls) -> SentPath:
@@ -59,7 +62,10 @@ class SentPath:
         return self.block[3]
 
     def tail(self, start: int, stop: int | None = None) -> SentPath:
-        return SentPath(self.block[:, start:stop])
+        xy = self.xy
+        if xy is None:
+            return SentPath(self.block[:, start:stop])
+        return SentPath(self.block[:, start:stop], (xy[0][start:stop], xy[1][start:stop]))
 
     def point(self, i: int) -> PointState:
         x, y, s, d, v, a = self.block[:, i].tolist()

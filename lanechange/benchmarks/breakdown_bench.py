@@ -8,14 +8,18 @@ stage, the median and p99 over the frames in which it ran, the mean per frame ov
 and its share of the frame.
 
 Stages of the in-process frame (they partition it; `loop_other` is the rest of run_lap's loop):
+- held_answer: `MockSim.path_head` and `LaneChangeController.answer_held_frame` (every
+  frame: whether the planner holds it, and a held frame's whole answer; agent/rollout.py
+  `FrameDriver`);
 - telemetry_build: `MockSim.frame_values` (the wire's numbers, no text; `telemetry_direct`
-  where a frame needs pydantic);
+  where a frame needs pydantic), on the frames not held;
 - validation: the schema's check and the object (agent/sim_telemetry.py: the compiled check
   and direct build of planner/trusted_telemetry.py, or pydantic for a frame that fails it);
 - observe: `LaneChangeController.observe` (sync, scene, lateral speeds, lane-change watch);
 - policy: the policy's `act` (decision frames only);
 - plan: `LaneChangeController.plan` (decision, safety check, path extension);
-- sim_control, sim_tick: `MockSim.apply_control`, `MockSim.advance`.
+- sim_control, sim_tick: `MockSim.apply_control` (`resend_path_left` on a held frame),
+  `MockSim.advance`.
 Parts of the above (inclusive): scene (`build_scene`, in observe), safety (the safety check's
 functions, in observe and plan), speed_profile (in plan: the path's speed profile, with its
 points since `extend_block`).
@@ -38,6 +42,7 @@ from typing import Any
 import numpy as np
 
 FRAME_STAGES = (
+    "held_answer",
     "telemetry_build",
     "validation",
     "observe",
@@ -109,11 +114,10 @@ def _instrumented_lap(max_sim_s: float) -> tuple[_Recorder, dict[str, Any]]:
     rec = _Recorder()
     clock = time.perf_counter_ns
     frame_no = [0]
-    values_of = MockSim.frame_values
-    direct = MockSim.telemetry_direct
+    head_of = MockSim.path_head
     wire = MockSim.telemetry
 
-    def frame_values(sim: MockSim) -> Any:
+    def path_head(sim: MockSim) -> Any:  # the first call of every frame (FrameDriver.step)
         rec.new_frame()
         frame_no[0] += 1
         if frame_no[0] % WIRE_EVERY == 0:  # the reference path, beside the lap
@@ -124,8 +128,8 @@ def _instrumented_lap(max_sim_s: float) -> tuple[_Recorder, dict[str, Any]]:
             Telemetry.model_validate(obj)
             rec.add("wire_validation", clock() - start)
         start = clock()
-        out = values_of(sim)
-        rec.add("telemetry_build", clock() - start)
+        out = head_of(sim)
+        rec.add("held_answer", clock() - start)
         return out
 
     controller = make_controller("rule-based", None, 0)
@@ -133,20 +137,30 @@ def _instrumented_lap(max_sim_s: float) -> tuple[_Recorder, dict[str, Any]]:
     observe, plan = controller.observe, controller.plan
     controller.observe = rec.timed("observe", observe)  # type: ignore[method-assign]
     controller.plan = rec.timed("plan", plan)  # type: ignore[method-assign]
+    answer_held = rec.timed("held_answer", controller.answer_held_frame)
     on_telemetry = controller.on_telemetry
 
-    def on_frame(telemetry: Any) -> Any:
-        control = on_telemetry(telemetry)
-        start = clock()
-        encode_control(control)
-        rec.add("encode", clock() - start)
+    def encoded(control: Any) -> Any:  # the bridge encodes every frame's control
+        if control is not None:
+            start = clock()
+            encode_control(control)
+            rec.add("encode", clock() - start)
         return control
 
-    controller.on_telemetry = on_frame  # type: ignore[method-assign]
+    def held_frame(n_prev: int, x: float, y: float) -> Any:
+        return encoded(answer_held(n_prev, x, y))
+
+    def whole_frame(telemetry: Any) -> Any:
+        return encoded(on_telemetry(telemetry))
+
+    controller.answer_held_frame = held_frame  # type: ignore[method-assign]
+    controller.on_telemetry = whole_frame  # type: ignore[method-assign]
     patches: list[tuple[Any, str, Any]] = [
-        (MockSim, "frame_values", frame_values),
-        (MockSim, "telemetry_direct", rec.timed("telemetry_build", direct)),
+        (MockSim, "path_head", path_head),
+        (MockSim, "frame_values", rec.timed("telemetry_build", MockSim.frame_values)),
+        (MockSim, "telemetry_direct", rec.timed("telemetry_build", MockSim.telemetry_direct)),
         (MockSim, "apply_control", rec.timed("sim_control", MockSim.apply_control)),
+        (MockSim, "resend_path_left", rec.timed("sim_control", MockSim.resend_path_left)),
         (MockSim, "advance", rec.timed("sim_tick", MockSim.advance)),
         (adapter, "from_columns", rec.timed("validation", adapter.from_columns)),
         (adapter, "validate", rec.timed("validation", adapter.validate)),

@@ -4,10 +4,12 @@ Figures:
 - plan_ms {p50, p99}: `Telemetry.model_validate(obj)` + `controller.on_telemetry` (policy
   rule-based included), timed per frame inside a closed loop with the mock simulator on the
   generated map, udacity traffic, 1 tick per cycle (the mock's own work is not timed);
-- closed_loop_lap_s: wall time of one whole lap, rule-based, ticks_per_cycle 1 (the websocket
-  lock-step workload minus the socket; skipped with --quick), and closed_loop_lap_s_k5 the same
-  at 5 ticks per cycle (one frame per 0.1 s, what the training env uses). Both include the mock
-  simulator's own cost (its telemetry encoding is about half of a K = 1 lap);
+- closed_loop_lap_s: wall time of one whole lap, `agent.rollout.run_lap`, rule-based,
+  ticks_per_cycle 1 (skipped with --quick), and closed_loop_lap_s_k5 the same at 5 ticks per
+  cycle (one frame per 0.1 s, what the training env uses). Both include the mock simulator's
+  own cost. At 1 tick the planner holds two frames in three, and run_lap answers those from
+  the path's head alone, without building their telemetry (agent/rollout.py `FrameDriver`),
+  where the websocket lock-step workload builds and parses every frame;
 - closed_loop_lap_s_every_frame: the K = 1 lap re-planned on every frame (replan_points 1);
   by default a lane-keeping frame re-plans once 3 points were driven (planner/config.py).
 """

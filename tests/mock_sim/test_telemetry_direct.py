@@ -4,6 +4,7 @@
 printed frame; `World.telemetry_direct` must give, for any world state, the object that
 `World.telemetry` (print, then `json.loads`) gives: the same keys and shapes, every number
 equal bit for bit (integral ones and -0 included), the wire's strings for NaN and infinities.
+`World.path_head` must give previous_path's length and first point as that frame has them.
 """
 
 from __future__ import annotations
@@ -89,6 +90,26 @@ def assert_same_object(wire_obj: dict[str, Any], direct: dict[str, Any]) -> None
             assert _same_number(value, direct[key]), (key, value, direct[key])
 
 
+def assert_same_head(wire_obj: dict[str, Any], head: tuple[int, float, float] | None) -> None:
+    """`path_head`: previous_path's length and first point as the wire gives them; None when
+    the path is empty or that point is a string on the wire (NaN, infinities)."""
+    px, py = wire_obj["previous_path_x"], wire_obj["previous_path_y"]
+    if not px or isinstance(px[0], str) or isinstance(py[0], str):
+        assert head is None
+        return
+    assert head is not None
+    n_prev, x, y = head
+    assert n_prev == len(px) == len(py)
+    assert _same_number(px[0], x) and _same_number(py[0], y), (px[0], py[0], head)
+
+
+def assert_same_frame(sim: MockSim) -> None:
+    """`telemetry_direct` and `path_head` against the wire's frame."""
+    wire_obj = sim.telemetry()
+    assert_same_object(wire_obj, sim.telemetry_direct())
+    assert_same_head(wire_obj, sim.path_head())
+
+
 @given(st.lists(numbers, max_size=40))
 def test_wire_numbers_equal_the_printed_and_parsed_numbers(values: list[float]) -> None:
     direct = wire.wire_numbers(values)
@@ -135,8 +156,8 @@ def test_direct_equals_the_wire_while_driving(
         sim.apply_control([v + path_offset_m for v in x], y)
         sim.advance(ticks_per_cycle)
         consumed += ticks_per_cycle
-        assert_same_object(sim.telemetry(), sim.telemetry_direct())
-    assert_same_object(sim.telemetry(), sim.telemetry_direct())
+        assert_same_frame(sim)
+    assert_same_frame(sim)
 
 
 @settings(max_examples=60, deadline=None)
@@ -167,7 +188,9 @@ def test_direct_equals_the_wire_over_arbitrary_states(
         warnings.simplefilter("ignore", RuntimeWarning)  # NaN/inf arithmetic in the Frenet code
         wire_obj = sim.telemetry()
         direct = sim.telemetry_direct()
+        head = sim.path_head()
     assert_same_object(wire_obj, direct)
+    assert_same_head(wire_obj, head)
 
 
 control_op = st.one_of(
@@ -250,7 +273,7 @@ def test_direct_equals_the_wire_over_control_sequences(
             consumed += op[1]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # set paths: NaN/inf arithmetic
-            assert_same_object(sim.telemetry(), sim.telemetry_direct())
+            assert_same_frame(sim)
 
 
 def test_the_numpy_form_serves_a_track_the_direct_build_cannot() -> None:
