@@ -67,7 +67,8 @@ class FrameDriver:
     them again (`MockSim.resend_path_left`); any other frame gets the whole telemetry. The
     controls and the laps are the same as `on_telemetry` and `apply_control` on every frame
     give (`full_frames=True`): tests/agent/test_held_answer.py, `scripts/lap_fingerprint.py
-    --full-frames`."""
+    --full-frames`. The sim must take no other controls than this driver's, since a held
+    frame's answer is the path the sim already holds."""
 
     def __init__(
         self, controller: LaneChangeController, sim: MockSim, full_frames: bool = False

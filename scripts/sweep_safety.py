@@ -16,9 +16,10 @@ usually the traffic model driving into a stopped queue, an artefact of the mock'
     python scripts/sweep_safety.py --jobs 2 --telemetry direct   # the same laps, ~4x sooner
 
 Each frame goes through the wire's reference path by default (printed, parsed and validated by
-pydantic, as a socket delivers it); `--telemetry direct` builds the same values in process
-(agent/sim_telemetry.py, held equal to the wire's in tests/mock_sim/test_telemetry_direct.py),
-so every lap is the same, about 4 times sooner.
+pydantic, as a socket delivers it); `--telemetry direct` drives the laps as `run_lap` does
+(agent/rollout.py `FrameDriver`: the same values built in process, held equal to the wire's in
+tests/mock_sim/test_telemetry_direct.py, and a held frame answered from the path's head), so
+every lap is the same, about 4 times sooner.
 
 Writes one JSON line per lap to --out (default runs/sweep_safety/laps.jsonl) and a Markdown
 summary beside it (.md). Not run in CI.
@@ -99,11 +100,11 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
     """One lap; the lap summary, the controller's counters and each collision's class."""
     import logging
 
-    from agent.sim_telemetry import sim_telemetry, wire_telemetry
+    from agent.rollout import FrameDriver
+    from agent.sim_telemetry import wire_telemetry
     from lanechange.policies import make_controller_factory
     from mock_sim.api import MockSim
 
-    frame = sim_telemetry if spec.get("telemetry") == "direct" else wire_telemetry
     logging.getLogger("planner").setLevel(logging.WARNING)
     map_path = Path(spec["map"]) if spec["map"] else None
     controller = make_controller_factory(spec["policy"], map_path, seed=spec["seed"])()
@@ -112,10 +113,16 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
     started = time.perf_counter()
     classes: list[str] = []
     max_ticks = int(MAX_SIM_S / 0.02)
+    # direct: run_lap's frames (held frames answered from the path's head); wire: every frame
+    # printed, parsed and validated by pydantic, as a socket delivers it.
+    step = FrameDriver(controller, sim).step if spec.get("telemetry") == "direct" else None
     while not sim.lap_completed and sim.ticks < max_ticks:
-        control = controller.on_telemetry(frame(sim))
-        sim.apply_control(control.next_x, control.next_y)
-        sim.advance(spec["ticks"])
+        if step is not None:
+            step(spec["ticks"])
+        else:
+            control = controller.on_telemetry(wire_telemetry(sim))
+            sim.apply_control(control.next_x, control.next_y)
+            sim.advance(spec["ticks"])
         if sim.ego_collided_since_last_check():
             classes.append(_classify(sim.world, controller))
     summary = sim.lap_summary()
