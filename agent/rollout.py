@@ -1,9 +1,10 @@
 """In-process laps: the mock simulator's API driving a planner controller, no socket, no torch.
 
-Same code path as the bridge minus the websocket: each frame is the telemetry the wire would
-carry (built without the text round trip: agent/sim_telemetry.py), answered by the same
-controller. Used by the
-evaluation, the planner benchmark and the lap-matrix check (`python -m agent.rollout --matrix`).
+The same controller as the bridge minus the websocket: each frame is the telemetry the wire
+would carry (built without the text round trip: agent/sim_telemetry.py), except a frame the
+planner holds, which is answered from the two numbers it reads (`FrameDriver`); the controls
+are the same either way. Used by the evaluation, the planner benchmark and the lap-matrix
+check (`python -m agent.rollout --matrix`).
 """
 
 from __future__ import annotations
