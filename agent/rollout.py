@@ -19,6 +19,7 @@ from typing import Any
 from agent.sim_telemetry import sim_telemetry
 from mock_sim.api import MockSim
 from mock_sim.track import default_map_path
+from mock_sim.traffic_config import TRAFFIC_PROFILES
 from planner.config import PlannerConfig
 from planner.lane_controller import LaneChangeController
 from planner.messages import Control
@@ -178,19 +179,42 @@ def run_matrix(
     return rows
 
 
+def positive_int(text: str) -> int:
+    """argparse type: an integer of at least 1."""
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agent.rollout", description=__doc__)
     parser.add_argument("--matrix", action="store_true", help="the full lap matrix of issue 4")
     parser.add_argument(
-        "--policy", action="append", help="policies (default keep-lane, rule-based)"
+        "--policy",
+        action="append",
+        help=f"a policy, repeatable or comma-separated: {', '.join(_POLICIES)} "
+        "(default keep-lane, rule-based)",
     )
     parser.add_argument("--real-map", type=Path, help="the real highway_map.csv (for --matrix)")
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--ticks", type=int, action="append", help="ticks per cycle (default 1, 3)")
-    parser.add_argument("--traffic", default="udacity")
+    parser.add_argument(
+        "--seeds", type=positive_int, default=10, help="laps per cell with --matrix (default 10)"
+    )
+    parser.add_argument(
+        "--ticks", type=positive_int, action="append", help="ticks per cycle (default 1, 3)"
+    )
+    parser.add_argument(
+        "--traffic", default="udacity", choices=sorted(TRAFFIC_PROFILES), help="traffic profile"
+    )
     args = parser.parse_args(argv)
-    policies = args.policy or ["keep-lane", "rule-based"]
+    policies = [name for text in args.policy or [] for name in text.split(",") if name]
+    policies = policies or ["keep-lane", "rule-based"]
+    unknown = [name for name in policies if name not in _POLICIES]
+    if unknown:
+        parser.error(f"unknown policy {unknown[0]!r}; choose from {', '.join(_POLICIES)}")
     real = args.real_map
+    if real is not None and not real.is_file():
+        parser.error(f"--real-map: no map file at {real}")
     if real is None:
         guess = Path(__file__).resolve().parents[2] / "shared" / "udacity" / "highway_map.csv"
         real = guess if guess.is_file() else None
