@@ -64,9 +64,15 @@ def run(args: argparse.Namespace) -> int:
     from lanechange.report import lap_table
     from mock_sim.api import MockSim
     from mock_sim.client import ClientOptions, run_laps
+    from mock_sim.traffic_config import TRAFFIC_PROFILES
 
     if args.laps < 1:
         raise CliError("--laps must be at least 1")
+    if args.ticks_per_cycle < 1:
+        raise CliError("--ticks-per-cycle must be at least 1")
+    if args.traffic not in TRAFFIC_PROFILES:
+        names = ", ".join(sorted(TRAFFIC_PROFILES))
+        raise CliError(f"unknown traffic profile {args.traffic!r}; choose from {names}")
     policy = args.policy or DEFAULT_POLICY
     factory = make_controller_factory(policy=policy, map_path=args.map, model_path=args.model)
     settings = BridgeSettings(host="127.0.0.1", port=0)

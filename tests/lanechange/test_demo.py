@@ -32,3 +32,19 @@ def test_demo_refuses_a_bad_map_in_one_line(
     code = main(["demo", "--map", str(tmp_path / "missing.csv")])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "missing.csv" in err
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--laps", "0"], "--laps must be at least 1"),
+        (["--ticks-per-cycle", "0"], "--ticks-per-cycle must be at least 1"),
+        (["--traffic", "rush"], "unknown traffic profile 'rush'; choose from dense, udacity"),
+    ],
+)
+def test_demo_refuses_bad_numbers_and_profiles_in_one_line(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(["demo", *argv])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and message in err
