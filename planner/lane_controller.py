@@ -157,7 +157,7 @@ class LaneChangeController:
         self._check_map(telemetry)
         self._sync(telemetry)
         self.stats.frames += 1
-        if self.scene is not None and self._may_hold():
+        if self.scene is not None and self._may_hold(self._driven_since_plan, len(self._remaining)):
             self._held = telemetry
             self._observed = True
             return self.scene
@@ -174,28 +174,27 @@ class LaneChangeController:
             return None
         n_sent = len(sent)
         consumed = n_sent - n_prev
-        config = self.config
-        held = (  # `_sync`'s usual frame, then `_may_hold` after it
+        # `_sync`'s usual frame, then `_may_hold` as it will stand after that sync.
+        if not (
             0 < consumed < n_sent
-            and config.replan_points > 1
-            and not self._lane_change_active
-            and self._driven_since_plan + consumed < config.replan_points
-            and n_prev > config.keep_points  # the points left after the sync
-        )
-        if not (held and self._sync_driven(sent, consumed, first_x_m, first_y_m)):
+            and self._may_hold(self._driven_since_plan + consumed, n_prev)
+            and self._sync_driven(sent, consumed, first_x_m, first_y_m)
+        ):
             return None
         self.stats.frames += 1
         return self._answer_held()
 
-    def _may_hold(self) -> bool:
+    def _may_hold(self, driven_since_plan: int, points_left: int) -> bool:
+        """Whether a synced frame with these counts is held (PlannerConfig.replan_points)."""
         # Never during a change: a move under way is re-judged, and braked for, every frame
         # (random sweep lap 10500074, dense, 1 tick a frame, held mid-way back: it braked too
         # late for a car that braked fully ahead in the lane it returned to).
+        config = self.config
         return (
-            self.config.replan_points > 1
+            config.replan_points > 1
             and not self._lane_change_active
-            and self._driven_since_plan < self.config.replan_points
-            and len(self._remaining) > self.config.keep_points
+            and driven_since_plan < config.replan_points
+            and points_left > config.keep_points
         )
 
     def _observe_scene(self, telemetry: Telemetry) -> Scene:
